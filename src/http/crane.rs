@@ -1110,35 +1110,16 @@ pub fn crane_paths_svg(
     )
 }
 
-/// Plan platform motion for an overhead crane (thesis Chapter 7).
-///
-/// Stable inversion of the crane's internal dynamics with output redefinition (beta, Eq. 151):
-/// returns the platform reference (Eq. 152) at `output_step` for upload to the controller, the
-/// platform forces (Eq. 153) when the platform masses are given, and `metrics` from simulating the
-/// true crane under the motion as executed from the decimated points. `Accept: text/csv` (or
-/// `?format=csv`) gives the point table; `image/svg+xml` a plot.
-#[utoipa::path(
-    post,
-    path = "/v1/crane/plan",
-    tag = "crane",
-    params(FormatQuery),
-    request_body = PlanRequest,
-    responses(
-        (status = 200, description = "The plan, verified by simulation", content(
-            (PlanResponse = "application/json"),
-            (String = "text/csv"),
-            (String = "image/svg+xml"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid request, or too large to compute", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-pub async fn plan(
-    state: axum::extract::State<AppState>,
-    query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
-    headers: axum::http::HeaderMap,
-    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
-) -> axum::response::Response {
-    compute::<PlanEndpoint>(state, query, headers, body).await
+post_endpoint! {
+    /// Plan platform motion for an overhead crane (thesis Chapter 7).
+    ///
+    /// Stable inversion of the crane's internal dynamics with output redefinition (beta, Eq. 151):
+    /// returns the platform reference (Eq. 152) at `output_step` for upload to the controller, the
+    /// platform forces (Eq. 153) when the platform masses are given, and `metrics` from simulating the
+    /// true crane under the motion as executed from the decimated points. `Accept: text/csv` (or
+    /// `?format=csv`) gives the point table; `image/svg+xml` a plot.
+    plan: PlanEndpoint, "/v1/crane/plan", tag "crane",
+    PlanRequest => PlanResponse,
+    ok "The plan, verified by simulation",
+    invalid "Invalid request, or too large to compute"
 }

@@ -1283,59 +1283,21 @@ impl Endpoint for RobustnessEndpoint {
     }
 }
 
-/// Stable-inversion feedforward (thesis Chapter 6): forces that make the outputs of an
-/// underactuated, possibly nonminimum-phase plant follow the reference without pre-actuation,
-/// verified by an open-loop simulation of the plant.
-#[utoipa::path(
-    post,
-    path = "/v1/feedforward",
-    tag = "feedforward",
-    params(FormatQuery),
-    request_body = FeedforwardRequest,
-    responses(
-        (status = 200, description = "The feedforward, verified by simulation", content(
-            (FeedforwardResponse = "application/json"),
-            (String = "text/csv"),
-            (String = "image/svg+xml"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid request (bad matrices, unstable alpha with its poles, ...) or too large", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-pub async fn feedforward(
-    state: axum::extract::State<AppState>,
-    query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
-    headers: axum::http::HeaderMap,
-    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
-) -> axum::response::Response {
-    compute::<FeedforwardEndpoint>(state, query, headers, body).await
+post_endpoint! {
+    /// Stable-inversion feedforward (thesis Chapter 6): forces that make the outputs of an
+    /// underactuated, possibly nonminimum-phase plant follow the reference without pre-actuation,
+    /// verified by an open-loop simulation of the plant.
+    feedforward: FeedforwardEndpoint, "/v1/feedforward", tag "feedforward",
+    FeedforwardRequest => FeedforwardResponse,
+    ok "The feedforward, verified by simulation",
+    invalid "Invalid request (bad matrices, unstable alpha with its poles, ...) or too large"
 }
 
-/// Monte Carlo robustness of a stable-inversion feedforward (thesis Section 6.5.4): the nominal
-/// forces drive perturbed plants, optionally through a first-order actuator lag.
-#[utoipa::path(
-    post,
-    path = "/v1/feedforward/robustness",
-    tag = "feedforward",
-    params(FormatQuery),
-    request_body = RobustnessRequest,
-    responses(
-        (status = 200, description = "The study", content(
-            (RobustnessResponse = "application/json"),
-            (String = "text/csv"),
-            (String = "image/svg+xml"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid request or too large", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-pub async fn robustness(
-    state: axum::extract::State<AppState>,
-    query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
-    headers: axum::http::HeaderMap,
-    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
-) -> axum::response::Response {
-    compute::<RobustnessEndpoint>(state, query, headers, body).await
+post_endpoint! {
+    /// Monte Carlo robustness of a stable-inversion feedforward (thesis Section 6.5.4): the nominal
+    /// forces drive perturbed plants, optionally through a first-order actuator lag.
+    robustness: RobustnessEndpoint, "/v1/feedforward/robustness", tag "feedforward",
+    RobustnessRequest => RobustnessResponse,
+    ok "The study",
+    invalid "Invalid request or too large"
 }

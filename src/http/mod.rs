@@ -5,6 +5,46 @@
 //! format, and runs the computation on the blocking pool under a concurrency limit (503 when all
 //! slots are busy) and the request's [`Budget`].
 
+/// One `POST` endpoint: its OpenAPI description (request, JSON/CSV/SVG response, the problem
+/// answers every endpoint shares) and its thin handler, which only names the [`Endpoint`] for
+/// [`compute`]. `ok` and `invalid` describe the 200 and the 422 answers.
+macro_rules! post_endpoint {
+    (
+        $(#[$doc:meta])*
+        $name:ident: $endpoint:ident, $path:tt, tag $tag:tt,
+        $request:ident => $response:ident,
+        ok $ok:tt,
+        invalid $invalid:tt
+    ) => {
+        $(#[$doc])*
+        #[utoipa::path(
+            post,
+            path = $path,
+            tag = $tag,
+            params(FormatQuery),
+            request_body = $request,
+            responses(
+                (status = 200, description = $ok, content(
+                    ($response = "application/json"),
+                    (String = "text/csv"),
+                    (String = "image/svg+xml"))),
+                (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+                (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
+                (status = 422, description = $invalid, body = Problem, content_type = "application/problem+json"),
+                (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
+            )
+        )]
+        pub async fn $name(
+            state: axum::extract::State<AppState>,
+            query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
+            headers: axum::http::HeaderMap,
+            body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
+        ) -> axum::response::Response {
+            compute::<$endpoint>(state, query, headers, body).await
+        }
+    };
+}
+
 pub mod crane;
 pub mod feedforward;
 pub mod problem;

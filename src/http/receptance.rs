@@ -1055,68 +1055,30 @@ fn receptance_svg(
     plot::render(&charts, 720.0, 480.0)
 }
 
-/// Design robust receptance gains for a delayed system (thesis Chapter 3).
-///
-/// Assigns the requested poles exactly (Eq. 57, minimum-norm `k0` plus the null space `V`), then
-/// searches `k = k0 + V k_r` (Eq. 61) so that the Nyquist curve of the loop gain stays outside the
-/// circle of radius 1/Ms around -1 without encircling it. The verdict is certified by the rightmost
-/// roots of the delayed closed loop (Chebyshev collocation of the infinitesimal generator, refined
-/// by Newton). An unreachable target is `status: not_met` with the best gains found.
-/// `Accept: text/csv` gives the Nyquist samples; `image/svg+xml` the Nyquist plot and the pole map.
-#[utoipa::path(
-    post,
-    path = "/v1/receptance/design",
-    tag = "receptance",
-    params(FormatQuery),
-    request_body = DesignRequest,
-    responses(
-        (status = 200, description = "The design (met or not met), verified", content(
-            (DesignResponse = "application/json"),
-            (String = "text/csv"),
-            (String = "image/svg+xml"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid request, or too large to compute", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-pub async fn design(
-    state: axum::extract::State<AppState>,
-    query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
-    headers: axum::http::HeaderMap,
-    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
-) -> axum::response::Response {
-    compute::<DesignEndpoint>(state, query, headers, body).await
+post_endpoint! {
+    /// Design robust receptance gains for a delayed system (thesis Chapter 3).
+    ///
+    /// Assigns the requested poles exactly (Eq. 57, minimum-norm `k0` plus the null space `V`), then
+    /// searches `k = k0 + V k_r` (Eq. 61) so that the Nyquist curve of the loop gain stays outside the
+    /// circle of radius 1/Ms around -1 without encircling it. The verdict is certified by the rightmost
+    /// roots of the delayed closed loop (Chebyshev collocation of the infinitesimal generator, refined
+    /// by Newton). An unreachable target is `status: not_met` with the best gains found.
+    /// `Accept: text/csv` gives the Nyquist samples; `image/svg+xml` the Nyquist plot and the pole map.
+    design: DesignEndpoint, "/v1/receptance/design", tag "receptance",
+    DesignRequest => DesignResponse,
+    ok "The design (met or not met), verified",
+    invalid "Invalid request, or too large to compute"
 }
 
-/// Analyse the delayed closed loop under given gains (thesis Chapter 3, Figures 16-22).
-///
-/// Returns the rightmost roots with natural frequency and damping ratio, the achieved Ms, the
-/// Nyquist curve and encirclement count, and the impulse response of the delay equation integrated
-/// with its history. `Accept: text/csv` gives the Nyquist samples and, after a blank line, the
-/// impulse response; `image/svg+xml` the Nyquist plot, the pole map and the impulse response.
-#[utoipa::path(
-    post,
-    path = "/v1/receptance/analyze",
-    tag = "receptance",
-    params(FormatQuery),
-    request_body = AnalyzeRequest,
-    responses(
-        (status = 200, description = "The analysis", content(
-            (AnalyzeResponse = "application/json"),
-            (String = "text/csv"),
-            (String = "image/svg+xml"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid request, or too large to compute", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-pub async fn analyze(
-    state: axum::extract::State<AppState>,
-    query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
-    headers: axum::http::HeaderMap,
-    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
-) -> axum::response::Response {
-    compute::<AnalyzeEndpoint>(state, query, headers, body).await
+post_endpoint! {
+    /// Analyse the delayed closed loop under given gains (thesis Chapter 3, Figures 16-22).
+    ///
+    /// Returns the rightmost roots with natural frequency and damping ratio, the achieved Ms, the
+    /// Nyquist curve and encirclement count, and the impulse response of the delay equation integrated
+    /// with its history. `Accept: text/csv` gives the Nyquist samples and, after a blank line, the
+    /// impulse response; `image/svg+xml` the Nyquist plot, the pole map and the impulse response.
+    analyze: AnalyzeEndpoint, "/v1/receptance/analyze", tag "receptance",
+    AnalyzeRequest => AnalyzeResponse,
+    ok "The analysis",
+    invalid "Invalid request, or too large to compute"
 }

@@ -1047,96 +1047,39 @@ impl Endpoint for CompareEndpoint {
     }
 }
 
-/// Design an input shaper (ZV, ZVD, MZV, EI, two- and three-hump EI) for one or more modes.
-///
-/// Returns the impulses in causal form, the delay they add, the residual vibration left at each
-/// mode and the sensitivity curve (residual vibration against frequency). Frequencies in Hz.
-/// `Accept: text/csv` gives the curve as CSV; `image/svg+xml` a plot of it and of the impulses.
-#[utoipa::path(
-    post,
-    path = "/v1/shapers",
-    tag = "shaping",
-    params(FormatQuery),
-    request_body = ShapersRequest,
-    responses(
-        (status = 200, description = "The shaper and its sensitivity curve", content(
-            (ShapersResponse = "application/json"),
-            (String = "text/csv"),
-            (String = "image/svg+xml"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid request (frequency, damping or tolerance out of range, unknown shaper, too many modes)", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-pub async fn shapers(
-    state: axum::extract::State<AppState>,
-    query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
-    headers: axum::http::HeaderMap,
-    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
-) -> axum::response::Response {
-    compute::<ShapersEndpoint>(state, query, headers, body).await
+post_endpoint! {
+    /// Design an input shaper (ZV, ZVD, MZV, EI, two- and three-hump EI) for one or more modes.
+    ///
+    /// Returns the impulses in causal form, the delay they add, the residual vibration left at each
+    /// mode and the sensitivity curve (residual vibration against frequency). Frequencies in Hz.
+    /// `Accept: text/csv` gives the curve as CSV; `image/svg+xml` a plot of it and of the impulses.
+    shapers: ShapersEndpoint, "/v1/shapers", tag "shaping",
+    ShapersRequest => ShapersResponse,
+    ok "The shaper and its sensitivity curve",
+    invalid "Invalid request (frequency, damping or tolerance out of range, unknown shaper, too many modes)"
 }
 
-/// Shaped benchmark for an overhead crane: the load path convolved with an input shaper's impulses.
-///
-/// Takes the crane/plan request with a `shaper` instead of `beta`; the design frequency and damping
-/// default to the crane's linearised pendulum. The response has the crane/plan shape, with the
-/// impulses and the delay in `settings` and `metrics` from the same verification simulation, so a
-/// plan and its benchmark compare field by field. `unshaped` sends the load reference itself.
-#[utoipa::path(
-    post,
-    path = "/v1/crane/shape",
-    tag = "crane",
-    params(FormatQuery),
-    request_body = ShapeRequest,
-    responses(
-        (status = 200, description = "The shaped command, verified by simulation", content(
-            (ShapeResponse = "application/json"),
-            (String = "text/csv"),
-            (String = "image/svg+xml"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid request, or too large to compute", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-pub async fn shape(
-    state: axum::extract::State<AppState>,
-    query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
-    headers: axum::http::HeaderMap,
-    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
-) -> axum::response::Response {
-    compute::<ShapeEndpoint>(state, query, headers, body).await
+post_endpoint! {
+    /// Shaped benchmark for an overhead crane: the load path convolved with an input shaper's impulses.
+    ///
+    /// Takes the crane/plan request with a `shaper` instead of `beta`; the design frequency and damping
+    /// default to the crane's linearised pendulum. The response has the crane/plan shape, with the
+    /// impulses and the delay in `settings` and `metrics` from the same verification simulation, so a
+    /// plan and its benchmark compare field by field. `unshaped` sends the load reference itself.
+    shape: ShapeEndpoint, "/v1/crane/shape", tag "crane",
+    ShapeRequest => ShapeResponse,
+    ok "The shaped command, verified by simulation",
+    invalid "Invalid request, or too large to compute"
 }
 
-/// Compare the stable-inversion plan with input-shaped and unshaped commands (thesis Tables 11-14).
-///
-/// One crane, one path: the plan, each requested shaper (default ZV) and the unshaped command,
-/// each verified by the same simulation, with their metrics side by side. `Accept: text/csv` gives
-/// the metrics table (mm); `image/svg+xml` the simulated load paths in the plane.
-#[utoipa::path(
-    post,
-    path = "/v1/crane/compare",
-    tag = "crane",
-    params(FormatQuery),
-    request_body = CompareRequest,
-    responses(
-        (status = 200, description = "Metrics of every method", content(
-            (CompareResponse = "application/json"),
-            (String = "text/csv"),
-            (String = "image/svg+xml"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid request, or too large to compute", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-pub async fn compare(
-    state: axum::extract::State<AppState>,
-    query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
-    headers: axum::http::HeaderMap,
-    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
-) -> axum::response::Response {
-    compute::<CompareEndpoint>(state, query, headers, body).await
+post_endpoint! {
+    /// Compare the stable-inversion plan with input-shaped and unshaped commands (thesis Tables 11-14).
+    ///
+    /// One crane, one path: the plan, each requested shaper (default ZV) and the unshaped command,
+    /// each verified by the same simulation, with their metrics side by side. `Accept: text/csv` gives
+    /// the metrics table (mm); `image/svg+xml` the simulated load paths in the plane.
+    compare: CompareEndpoint, "/v1/crane/compare", tag "crane",
+    CompareRequest => CompareResponse,
+    ok "Metrics of every method",
+    invalid "Invalid request, or too large to compute"
 }
