@@ -61,10 +61,9 @@ fn feeder_section_6_3_alpha_0_99_tracks_within_about_one_percent() {
         "feeder: max {max:e} m ({:.2} %), mean rms {rms:e} m; thesis 5.2e-5 m (1.0 %), 2.1e-5 m",
         100.0 * max / amplitude
     );
-    // KNOWN GAP: the thesis reports 5.2e-2 mm = 1.0 % of the amplitude; this implementation gets
-    // about 28 % (1.4 mm). At alpha -> 1 the feeder's internal dynamics has a double pole going to
-    // the origin (Figure 42's boundary), and the redefinition error (1 - alpha) Gamma_U q_U stays
-    // O(y): see the report of issue 4. This bound only guards against regressions.
+    // NOT THE THESIS'S NUMBER: the thesis reports 5.2e-2 mm = 1.0 % of the amplitude; this model
+    // and wave give about 28 % (1.4 mm). The test below shows why (the reaction masses travel
+    // about 130 mm); README, "The vibratory feeder". This bound only guards against regressions.
     assert!(max < 0.35 * amplitude, "max error {max}");
     assert!(
         max > 1e-4 * amplitude,
@@ -361,4 +360,56 @@ fn nonlinear_newton_path_matches_closed_form() {
             assert!((x - y).abs() < 1e-8 * (1.0 + x.abs()), "{x} vs {y}");
         }
     }
+}
+
+/// Why the feeder misses the thesis's 1 % (README, "The vibratory feeder"): in benchmark mode the
+/// plan of a linear plant is dynamically consistent, so the verified error is exactly the
+/// redefinition error `(1 - alpha) Gamma_U q_U` (Eqs. 108, 111), here `(1 - alpha) (eta_i +
+/// eta_ai) / 2` at each actuator node; it is large because the reaction masses must travel far
+/// more than the beam to bend it through the phase-shifted wave. The exact inversion (the thesis's
+/// method) tracks the output in the plan but makes it dynamically inconsistent, and the open-loop
+/// plant's lightly damped modes roughly double the error.
+#[test]
+fn feeder_error_is_the_redefinition_error_and_the_reaction_masses_explain_its_size() {
+    let plant = VibratoryFeeder::default().assemble().unwrap();
+    let wave = feeder_wave(6);
+    let mut settings = Settings::new(1e-5, 1e-4);
+    settings.alpha = Some(0.99);
+    settings.mode = Mode::Benchmark;
+    let (ff, v) = run(&plant, &wave, &settings);
+    let mut reference = vec![Kinematics::default(); 3];
+    let (mut worst, mut predicted_max, mut reaction, mut beam) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (k, &t) in v.t.iter().enumerate() {
+        wave.eval(t, &mut reference);
+        for i in 0..3 {
+            let q_u = DVector::from_iterator(10, ff.unactuated.iter().map(|s| s[k]));
+            let predicted = (1.0 - 0.99) * (ff.gamma_u.row(i) * &q_u)[0];
+            let (eta, eta_a) = (ff.original[2 + 2 * i][k], ff.original[10 + i][k]);
+            // Gamma_U q_U is the mean of the beam node and its reaction mass (the projection of z
+            // on the complement of range(B_z), Eq. 119).
+            assert!(
+                (predicted - 0.01 * (eta + eta_a) / 2.0).abs() < 1e-12,
+                "t = {t}"
+            );
+            let error = v.outputs[i][k] - reference[i].p;
+            worst = worst.max((error - predicted).abs());
+            predicted_max = predicted_max.max(predicted.abs());
+            reaction = reaction.max(eta_a.abs());
+            beam = beam.max(eta.abs());
+        }
+    }
+    let max = v.max_tracking_error.iter().cloned().fold(0.0, f64::max);
+    eprintln!(
+        "feeder benchmark: max error {max:e} m, predicted {predicted_max:e} m, model error \
+         {worst:e} m; reaction masses up to {reaction:e} m, beam nodes {beam:e} m"
+    );
+    assert!(worst < 1e-3 * max, "simulated {max}, unexplained {worst}");
+    // The reaction masses travel more than 20 times the beam's 5 mm: a 1 % error would need them
+    // to stay within about the beam's amplitude.
+    assert!(reaction > 20.0 * 5e-3 && beam < 6e-3, "{reaction} {beam}");
+    // The exact inversion is worse here.
+    settings.mode = Mode::Exact;
+    let (_, exact) = run(&plant, &wave, &settings);
+    let exact_max = exact.max_tracking_error.iter().cloned().fold(0.0, f64::max);
+    assert!(exact_max > 1.5 * max, "exact {exact_max}, benchmark {max}");
 }
