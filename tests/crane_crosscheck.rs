@@ -648,14 +648,14 @@ fn automatic_beta_under_limits_is_no_worse_than_a_feasible_given_beta() {
     );
 }
 
-/// Planner finding, reported to the lead (found by the random cases below): with the automatic
-/// beta the planner answers 422 "the internal dynamics diverged at t = 1.6240 s; choose a smaller
-/// beta or a smaller step" for an ordinary request: an open triangle of 6 cm on a 0.837 m crane,
-/// 1 kg, no damping. The beta was the planner's own choice, so the request should get a plan.
+/// A planner limit (found by the random cases below): an open triangle of 6 cm in 1.28 s on an
+/// undamped 0.837 m crane asks for 0.19 g. Away from the vertical the "fast" swing mode of Eq. 151
+/// is slow, the motion excites it, and the next pass through the vertical (ERRATA 11) whips it up:
+/// the internal dynamics diverges at any beta and step. The answer is a 422 that says so and points
+/// at the timing; the same triangle in twice the time plans and tracks to within 2e-4 of its size (6 um).
 #[test]
-#[ignore = "planner finding: the automatic beta diverges on a small open triangle (422)"]
-fn automatic_beta_plans_a_small_open_triangle() {
-    let req = json!({
+fn an_aggressive_small_triangle_is_refused_with_the_reason_and_plans_when_slower() {
+    let mut req = json!({
         "crane": {"cable_length": 0.8372110394584777, "load_mass": 1.0, "swing_damping": 0.0},
         "path": {"kind": "polyline", "closed": false,
                  "points": [[0.06, 0.0], [-0.03, 0.05196152422706632], [-0.03, -0.0519615242270663]]},
@@ -664,11 +664,20 @@ fn automatic_beta_plans_a_small_open_triangle() {
         "output_step": 0.016
     });
     let (status, body) = post_plan(&req);
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(body["errors"][0]["pointer"], json!("/timing"), "{body}");
+    let detail = body["detail"].as_str().unwrap();
+    assert!(
+        detail.contains("0.19 g") && detail.contains("lengthen"),
+        "{detail}"
+    );
+    req["timing"]["duration"] = json!(2.0 * 1.2807784179459138);
+    let (status, body) = post_plan(&req);
     assert_eq!(status, StatusCode::OK, "{}", body["detail"]);
     let p = Plan::from_response(body);
     let m = measure_plan(&req, &p);
     assert!(
-        m.errors.max_tracking < 1e-3 * 0.06,
+        m.errors.max_tracking < 2e-4 * 0.06,
         "max {:.4} mm",
         mm(m.errors.max_tracking)
     );

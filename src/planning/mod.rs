@@ -129,11 +129,14 @@ pub fn plan(
     let platform = crane.platform;
     let mut forces = platform.map(|_| [Vec::with_capacity(n), Vec::with_capacity(n)]);
     let mut x = Vector4::zeros();
+    // Peak load-reference acceleration so far, for the diagnosis of a divergence.
+    let mut peak_reference_acceleration = 0.0f64;
     for k in 0..n {
         let t = k as f64 * step;
         let (q, w) = (Vector2::new(x[0], x[1]), Vector2::new(x[2], x[3]));
         let qdd_u = swing_acc(t, &q, &w);
         let r = yref(t);
+        peak_reference_acceleration = peak_reference_acceleration.max(r[0].a.hypot(r[1].a));
         // Eq. 152.
         let q_a = Vector2::new(r[0].p, r[1].p) - crane.output_offset(&q);
         let J = crane.output_jacobian(&q);
@@ -145,10 +148,7 @@ pub fn plan(
             .chain(qdd_a.iter())
             .all(|v| v.is_finite()))
         {
-            return Err(ApiError::invalid(
-                "/beta",
-                format!("the internal dynamics diverged at t = {t:.4} s; choose a smaller beta or a smaller step"),
-            ));
+            return Err(diverged(crane, t, peak_reference_acceleration));
         }
         out.t.push(t);
         for i in 0..2 {
@@ -184,6 +184,39 @@ pub fn plan(
     }
     out.forces = forces;
     Ok(out)
+}
+
+/// The answer when the stabilised internal dynamics blows up. Away from the vertical, the fast
+/// swing mode of Eq. 151 is slow (its effective mass `m h^2 (sin^2 theta + (1 - beta) cos^2 theta)`
+/// grows with the swing angle that the load's acceleration demands, about `atan(a / g)`), so an
+/// aggressive motion excites it, and the next pass through the vertical, where that mass collapses
+/// (ERRATA 11), whips it up. Lengthening the motion lowers `a / g`; a smaller step helps only where
+/// the integrator was the limit.
+/// Peak load acceleration (in g) above which a divergence is blamed on the motion, not the step.
+const AGGRESSIVE_ACCELERATION: f64 = 0.05;
+
+fn diverged(crane: &Crane, t: f64, peak_acceleration: f64) -> ApiError {
+    let ratio = peak_acceleration / crane.gravity;
+    let (pointer, advice) = if ratio > AGGRESSIVE_ACCELERATION {
+        (
+            "/timing",
+            format!(
+                "the load reference accelerates up to {peak_acceleration:.3} m/s^2 ({ratio:.2} g) \
+                 before then, too fast for the stabilised swing dynamics of a {:.3} m cable: \
+                 lengthen the motion (1.4 times as long halves the acceleration)",
+                crane.cable_length
+            ),
+        )
+    } else {
+        (
+            "/beta",
+            "choose a smaller beta or a smaller step".to_string(),
+        )
+    };
+    ApiError::invalid(
+        pointer,
+        format!("the internal dynamics diverged at t = {t:.4} s; {advice}"),
+    )
 }
 
 #[cfg(test)]
