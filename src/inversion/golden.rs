@@ -381,8 +381,8 @@ fn feeder_error_is_the_redefinition_error_and_the_reaction_masses_explain_its_si
     let (mut worst, mut predicted_max, mut reaction, mut beam) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for (k, &t) in v.t.iter().enumerate() {
         wave.eval(t, &mut reference);
-        for i in 0..3 {
-            let q_u = DVector::from_iterator(10, ff.unactuated.iter().map(|s| s[k]));
+        let q_u = DVector::from_iterator(10, ff.unactuated.iter().map(|s| s[k]));
+        for (i, r) in reference.iter().enumerate() {
             let predicted = (1.0 - 0.99) * (ff.gamma_u.row(i) * &q_u)[0];
             let (eta, eta_a) = (ff.original[2 + 2 * i][k], ff.original[10 + i][k]);
             // Gamma_U q_U is the mean of the beam node and its reaction mass (the projection of z
@@ -391,7 +391,7 @@ fn feeder_error_is_the_redefinition_error_and_the_reaction_masses_explain_its_si
                 (predicted - 0.01 * (eta + eta_a) / 2.0).abs() < 1e-12,
                 "t = {t}"
             );
-            let error = v.outputs[i][k] - reference[i].p;
+            let error = v.outputs[i][k] - r.p;
             worst = worst.max((error - predicted).abs());
             predicted_max = predicted_max.max(predicted.abs());
             reaction = reaction.max(eta_a.abs());
