@@ -1013,3 +1013,95 @@ proptest! {
         assert_agrees("random case", &m.errors, &p.response["metrics"]);
     }
 }
+
+/// The feedforward of thesis Section 6.4 (`POST /v1/feedforward`, crane, circle at alpha 0.99)
+/// checked by the independent simulator: the returned platform coordinates `actuated` drive the
+/// Cartesian load model, and the load must follow the reference (the planned load `q_A + g(q_U)`,
+/// which the exact inversion puts on it) about as closely as the service's own verification says.
+/// The two are different experiments: the service applies the forces to the full 4-DOF model (the
+/// platform then drifts slightly off `actuated`, because the exact inversion's plan does not
+/// satisfy the swing equations exactly), while here the platform follows `actuated` exactly, as
+/// under a stiff position loop. Measured: 0.132 mm here, 0.116 mm in the service.
+#[test]
+fn feedforward_crane_platform_motion_tracks_in_the_independent_simulator() {
+    let mut req = crate::support::example("feedforward-crane-circle.json");
+    req["output_step"] = json!(0.001);
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let reply = rt.block_on(crate::support::post("/v1/feedforward", &req));
+    assert_eq!(reply.status, StatusCode::OK, "{}", reply.body);
+    let d = reply.json();
+    let series = |v: &Value| -> Vec<Vec<f64>> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|s| {
+                s.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect()
+            })
+            .collect()
+    };
+    let t: Vec<f64> = d["t"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let (q_a, q_u) = (series(&d["actuated"]), series(&d["unactuated"]));
+    let p = &req["plant"];
+    let crane = CraneParams {
+        cable_length: p["cable_length"].as_f64().unwrap(),
+        load_mass: p["load_mass"].as_f64().unwrap(),
+        swing_damping: p["swing_damping"].as_f64().unwrap(),
+        gravity: p["gravity"].as_f64().unwrap(),
+    };
+    let h = crane.cable_length;
+    let reference: Vec<[f64; 2]> = (0..t.len())
+        .map(|k| {
+            let (tx, ty) = (q_u[0][k], q_u[1][k]);
+            [
+                q_a[0][k] + h * tx.sin() * ty.cos(),
+                q_a[1][k] + h * ty.sin(),
+            ]
+        })
+        .collect();
+    let dt = t[1] - t[0];
+    let drive = SplinePlatform::through(t[0], dt, &q_a[0], &q_a[1]);
+    let sim = ic::simulate(
+        &crane,
+        &drive,
+        &t,
+        ic::hanging(&crane),
+        Tolerances::default(),
+    );
+    let timing = &req["reference"]["timing"];
+    let motion_end = timing["start"].as_f64().unwrap() + timing["duration"].as_f64().unwrap();
+    let e = ic::errors(&t, &sim.load, &reference, motion_end, 1);
+    let service = max_of_series(&d["metrics"]["max_tracking_error"]);
+    eprintln!(
+        "feedforward crane: independent max {:.4} mm, contour {:.4} mm; service max {:.4} mm",
+        mm(e.max_tracking),
+        mm(e.max_contour),
+        mm(service)
+    );
+    // Thesis: 0.11 mm max tracking, 0.12 mm max contour.
+    assert!(e.max_tracking < 0.15e-3 && e.max_contour < 0.15e-3, "{e:?}");
+    assert!(
+        (e.max_tracking - service).abs() < 0.25 * service,
+        "independent {} against service {service}",
+        e.max_tracking
+    );
+}
+
+fn max_of_series(v: &Value) -> f64 {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .fold(0.0, f64::max)
+}
