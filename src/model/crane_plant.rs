@@ -4,10 +4,19 @@
 //! Coordinates `z = [x_p, y_p, theta_x, theta_y]`: the platform translations (actuated, forces
 //! `u_x, u_y`) and the swing angles, `theta_x` projected on the XZ plane and `theta_y` measured
 //! from it. The load is at `(x_p + h sin(theta_x) cos(theta_y), y_p + h sin(theta_y))`.
+//!
+//! The equations are those of [`super::crane::Crane`]: this type only adapts them to the
+//! [`Plant`] trait of the inversion (dynamic vectors, the gravity forces on the left-hand side).
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Vector2, Vector4};
 
+use super::crane::{Crane, Platform};
 use super::{ModelError, Plant};
+
+/// The swing angles `q_U = [theta_x, theta_y]` of a state `z`.
+fn swing(z: &DVector<f64>) -> Vector2<f64> {
+    Vector2::new(z[2], z[3])
+}
 
 /// Parameters of the crane (SI units). [`Default`] is Table 8 with `g = 9.81`.
 #[derive(Debug, Clone, PartialEq)]
@@ -73,6 +82,23 @@ impl CranePlant {
         Ok(())
     }
 
+    /// The same crane as a [`Crane`] with its [`Platform`]: the one implementation of Eq. 126
+    /// that every method of this plant evaluates (the planner and its simulation use it too).
+    pub fn model(&self) -> (Crane, Platform) {
+        let platform = Platform {
+            mass: self.platform_mass,
+            damping: self.platform_damping,
+        };
+        let crane = Crane {
+            cable_length: self.cable_length,
+            load_mass: self.load_mass,
+            swing_damping: self.swing_damping,
+            gravity: self.gravity,
+            platform: Some(platform),
+        };
+        (crane, platform)
+    }
+
     /// Kinetic plus potential energy (for tests of the model's consistency).
     pub fn energy(&self, z: &DVector<f64>, zd: &DVector<f64>) -> f64 {
         let mut m = DMatrix::zeros(4, 4);
@@ -90,33 +116,15 @@ impl Plant for CranePlant {
         2
     }
     fn mass(&self, z: &DVector<f64>, out: &mut DMatrix<f64>) {
-        let (m, h) = (self.load_mass, self.cable_length);
-        let (sx, cx) = z[2].sin_cos();
-        let (sy, cy) = z[3].sin_cos();
-        out.fill(0.0);
-        out[(0, 0)] = self.platform_mass[0] + m;
-        out[(1, 1)] = self.platform_mass[1] + m;
-        out[(0, 2)] = m * h * cx * cy;
-        out[(0, 3)] = -m * h * sx * sy;
-        out[(1, 3)] = m * h * cy;
-        out[(2, 2)] = m * h * h * cy * cy;
-        out[(3, 3)] = m * h * h;
-        out[(2, 0)] = out[(0, 2)];
-        out[(3, 0)] = out[(0, 3)];
-        out[(3, 1)] = out[(1, 3)];
+        let (crane, platform) = self.model();
+        out.copy_from(&crane.mass_matrix(&swing(z), &platform));
     }
     fn bias(&self, z: &DVector<f64>, zd: &DVector<f64>, out: &mut DVector<f64>) {
-        let (m, h, g) = (self.load_mass, self.cable_length, self.gravity);
-        let (sx, cx) = z[2].sin_cos();
-        let (sy, cy) = z[3].sin_cos();
-        let (wx, wy) = (zd[2], zd[3]);
-        // Eq. 126, gravity moved to the left-hand side.
-        out[0] = -m * h * (wx * wx + wy * wy) * sx * cy - 2.0 * m * h * wx * wy * cx * sy
-            + self.platform_damping[0] * zd[0];
-        out[1] = -m * h * wy * wy * sy + self.platform_damping[1] * zd[1];
-        out[2] =
-            -2.0 * m * h * h * wx * wy * sy * cy + self.swing_damping * wx + m * h * g * sx * cy;
-        out[3] = m * h * h * wx * wx * sy * cy + self.swing_damping * wy + m * h * g * cx * sy;
+        let (crane, platform) = self.model();
+        let q_u = swing(z);
+        // Eq. 126 with the gravity forces moved to the left-hand side.
+        let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
+        out.copy_from(&(crane.bias(&q_u, &qd, &platform) - crane.gravity_forces(&q_u)));
     }
     fn input_matrix(&self, _z: &DVector<f64>, out: &mut DMatrix<f64>) {
         out.fill(0.0);
@@ -124,33 +132,31 @@ impl Plant for CranePlant {
         out[(1, 1)] = 1.0;
     }
     fn output(&self, z: &DVector<f64>, out: &mut DVector<f64>) {
-        let h = self.cable_length;
-        out[0] = z[0] + h * z[2].sin() * z[3].cos();
-        out[1] = z[1] + h * z[3].sin();
+        let load = self
+            .model()
+            .0
+            .load_position(&Vector2::new(z[0], z[1]), &swing(z));
+        out.copy_from(&load);
     }
     fn output_jacobian(&self, z: &DVector<f64>, out: &mut DMatrix<f64>) {
-        let h = self.cable_length;
-        let (sx, cx) = z[2].sin_cos();
-        let (sy, cy) = z[3].sin_cos();
+        // y = q_A + g(q_U) (Eq. 145): [I, J_g].
         out.fill(0.0);
         out[(0, 0)] = 1.0;
         out[(1, 1)] = 1.0;
-        out[(0, 2)] = h * cx * cy;
-        out[(0, 3)] = -h * sx * sy;
-        out[(1, 3)] = h * cy;
+        out.view_mut((0, 2), (2, 2))
+            .copy_from(&self.model().0.output_jacobian(&swing(z)));
     }
     fn output_jacobian_rate(&self, z: &DVector<f64>, zd: &DVector<f64>, out: &mut DVector<f64>) {
-        let h = self.cable_length;
-        let (sx, cx) = z[2].sin_cos();
-        let (sy, cy) = z[3].sin_cos();
-        let (wx, wy) = (zd[2], zd[3]);
-        out[0] = -h * sx * cy * (wx * wx + wy * wy) - 2.0 * h * cx * sy * wx * wy;
-        out[1] = -h * sy * wy * wy;
+        let gamma = self
+            .model()
+            .0
+            .output_centripetal(&swing(z), &Vector2::new(zd[2], zd[3]));
+        out.copy_from(&gamma);
     }
     fn inverse_output(&self, y: &DVector<f64>, z: &mut DVector<f64>) -> bool {
-        let h = self.cable_length;
-        z[0] = y[0] - h * z[2].sin() * z[3].cos();
-        z[1] = y[1] - h * z[3].sin();
+        let offset = self.model().0.output_offset(&swing(z));
+        z[0] = y[0] - offset[0];
+        z[1] = y[1] - offset[1];
         true
     }
     /// Load mass, cable length, platform masses and all damping coefficients.
