@@ -6,30 +6,37 @@ use nalgebra::{DMatrix, DVector};
 /// `a` is destroyed. Returns `false` if `a` is numerically singular.
 pub fn solve_in_place(a: &mut DMatrix<f64>, b: &mut DVector<f64>) -> bool {
     let n = a.nrows();
-    let scale = a.amax();
+    assert!(a.ncols() == n && b.len() == n, "a square system");
+    // Column-major storage: a[(i, j)] is a[i + j n]. The operations and their order are those of
+    // textbook elimination; only the indexing is by slice, for the tiny systems of the inner loops.
+    let (a, b) = (a.as_mut_slice(), b.as_mut_slice());
+    let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     if !(scale > 0.0 && scale.is_finite()) {
         return false;
     }
     for k in 0..n {
+        let col = k * n;
         let mut p = k;
         for i in k + 1..n {
-            if a[(i, k)].abs() > a[(p, k)].abs() {
+            if a[i + col].abs() > a[p + col].abs() {
                 p = i;
             }
         }
-        if a[(p, k)].abs() <= 1e-14 * scale {
+        if a[p + col].abs() <= 1e-14 * scale {
             return false;
         }
         if p != k {
-            a.swap_rows(p, k);
-            b.swap_rows(p, k);
+            for j in 0..n {
+                a.swap(p + j * n, k + j * n);
+            }
+            b.swap(p, k);
         }
-        let pivot = a[(k, k)];
+        let pivot = a[k + col];
         for i in k + 1..n {
-            let f = a[(i, k)] / pivot;
+            let f = a[i + col] / pivot;
             if f != 0.0 {
                 for j in k + 1..n {
-                    a[(i, j)] -= f * a[(k, j)];
+                    a[i + j * n] -= f * a[k + j * n];
                 }
                 b[i] -= f * b[k];
             }
@@ -38,9 +45,9 @@ pub fn solve_in_place(a: &mut DMatrix<f64>, b: &mut DVector<f64>) -> bool {
     for k in (0..n).rev() {
         let mut s = b[k];
         for j in k + 1..n {
-            s -= a[(k, j)] * b[j];
+            s -= a[k + j * n] * b[j];
         }
-        b[k] = s / a[(k, k)];
+        b[k] = s / a[k + k * n];
     }
     true
 }
@@ -128,6 +135,24 @@ mod tests {
             &mut singular,
             &mut DVector::from_vec(vec![1.0, 1.0])
         ));
+    }
+
+    #[test]
+    fn solves_random_systems_like_lu() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        for n in 1..=13 {
+            let a = DMatrix::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0));
+            let b = DVector::from_fn(n, |_, _| rng.random_range(-1.0..1.0));
+            let expected = a.clone().lu().solve(&b).unwrap();
+            let (mut a2, mut x) = (a.clone(), b.clone());
+            assert!(solve_in_place(&mut a2, &mut x));
+            let residual = (&a * &x - &b).norm();
+            assert!(
+                residual < 1e-10 && (x - &expected).norm() < 1e-8 * expected.norm().max(1.0),
+                "n = {n}"
+            );
+        }
     }
 
     #[test]
