@@ -149,13 +149,110 @@ pub fn min_distance(values: &[C64]) -> (f64, usize) {
     best
 }
 
-/// Phase change of `1 + L` along the samples, in turns (counter-clockwise positive).
+/// Phase change of `1 + L` along the samples, in turns (counter-clockwise positive), by summing
+/// the principal phase increments (one `atan2` per step). [`WindingCounter`] gives the same number
+/// without the `atan2`; this form is kept as its reference.
 pub fn winding_turns(values: &[C64]) -> f64 {
     let mut total = 0.0;
     for w in values.windows(2) {
         total += ((w[1] + 1.0) / (w[0] + 1.0)).arg();
     }
     total / std::f64::consts::TAU
+}
+
+/// A chord between two samples that passes the point `-1` closer than this fraction of its own
+/// length makes the side on which the curve passes `-1` uncertain: [`WindingCounter::ambiguous`].
+pub const CHORD_GUARD: f64 = 0.5;
+
+/// The phase change of `z = 1 + L` along a polyline of samples, counted by the signed crossings of
+/// the negative real axis (the ray from `-1` to the left in the `L` plane) instead of by summing
+/// phase increments.
+///
+/// Between two samples `a`, `b` the principal phase increment `arg(b / a)` is the angle that the
+/// chord from `a` to `b` subtends at 0, so the sum of the increments is
+/// `Arg(z_last) - Arg(z_first) + 2 pi C`, with `C` the signed number of times the chords cross the
+/// negative real axis (`+1` from the upper half-plane to the lower one, counter-clockwise). The
+/// half-plane of a sample is the sign bit of `Im z`, as `atan2` has it, and a chord from `a` to `b`
+/// crosses the axis left of 0 exactly when `Im(conj(a) b)` has the sign of the turn. The result
+/// equals [`winding_turns`] up to rounding, with one `atan2` per curve instead of one per sample.
+///
+/// The count is only as good as the sampling: a chord that passes 0 closer than [`CHORD_GUARD`]
+/// times its length sets [`WindingCounter::ambiguous`].
+#[derive(Debug, Clone, Copy)]
+pub struct WindingCounter {
+    first: C64,
+    last: C64,
+    last_upper: bool,
+    crossings: i64,
+    samples: usize,
+    ambiguous: bool,
+}
+
+impl Default for WindingCounter {
+    fn default() -> Self {
+        WindingCounter {
+            first: C64::new(1.0, 0.0),
+            last: C64::new(1.0, 0.0),
+            last_upper: true,
+            crossings: 0,
+            samples: 0,
+            ambiguous: false,
+        }
+    }
+}
+
+impl WindingCounter {
+    /// Appends the next sample `z = 1 + L`.
+    #[inline(always)]
+    pub fn push(&mut self, z: C64) {
+        let upper = z.im.is_sign_positive();
+        if self.samples == 0 {
+            self.first = z;
+        } else {
+            let a = self.last;
+            let cross = a.re * z.im - a.im * z.re;
+            if upper != self.last_upper {
+                if self.last_upper {
+                    self.crossings += i64::from(cross > 0.0);
+                } else {
+                    self.crossings -= i64::from(cross < 0.0);
+                }
+            }
+            // Line distance of the chord from 0 is |cross| / |z - a|; only when it is short
+            // compared to the chord is the distance to the segment itself needed.
+            let d = z - a;
+            let len2 = d.norm_sqr();
+            if cross * cross < CHORD_GUARD * CHORD_GUARD * len2 * len2 {
+                self.ambiguous |=
+                    segment_distance_sqr(a, d, len2) < CHORD_GUARD * CHORD_GUARD * len2;
+            }
+        }
+        self.last = z;
+        self.last_upper = upper;
+        self.samples += 1;
+    }
+
+    /// The phase change so far in half turns (`2 x` [`winding_turns`]).
+    pub fn half_turns(&self) -> f64 {
+        if self.samples < 2 {
+            return 0.0;
+        }
+        2.0 * self.crossings as f64 + (self.last.arg() - self.first.arg()) / std::f64::consts::PI
+    }
+
+    /// Whether a chord passed 0 closer than [`CHORD_GUARD`] times its length.
+    pub fn ambiguous(&self) -> bool {
+        self.ambiguous
+    }
+}
+
+/// `|a + t d|^2` minimised over `t` in `[0, 1]`, with `len2 = |d|^2`.
+fn segment_distance_sqr(a: C64, d: C64, len2: f64) -> f64 {
+    if len2 == 0.0 {
+        return a.norm_sqr();
+    }
+    let t = (-(a.re * d.re + a.im * d.im) / len2).clamp(0.0, 1.0);
+    (a + d * t).norm_sqr()
 }
 
 /// `min |1 + L(jw)|` over `[w_lo, w_hi]` near a sampled minimum, by golden-section search.

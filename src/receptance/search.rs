@@ -25,7 +25,7 @@ use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use super::nyquist::LoopGain;
+use super::nyquist::{LoopGain, WindingCounter};
 use super::placement::ReceptancePlacement;
 use super::{ReceptanceError, C64};
 
@@ -149,6 +149,8 @@ struct Score {
     objective: f64,
     min_distance: f64,
     unstable: i64,
+    /// Sample of `min |1 + L|`: where a challenger is probed first.
+    argmin: usize,
 }
 
 impl Score {
@@ -159,14 +161,27 @@ impl Score {
             self.objective < o.objective
         }
     }
+
+    /// Whether `self` is certainly better than a candidate whose violation is at least `violation`
+    /// and whose objective is at least `objective` (lower bounds from part of its samples).
+    fn certainly_beats(&self, violation: f64, objective: f64) -> bool {
+        violation > self.violation || (violation >= self.violation && self.objective < objective)
+    }
 }
+
+/// Samples on each side of an incumbent's `min |1 + L|` that a challenger is probed at first.
+const PROBE: usize = 8;
+/// Samples between two checks of a challenger against its incumbent.
+const BLOCK: usize = 128;
 
 /// The precomputed problem: `L_i(k_r) = L0_i + sum_m W_im k_r,m`.
 struct Problem {
-    l0: Vec<C64>,
+    /// Per sample `[L0_i, W_i1, .., W_im]`, contiguous (stride `m + 1`).
+    rows: Vec<C64>,
+    /// Free parameters `m`.
+    m: usize,
     /// Whether sample i counts for Ms (the others only for the encirclement count).
     in_range: Vec<bool>,
-    w: DMatrix<C64>,
     /// 1/Ms target, sharpened by the caller's margin.
     inv_ms: f64,
     open_loop_unstable: i64,
@@ -174,47 +189,140 @@ struct Problem {
 }
 
 impl Problem {
-    fn score(&self, kr: &[f64]) -> Score {
-        let m = kr.len();
-        let mut dmin = f64::INFINITY;
-        let mut phase = 0.0;
-        let mut prev = C64::new(0.0, 0.0);
-        for (i, l0) in self.l0.iter().enumerate() {
-            let mut l = *l0;
-            for (j, k) in kr.iter().enumerate().take(m) {
-                l += self.w[(i, j)] * *k;
-            }
-            let z = l + 1.0;
-            if self.in_range[i] {
-                dmin = dmin.min(z.norm());
-            }
-            if i > 0 {
-                phase += (z / prev).arg();
-            }
-            prev = z;
+    fn new(
+        l0: &[C64],
+        w: &DMatrix<C64>,
+        in_range: &[bool],
+        inv_ms: f64,
+        open_loop_unstable: i64,
+        objective: Objective,
+    ) -> Self {
+        let m = w.ncols();
+        let mut rows = Vec::with_capacity(l0.len() * (m + 1));
+        for (i, l) in l0.iter().enumerate() {
+            rows.push(*l);
+            rows.extend(w.row(i).iter());
         }
-        let encirclements = -((2.0 * phase / std::f64::consts::TAU).round() as i64);
+        Problem {
+            rows,
+            m,
+            in_range: in_range.to_vec(),
+            inv_ms,
+            open_loop_unstable,
+            objective,
+        }
+    }
+
+    fn samples(&self) -> usize {
+        self.in_range.len()
+    }
+
+    /// `1 + L_i(k_r)`.
+    #[inline(always)]
+    fn one_plus_l(&self, i: usize, kr: &[f64]) -> C64 {
+        let row = &self.rows[i * (self.m + 1)..(i + 1) * (self.m + 1)];
+        let mut l = row[0];
+        for (w, k) in row[1..].iter().zip(kr) {
+            l += *w * *k;
+        }
+        l + 1.0
+    }
+
+    /// Lower bounds of (violation, objective) from `min |1 + L|^2 <= d2` and the guard flag.
+    fn bounds(&self, kr: &[f64], d2: f64, ambiguous: bool) -> (f64, f64) {
+        let dmin = d2.sqrt();
+        let base = if ambiguous { 1.0 } else { 0.0 };
+        match self.objective {
+            Objective::MinimumGain => (
+                base + (self.inv_ms - dmin).max(0.0),
+                kr.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            ),
+            Objective::MinimumSensitivity => (base, -dmin),
+            Objective::Thesis => (
+                base,
+                if dmin < self.inv_ms {
+                    (dmin - self.inv_ms).powi(2)
+                } else {
+                    0.0
+                },
+            ),
+        }
+    }
+
+    /// The score of `kr`.
+    fn score(&self, kr: &[f64]) -> Score {
+        self.challenge(kr, None).expect("no incumbent to lose to")
+    }
+
+    /// The score of `kr`, or `None` as soon as it is certain that `incumbent` is better (then
+    /// `incumbent.better_than(score(kr))` holds, so a selection made on the result is the one made
+    /// on the full score).
+    ///
+    /// One pass over the samples: `|1 + L|^2` for Ms and the signed crossings of the ray from -1
+    /// for the encirclements ([`WindingCounter`]); no square root, division or `atan2` per sample.
+    fn challenge(&self, kr: &[f64], incumbent: Option<&Score>) -> Option<Score> {
+        debug_assert_eq!(kr.len(), self.m);
+        let n = self.samples();
+        if let Some(inc) = incumbent {
+            let (v, o) = self.bounds(kr, f64::INFINITY, false);
+            if inc.certainly_beats(v, o) {
+                return None;
+            }
+            // The challenger's Ms peak is most likely where the incumbent's is.
+            let lo = inc.argmin.saturating_sub(PROBE);
+            let hi = (inc.argmin + PROBE + 1).min(n);
+            let mut d2 = f64::INFINITY;
+            for i in lo..hi {
+                if self.in_range[i] {
+                    d2 = d2.min(self.one_plus_l(i, kr).norm_sqr());
+                }
+            }
+            let (v, o) = self.bounds(kr, d2, false);
+            if inc.certainly_beats(v, o) {
+                return None;
+            }
+        }
+        let mut d2 = f64::INFINITY;
+        let mut argmin = 0;
+        let mut winding = WindingCounter::default();
+        let mut start = 0;
+        while start < n {
+            let end = (start + BLOCK).min(n);
+            for i in start..end {
+                let z = self.one_plus_l(i, kr);
+                let r2 = z.norm_sqr();
+                if self.in_range[i] && r2 < d2 {
+                    d2 = r2;
+                    argmin = i;
+                }
+                winding.push(z);
+            }
+            if let Some(inc) = incumbent {
+                let (v, o) = self.bounds(kr, d2, winding.ambiguous());
+                if inc.certainly_beats(v, o) {
+                    return None;
+                }
+            }
+            start = end;
+        }
+        let encirclements = -(winding.half_turns().round() as i64);
         let unstable = self.open_loop_unstable + encirclements;
-        let mut violation = if unstable != 0 {
+        let instability = if unstable != 0 {
             1.0 + unstable.unsigned_abs() as f64
         } else {
             0.0
         };
-        let deficiency = (self.inv_ms - dmin).max(0.0);
-        let objective = match self.objective {
-            Objective::MinimumGain => {
-                violation += deficiency;
-                kr.iter().map(|v| v * v).sum::<f64>().sqrt()
-            }
-            Objective::MinimumSensitivity => -dmin,
-            Objective::Thesis => (dmin - self.inv_ms).powi(2),
-        };
-        Score {
+        let (bound, objective) = self.bounds(kr, d2, winding.ambiguous());
+        // `bounds` holds everything but the instability term; adding it last keeps the final
+        // violation at or above every partial bound (rounding is monotone).
+        let violation = instability + bound;
+        Some(Score {
             violation,
             objective,
-            min_distance: dmin,
+            min_distance: d2.sqrt(),
             unstable,
-        }
+            argmin,
+        })
     }
 }
 
@@ -236,14 +344,14 @@ pub fn robust_search(
     let m = placement.freedom();
     let v_c = placement.null_space.map(|v| C64::new(v, 0.0));
     let w = &lg.coefficients * v_c;
-    let problem = Problem {
-        l0: lg.eval(&placement.k0),
-        in_range: in_range.to_vec(),
-        w,
-        inv_ms: inv_ms_target,
-        open_loop_unstable: open_loop_unstable as i64,
-        objective: settings.objective,
-    };
+    let problem = Problem::new(
+        &lg.eval(&placement.k0),
+        &w,
+        in_range,
+        inv_ms_target,
+        open_loop_unstable as i64,
+        settings.objective,
+    );
     if m == 0 {
         let s = problem.score(&[]);
         return Ok(SearchOutcome {
@@ -260,12 +368,7 @@ pub fn robust_search(
     // Box: direction j may move |L| by `span` at most.
     let radius: Vec<f64> = (0..m)
         .map(|j| {
-            let peak = problem
-                .w
-                .column(j)
-                .iter()
-                .map(|c| c.norm())
-                .fold(0.0, f64::max);
+            let peak = w.column(j).iter().map(|c| c.norm()).fold(0.0, f64::max);
             if peak > 0.0 {
                 settings.span / peak
             } else {
@@ -306,11 +409,13 @@ pub fn robust_search(
                     pop[i][j]
                 };
             }
-            let s = problem.score(&trial);
             evaluations += 1;
-            if !scores[i].better_than(&s) {
-                pop[i].copy_from_slice(&trial);
-                scores[i] = s;
+            // DE selection: the trial replaces its target unless the target is better.
+            if let Some(s) = problem.challenge(&trial, Some(&scores[i])) {
+                if !scores[i].better_than(&s) {
+                    pop[i].copy_from_slice(&trial);
+                    scores[i] = s;
+                }
             }
         }
         if scores.iter().all(|s| s.violation == 0.0) {
