@@ -212,10 +212,13 @@ impl WindingCounter {
             let a = self.last;
             let cross = a.re * z.im - a.im * z.re;
             if upper != self.last_upper {
+                // `cross == 0` without passing through 0: both samples on the real axis, on
+                // either side of its signed zero, which `atan2` tells apart.
+                let on_ray = cross == 0.0 && a.re < 0.0;
                 if self.last_upper {
-                    self.crossings += i64::from(cross > 0.0);
+                    self.crossings += i64::from(cross > 0.0 || on_ray);
                 } else {
-                    self.crossings -= i64::from(cross < 0.0);
+                    self.crossings -= i64::from(cross < 0.0 || on_ray);
                 }
             }
             // Line distance of the chord from 0 is |cross| / |z - a|; only when it is short
@@ -369,6 +372,8 @@ fn phase_step(lg: &impl Fn(f64) -> C64, wa: f64, a: C64, wb: f64, b: C64, depth:
 mod tests {
     use super::*;
     use crate::receptance::model::tests::errata_arm;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
 
     #[test]
     fn precomputed_loop_gain_equals_direct_evaluation() {
@@ -396,6 +401,152 @@ mod tests {
         )
         .unwrap();
         assert!((chi - (loop_gain(&plant, &gains, delays, w) + 1.0)).norm() < 1e-13);
+    }
+
+    /// A random loop gain `k e^{-s tau} sum_i r_i / (s - p_i) + c.c.` (strictly proper, so that
+    /// `L -> 0`), lightly damped and with gains that make it wind around -1 up to several times.
+    fn random_loop(rng: &mut StdRng) -> impl Fn(f64) -> C64 {
+        let modes: Vec<(C64, C64)> = (0..rng.random_range(1..=4))
+            .map(|_| {
+                let wn: f64 = rng.random_range(1.0..100.0);
+                let zeta: f64 = rng.random_range(0.005..0.3);
+                // One mode in eight unstable, so that anti-clockwise encirclements occur too.
+                let sigma = if rng.random_range(0..8) == 0 {
+                    1.0
+                } else {
+                    -1.0
+                };
+                let p = C64::new(sigma * zeta * wn, wn * (1.0 - zeta * zeta).sqrt());
+                let r =
+                    C64::from_polar(wn * rng.random_range(0.1..1.0), rng.random_range(-3.2..3.2));
+                (p, r)
+            })
+            .collect();
+        let k =
+            10f64.powf(rng.random_range(-1.0..1.5)) * if rng.random::<bool>() { 1.0 } else { -1.0 };
+        let tau = rng.random_range(0.0..0.1);
+        move |w: f64| {
+            let s = C64::new(0.0, w);
+            let sum: C64 = modes
+                .iter()
+                .map(|(p, r)| r / (s - p) + r.conj() / (s - p.conj()))
+                .sum();
+            sum * (-s * tau).exp() * k
+        }
+    }
+
+    fn crossing_half_turns(values: &[C64]) -> (f64, bool) {
+        let mut c = WindingCounter::default();
+        for v in values {
+            c.push(v + 1.0);
+        }
+        (c.half_turns(), c.ambiguous())
+    }
+
+    #[test]
+    fn crossing_count_equals_phase_accumulation_on_random_loop_curves() {
+        let mut rng = StdRng::seed_from_u64(11);
+        let mut seen = std::collections::BTreeMap::new();
+        for case in 0..3000 {
+            let l = random_loop(&mut rng);
+            let points = rng.random_range(50..3000);
+            let w_max = rng.random_range(100.0..5000.0);
+            let grid = FrequencyGrid {
+                min_frequency: if case % 4 == 0 { 0.5 } else { 0.0 },
+                max_frequency: w_max,
+                points,
+            };
+            let values: Vec<C64> = grid.frequencies().into_iter().map(&l).collect();
+            let old = 2.0 * winding_turns(&values);
+            let (new, _) = crossing_half_turns(&values);
+            assert!((new - old).abs() < 1e-9, "case {case}: {new} vs {old}");
+            assert_eq!(new.round(), old.round(), "case {case}");
+            *seen.entry(-(new.round() as i64)).or_insert(0) += 1;
+        }
+        // Clockwise and anti-clockwise encirclements, several of them, and none.
+        assert!(
+            seen.keys().any(|n| *n >= 4) && seen.keys().any(|n| *n <= -2),
+            "{seen:?}"
+        );
+        assert!(seen.get(&0).is_some_and(|c| *c > 100), "{seen:?}");
+    }
+
+    #[test]
+    fn crossing_count_equals_phase_accumulation_on_random_polylines() {
+        // Large jumps, points on the axes, the curve starting on the negative real axis (L(0) < -1)
+        // with either sign of zero: the identity holds for every chord that misses -1.
+        let mut rng = StdRng::seed_from_u64(13);
+        for case in 0..20000 {
+            let n = rng.random_range(2..40);
+            let mut values: Vec<C64> = (0..n)
+                .map(|_| {
+                    let mut z = C64::new(rng.random_range(-4.0..2.0), rng.random_range(-3.0..3.0));
+                    match rng.random_range(0..6) {
+                        0 => z.im = 0.0,
+                        1 => z.im = -0.0,
+                        2 => z.re = -1.0,
+                        _ => {}
+                    }
+                    z
+                })
+                .collect();
+            if case % 3 == 0 {
+                values[0] = C64::new(rng.random_range(-5.0..1.0), 0.0);
+            }
+            // A chord through -1 itself has no defined turn (half a turn either way); the
+            // guard must flag it, and the identity is checked on all other polylines.
+            let through = values.windows(2).any(|w| {
+                let (a, b) = (w[0] + 1.0, w[1] + 1.0);
+                a.re * b.im - a.im * b.re == 0.0 && a.re * b.re + a.im * b.im <= 0.0
+            });
+            let old = 2.0 * winding_turns(&values);
+            let (new, ambiguous) = crossing_half_turns(&values);
+            if through {
+                assert!(ambiguous, "case {case}: {values:?}");
+                continue;
+            }
+            assert!(
+                (new - old).abs() < 1e-9,
+                "case {case}: {new} vs {old}: {values:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_chord_that_passes_close_to_minus_one_is_ambiguous() {
+        // A circle of radius 1/2 around -1, well sampled: one anti-clockwise turn, no doubt.
+        let circle: Vec<C64> = (0..=64)
+            .map(|i| {
+                C64::new(-1.0, 0.0) + C64::from_polar(0.5, std::f64::consts::TAU * i as f64 / 64.0)
+            })
+            .collect();
+        let (turns, ambiguous) = crossing_half_turns(&circle);
+        assert!((turns - 2.0).abs() < 1e-12 && !ambiguous);
+        // The same circle with 3 samples: the chords pass -1 at a quarter of their length.
+        let coarse: Vec<C64> = (0..=3)
+            .map(|i| {
+                C64::new(-1.0, 0.0) + C64::from_polar(0.5, std::f64::consts::TAU * i as f64 / 3.0)
+            })
+            .collect();
+        assert!(crossing_half_turns(&coarse).1);
+        // A jump across -1 that misses it by 1 % of its length.
+        let jump = [C64::new(-0.5, 0.0), C64::new(-1.5, 0.01)];
+        assert!(crossing_half_turns(&jump).1);
+        // The thesis's loop with its robust gains, on the default design grid: no doubt.
+        let plant = Plant::second_order(errata_arm()).unwrap();
+        let delays = Delays::new(0.04, 0.05).unwrap();
+        let gains =
+            Gains::from_stacked(&DVector::from_vec(vec![-0.0388, -0.0071, 0.2311, -0.3180]));
+        let grid = FrequencyGrid {
+            min_frequency: 0.0,
+            max_frequency: 4000.0,
+            points: 3000,
+        };
+        let vals = LoopGain::new(&plant, delays, grid.frequencies()).eval(&gains.stacked());
+        let (turns, ambiguous) = crossing_half_turns(&vals);
+        assert!(!ambiguous);
+        assert!((turns - 2.0 * winding_turns(&vals)).abs() < 1e-9);
+        assert_eq!(turns.round(), 0.0);
     }
 
     #[test]

@@ -228,8 +228,9 @@ impl Problem {
         l + 1.0
     }
 
-    /// Lower bounds of (violation, objective) from `min |1 + L|^2 <= d2` and the guard flag.
-    fn bounds(&self, kr: &[f64], d2: f64, ambiguous: bool) -> (f64, f64) {
+    /// Lower bounds of (violation, objective) from `min |1 + L|^2 <= d2` and the guard flag, all
+    /// but the instability term; with `exact` (`d2` is the minimum), the objective itself.
+    fn bounds(&self, kr: &[f64], d2: f64, ambiguous: bool, exact: bool) -> (f64, f64) {
         let dmin = d2.sqrt();
         let base = if ambiguous { 1.0 } else { 0.0 };
         match self.objective {
@@ -240,7 +241,7 @@ impl Problem {
             Objective::MinimumSensitivity => (base, -dmin),
             Objective::Thesis => (
                 base,
-                if dmin < self.inv_ms {
+                if exact || dmin < self.inv_ms {
                     (dmin - self.inv_ms).powi(2)
                 } else {
                     0.0
@@ -264,7 +265,7 @@ impl Problem {
         debug_assert_eq!(kr.len(), self.m);
         let n = self.samples();
         if let Some(inc) = incumbent {
-            let (v, o) = self.bounds(kr, f64::INFINITY, false);
+            let (v, o) = self.bounds(kr, f64::INFINITY, false, false);
             if inc.certainly_beats(v, o) {
                 return None;
             }
@@ -277,7 +278,7 @@ impl Problem {
                     d2 = d2.min(self.one_plus_l(i, kr).norm_sqr());
                 }
             }
-            let (v, o) = self.bounds(kr, d2, false);
+            let (v, o) = self.bounds(kr, d2, false, false);
             if inc.certainly_beats(v, o) {
                 return None;
             }
@@ -298,7 +299,7 @@ impl Problem {
                 winding.push(z);
             }
             if let Some(inc) = incumbent {
-                let (v, o) = self.bounds(kr, d2, winding.ambiguous());
+                let (v, o) = self.bounds(kr, d2, winding.ambiguous(), false);
                 if inc.certainly_beats(v, o) {
                     return None;
                 }
@@ -312,7 +313,7 @@ impl Problem {
         } else {
             0.0
         };
-        let (bound, objective) = self.bounds(kr, d2, winding.ambiguous());
+        let (bound, objective) = self.bounds(kr, d2, winding.ambiguous(), true);
         // `bounds` holds everything but the instability term; adding it last keeps the final
         // violation at or above every partial bound (rounding is monotone).
         let violation = instability + bound;
@@ -568,4 +569,168 @@ fn nelder_mead(
     order(&mut simplex);
     let (x, s) = simplex.swap_remove(0);
     (x, s, evals)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::receptance::model::tests::errata_arm;
+    use crate::receptance::model::Plant;
+    use crate::receptance::nyquist::FrequencyGrid;
+    use crate::receptance::Delays;
+
+    /// The score as it was computed before the crossing count: one `hypot` and one `atan2` of a
+    /// complex quotient per sample (the oracle of the tests below).
+    fn reference_score(p: &Problem, kr: &[f64]) -> (f64, f64, f64, i64) {
+        let mut dmin = f64::INFINITY;
+        let mut phase = 0.0;
+        let mut prev = C64::new(0.0, 0.0);
+        for i in 0..p.samples() {
+            let z = p.one_plus_l(i, kr);
+            if p.in_range[i] {
+                dmin = dmin.min(z.norm());
+            }
+            if i > 0 {
+                phase += (z / prev).arg();
+            }
+            prev = z;
+        }
+        let encirclements = -((2.0 * phase / std::f64::consts::TAU).round() as i64);
+        let unstable = p.open_loop_unstable + encirclements;
+        let mut violation = if unstable != 0 {
+            1.0 + unstable.unsigned_abs() as f64
+        } else {
+            0.0
+        };
+        let deficiency = (p.inv_ms - dmin).max(0.0);
+        let objective = match p.objective {
+            Objective::MinimumGain => {
+                violation += deficiency;
+                kr.iter().map(|v| v * v).sum::<f64>().sqrt()
+            }
+            Objective::MinimumSensitivity => -dmin,
+            Objective::Thesis => (dmin - p.inv_ms).powi(2),
+        };
+        (violation, objective, dmin, unstable)
+    }
+
+    /// Test 1 or 2 of the thesis on a search grid like the design's, and the box radius.
+    fn thesis_problem(pole: C64, ms: f64, objective: Objective) -> (Problem, Vec<f64>) {
+        let plant = Plant::second_order(errata_arm()).unwrap();
+        let delays = Delays::new(0.04, 0.05).unwrap();
+        let placement = ReceptancePlacement::new(&plant, &[pole], delays).unwrap();
+        let freqs = FrequencyGrid {
+            min_frequency: 0.0,
+            max_frequency: 4000.0,
+            points: 5000,
+        }
+        .frequencies();
+        let in_range: Vec<bool> = freqs.iter().map(|w| *w <= 385.0).collect();
+        let lg = LoopGain::new(&plant, delays, freqs);
+        let w = &lg.coefficients * placement.null_space.map(|v| C64::new(v, 0.0));
+        let radius = (0..w.ncols())
+            .map(|j| 4.0 / w.column(j).iter().map(|c| c.norm()).fold(0.0, f64::max))
+            .collect();
+        let p = Problem::new(
+            &lg.eval(&placement.k0),
+            &w,
+            &in_range,
+            1.0 / ms,
+            0,
+            objective,
+        );
+        (p, radius)
+    }
+
+    fn random_point(rng: &mut StdRng, radius: &[f64], scale: f64) -> Vec<f64> {
+        radius
+            .iter()
+            .map(|r| scale * rng.random_range(-*r..=*r))
+            .collect()
+    }
+
+    const CASES: [(f64, f64, f64); 2] = [(-5.0, 38.177, 1.75), (-10.0, 20.0, 2.0)];
+    const OBJECTIVES: [Objective; 3] = [
+        Objective::MinimumGain,
+        Objective::MinimumSensitivity,
+        Objective::Thesis,
+    ];
+
+    #[test]
+    fn crossing_score_equals_the_phase_accumulation_oracle() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let mut unstable_counts = std::collections::BTreeSet::new();
+        let mut ambiguous = 0;
+        for (re, im, ms) in CASES {
+            for objective in OBJECTIVES {
+                let (p, radius) = thesis_problem(C64::new(re, im), ms, objective);
+                for i in 0..300 {
+                    // Up to 4 x the search box (its clamp), so that unstable gains are met too.
+                    let kr = random_point(&mut rng, &radius, [0.25, 1.0, 4.0][i % 3]);
+                    let s = p.score(&kr);
+                    let (v, o, d, u) = reference_score(&p, &kr);
+                    unstable_counts.insert(u);
+                    assert_eq!(s.unstable, u, "{kr:?}");
+                    assert!((s.min_distance - d).abs() <= 1e-14 * d.max(1.0), "{kr:?}");
+                    let guard = if s.violation - v > 0.5 {
+                        ambiguous += 1;
+                        // Only loops that pass close to -1 (Ms far beyond any target,
+                        // typically L(0) near -1, a real root near s = 0) are guarded.
+                        assert!(s.min_distance < 0.2, "{kr:?} {objective:?} {s:?}");
+                        1.0
+                    } else {
+                        0.0
+                    };
+                    assert!(
+                        (s.violation - guard - v).abs() <= 1e-14,
+                        "{kr:?} {objective:?} {s:?} {v} {o} {d} {u}"
+                    );
+                    assert!(
+                        (s.objective - o).abs() <= 1e-14 * o.abs().max(1.0),
+                        "{kr:?} {objective:?} {s:?} {o}"
+                    );
+                }
+            }
+        }
+        // The sample covers stable and unstable loops; the guard fires on a few near -1.
+        assert!(unstable_counts.len() >= 3, "{unstable_counts:?}");
+        assert!(unstable_counts.contains(&0));
+        assert!(ambiguous <= 90, "{ambiguous} of 1800 guarded");
+    }
+
+    #[test]
+    fn early_exit_never_changes_a_selection() {
+        let mut rng = StdRng::seed_from_u64(5);
+        let (mut exits, mut full) = (0, 0);
+        for (re, im, ms) in CASES {
+            for objective in OBJECTIVES {
+                let (p, radius) = thesis_problem(C64::new(re, im), ms, objective);
+                for i in 0..200 {
+                    let a = random_point(&mut rng, &radius, [0.1, 0.5, 2.0][i % 3]);
+                    // Challengers near the incumbent as well as far from it, as in DE.
+                    let b: Vec<f64> = if i % 2 == 0 {
+                        a.iter()
+                            .zip(&radius)
+                            .map(|(x, r)| x + 0.05 * r * rng.random_range(-1.0..1.0))
+                            .collect()
+                    } else {
+                        random_point(&mut rng, &radius, 1.0)
+                    };
+                    let incumbent = p.score(&a);
+                    let exact = p.score(&b);
+                    match p.challenge(&b, Some(&incumbent)) {
+                        None => {
+                            exits += 1;
+                            assert!(incumbent.better_than(&exact), "{a:?} {b:?}");
+                        }
+                        Some(s) => {
+                            full += 1;
+                            assert_eq!(s, exact);
+                        }
+                    }
+                }
+            }
+        }
+        assert!(exits > 100 && full > 100, "{exits} exits, {full} full");
+    }
 }
