@@ -182,7 +182,6 @@ pub const CHORD_GUARD: f64 = 0.5;
 pub struct WindingCounter {
     first: C64,
     last: C64,
-    last_upper: bool,
     crossings: i64,
     samples: usize,
     ambiguous: bool,
@@ -193,7 +192,6 @@ impl Default for WindingCounter {
         WindingCounter {
             first: C64::new(1.0, 0.0),
             last: C64::new(1.0, 0.0),
-            last_upper: true,
             crossings: 0,
             samples: 0,
             ambiguous: false,
@@ -201,38 +199,83 @@ impl Default for WindingCounter {
     }
 }
 
+/// The chord from `a = (ar, ai)` to `b = (br, bi)`: its signed crossing of the negative real axis,
+/// and whether it may pass 0 closer than [`CHORD_GUARD`] times its length (its line does; the
+/// segment itself is checked by [`chord_is_ambiguous`]). Branch-free, so that loops of it vectorise.
+#[inline(always)]
+fn chord(ar: f64, ai: f64, br: f64, bi: f64) -> (i64, bool) {
+    let cross = ar * bi - ai * br;
+    let (ua, ub) = (ai.is_sign_positive(), bi.is_sign_positive());
+    // `cross == 0` without passing through 0: both samples on the real axis, on either side of
+    // its signed zero, which `atan2` tells apart.
+    let on_ray = (cross == 0.0) & (ar < 0.0);
+    let down = ua & !ub & ((cross > 0.0) | on_ray);
+    let up = !ua & ub & ((cross < 0.0) | on_ray);
+    // The segment is at least as far from 0 as its line (`|cross| / len`) and at least
+    // `|a| - len`; it can be ambiguous only when both are below `CHORD_GUARD len`.
+    let (dr, di) = (br - ar, bi - ai);
+    let len2 = dr * dr + di * di;
+    let near = (cross * cross < CHORD_GUARD * CHORD_GUARD * len2 * len2)
+        & (ar * ar + ai * ai <= (1.0 + CHORD_GUARD) * (1.0 + CHORD_GUARD) * len2);
+    (i64::from(down) - i64::from(up), near)
+}
+
+/// Whether the segment from `a` to `b` passes 0 closer than [`CHORD_GUARD`] times its length.
+fn chord_is_ambiguous(a: C64, b: C64) -> bool {
+    let d = b - a;
+    let len2 = d.norm_sqr();
+    let dist2 = if len2 == 0.0 {
+        a.norm_sqr()
+    } else {
+        let t = (-(a.re * d.re + a.im * d.im) / len2).clamp(0.0, 1.0);
+        (a + d * t).norm_sqr()
+    };
+    dist2 < CHORD_GUARD * CHORD_GUARD * len2
+}
+
 impl WindingCounter {
     /// Appends the next sample `z = 1 + L`.
-    #[inline(always)]
     pub fn push(&mut self, z: C64) {
-        let upper = z.im.is_sign_positive();
+        self.push_block(&[z.re], &[z.im]);
+    }
+
+    /// Appends the samples `z_i = re_i + j im_i` (`1 + L`), in order.
+    #[inline]
+    pub fn push_block(&mut self, re: &[f64], im: &[f64]) {
+        let n = re.len().min(im.len());
+        if n == 0 {
+            return;
+        }
+        let (re, im) = (&re[..n], &im[..n]);
+        let mut prev = self.last;
+        let mut near = false;
         if self.samples == 0 {
-            self.first = z;
+            self.first = C64::new(re[0], im[0]);
         } else {
-            let a = self.last;
-            let cross = a.re * z.im - a.im * z.re;
-            if upper != self.last_upper {
-                // `cross == 0` without passing through 0: both samples on the real axis, on
-                // either side of its signed zero, which `atan2` tells apart.
-                let on_ray = cross == 0.0 && a.re < 0.0;
-                if self.last_upper {
-                    self.crossings += i64::from(cross > 0.0 || on_ray);
-                } else {
-                    self.crossings -= i64::from(cross < 0.0 || on_ray);
+            let (c, x) = chord(prev.re, prev.im, re[0], im[0]);
+            self.crossings += c;
+            near |= x;
+        }
+        let mut crossings = 0;
+        for t in 1..n {
+            let (c, x) = chord(re[t - 1], im[t - 1], re[t], im[t]);
+            crossings += c;
+            near |= x;
+        }
+        self.crossings += crossings;
+        if near && !self.ambiguous {
+            // Rare: only chords that are long compared with their distance from 0 get here.
+            for t in 0..n {
+                let z = C64::new(re[t], im[t]);
+                if (t > 0 || self.samples > 0) && chord_is_ambiguous(prev, z) {
+                    self.ambiguous = true;
+                    break;
                 }
-            }
-            // Line distance of the chord from 0 is |cross| / |z - a|; only when it is short
-            // compared to the chord is the distance to the segment itself needed.
-            let d = z - a;
-            let len2 = d.norm_sqr();
-            if cross * cross < CHORD_GUARD * CHORD_GUARD * len2 * len2 {
-                self.ambiguous |=
-                    segment_distance_sqr(a, d, len2) < CHORD_GUARD * CHORD_GUARD * len2;
+                prev = z;
             }
         }
-        self.last = z;
-        self.last_upper = upper;
-        self.samples += 1;
+        self.last = C64::new(re[n - 1], im[n - 1]);
+        self.samples += n;
     }
 
     /// The phase change so far in half turns (`2 x` [`winding_turns`]).
@@ -247,15 +290,6 @@ impl WindingCounter {
     pub fn ambiguous(&self) -> bool {
         self.ambiguous
     }
-}
-
-/// `|a + t d|^2` minimised over `t` in `[0, 1]`, with `len2 = |d|^2`.
-fn segment_distance_sqr(a: C64, d: C64, len2: f64) -> f64 {
-    if len2 == 0.0 {
-        return a.norm_sqr();
-    }
-    let t = (-(a.re * d.re + a.im * d.im) / len2).clamp(0.0, 1.0);
-    (a + d * t).norm_sqr()
 }
 
 /// `min |1 + L(jw)|` over `[w_lo, w_hi]` near a sampled minimum, by golden-section search.
@@ -435,10 +469,22 @@ mod tests {
         }
     }
 
+    /// The counter fed one sample at a time, and in blocks of several sizes: the same count and
+    /// flag (returned) either way.
     fn crossing_half_turns(values: &[C64]) -> (f64, bool) {
         let mut c = WindingCounter::default();
         for v in values {
             c.push(v + 1.0);
+        }
+        let z: Vec<C64> = values.iter().map(|v| v + 1.0).collect();
+        let (re, im): (Vec<f64>, Vec<f64>) = z.iter().map(|z| (z.re, z.im)).unzip();
+        for block in [2, 3, 7, 128] {
+            let mut b = WindingCounter::default();
+            for (r, i) in re.chunks(block).zip(im.chunks(block)) {
+                b.push_block(r, i);
+            }
+            assert_eq!(b.half_turns(), c.half_turns());
+            assert_eq!(b.ambiguous(), c.ambiguous());
         }
         (c.half_turns(), c.ambiguous())
     }

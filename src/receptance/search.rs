@@ -171,17 +171,19 @@ impl Score {
 
 /// Samples on each side of an incumbent's `min |1 + L|` that a challenger is probed at first.
 const PROBE: usize = 8;
-/// Samples between two checks of a challenger against its incumbent.
+/// Samples evaluated together (into a stack buffer) between two checks against the incumbent.
 const BLOCK: usize = 128;
 
-/// The precomputed problem: `L_i(k_r) = L0_i + sum_m W_im k_r,m`.
+/// The precomputed problem: `L_i(k_r) = L0_i + sum_m W_im k_r,m`, stored by component and
+/// column so that a block of samples is evaluated with vector instructions.
 struct Problem {
-    /// Per sample `[L0_i, W_i1, .., W_im]`, contiguous (stride `m + 1`).
-    rows: Vec<C64>,
-    /// Free parameters `m`.
-    m: usize,
-    /// Whether sample i counts for Ms (the others only for the encirclement count).
-    in_range: Vec<bool>,
+    l0_re: Vec<f64>,
+    l0_im: Vec<f64>,
+    /// Column `j` of `W`, real and imaginary parts.
+    w_re: Vec<Vec<f64>>,
+    w_im: Vec<Vec<f64>>,
+    /// 0 where sample i counts for Ms, `+inf` where it counts only for the encirclements.
+    mask: Vec<f64>,
     /// 1/Ms target, sharpened by the caller's margin.
     inv_ms: f64,
     open_loop_unstable: i64,
@@ -197,16 +199,18 @@ impl Problem {
         open_loop_unstable: i64,
         objective: Objective,
     ) -> Self {
-        let m = w.ncols();
-        let mut rows = Vec::with_capacity(l0.len() * (m + 1));
-        for (i, l) in l0.iter().enumerate() {
-            rows.push(*l);
-            rows.extend(w.row(i).iter());
-        }
+        let cols = |f: fn(&C64) -> f64| -> Vec<Vec<f64>> {
+            w.column_iter().map(|c| c.iter().map(f).collect()).collect()
+        };
         Problem {
-            rows,
-            m,
-            in_range: in_range.to_vec(),
+            l0_re: l0.iter().map(|l| l.re).collect(),
+            l0_im: l0.iter().map(|l| l.im).collect(),
+            w_re: cols(|c| c.re),
+            w_im: cols(|c| c.im),
+            mask: in_range
+                .iter()
+                .map(|r| if *r { 0.0 } else { f64::INFINITY })
+                .collect(),
             inv_ms,
             open_loop_unstable,
             objective,
@@ -214,18 +218,57 @@ impl Problem {
     }
 
     fn samples(&self) -> usize {
-        self.in_range.len()
+        self.l0_re.len()
     }
 
-    /// `1 + L_i(k_r)`.
+    /// `1 + L_i(k_r)` for the samples `start..start + re.len()`, into `re`, `im`.
     #[inline(always)]
-    fn one_plus_l(&self, i: usize, kr: &[f64]) -> C64 {
-        let row = &self.rows[i * (self.m + 1)..(i + 1) * (self.m + 1)];
-        let mut l = row[0];
-        for (w, k) in row[1..].iter().zip(kr) {
-            l += *w * *k;
+    fn one_plus_l(&self, start: usize, kr: &[f64], re: &mut [f64], im: &mut [f64]) {
+        let n = re.len();
+        let end = start + n;
+        let im = &mut im[..n];
+        re.copy_from_slice(&self.l0_re[start..end]);
+        im.copy_from_slice(&self.l0_im[start..end]);
+        for ((wr, wi), k) in self.w_re.iter().zip(&self.w_im).zip(kr) {
+            let (wr, wi) = (&wr[start..end], &wi[start..end]);
+            for t in 0..n {
+                re[t] += wr[t] * *k;
+                im[t] += wi[t] * *k;
+            }
         }
-        l + 1.0
+        for r in re.iter_mut() {
+            *r += 1.0;
+        }
+    }
+
+    /// `min |1 + L_i|^2` over the samples of `start..` in range (`+inf` if none) and its offset.
+    #[inline(always)]
+    fn block_min(&self, start: usize, re: &[f64], im: &[f64]) -> (f64, usize) {
+        let n = re.len();
+        let mask = &self.mask[start..start + n];
+        let im = &im[..n];
+        // Four independent minima (a vector register), not one serial chain.
+        let mut lanes = [f64::INFINITY; 4];
+        let whole = n - n % 4;
+        for t in (0..whole).step_by(4) {
+            for (l, lane) in lanes.iter_mut().enumerate() {
+                let r2 = re[t + l] * re[t + l] + im[t + l] * im[t + l] + mask[t + l];
+                *lane = if r2 < *lane { r2 } else { *lane };
+            }
+        }
+        for t in whole..n {
+            let r2 = re[t] * re[t] + im[t] * im[t] + mask[t];
+            lanes[0] = if r2 < lanes[0] { r2 } else { lanes[0] };
+        }
+        let best = lanes.into_iter().fold(f64::INFINITY, f64::min);
+        let at = if best < f64::INFINITY {
+            (0..n)
+                .position(|t| re[t] * re[t] + im[t] * im[t] + mask[t] == best)
+                .unwrap_or(0)
+        } else {
+            0
+        };
+        (best, at)
     }
 
     /// Lower bounds of (violation, objective) from `min |1 + L|^2 <= d2` and the guard flag, all
@@ -262,8 +305,9 @@ impl Problem {
     /// One pass over the samples: `|1 + L|^2` for Ms and the signed crossings of the ray from -1
     /// for the encirclements ([`WindingCounter`]); no square root, division or `atan2` per sample.
     fn challenge(&self, kr: &[f64], incumbent: Option<&Score>) -> Option<Score> {
-        debug_assert_eq!(kr.len(), self.m);
+        debug_assert_eq!(kr.len(), self.w_re.len());
         let n = self.samples();
+        let (mut re, mut im) = ([0.0; BLOCK], [0.0; BLOCK]);
         if let Some(inc) = incumbent {
             let (v, o) = self.bounds(kr, f64::INFINITY, false, false);
             if inc.certainly_beats(v, o) {
@@ -271,13 +315,9 @@ impl Problem {
             }
             // The challenger's Ms peak is most likely where the incumbent's is.
             let lo = inc.argmin.saturating_sub(PROBE);
-            let hi = (inc.argmin + PROBE + 1).min(n);
-            let mut d2 = f64::INFINITY;
-            for i in lo..hi {
-                if self.in_range[i] {
-                    d2 = d2.min(self.one_plus_l(i, kr).norm_sqr());
-                }
-            }
+            let len = (inc.argmin + PROBE + 1).min(n) - lo;
+            self.one_plus_l(lo, kr, &mut re[..len], &mut im[..len]);
+            let (d2, _) = self.block_min(lo, &re[..len], &im[..len]);
             let (v, o) = self.bounds(kr, d2, false, false);
             if inc.certainly_beats(v, o) {
                 return None;
@@ -288,23 +328,22 @@ impl Problem {
         let mut winding = WindingCounter::default();
         let mut start = 0;
         while start < n {
-            let end = (start + BLOCK).min(n);
-            for i in start..end {
-                let z = self.one_plus_l(i, kr);
-                let r2 = z.norm_sqr();
-                if self.in_range[i] && r2 < d2 {
-                    d2 = r2;
-                    argmin = i;
-                }
-                winding.push(z);
+            let len = BLOCK.min(n - start);
+            let (re, im) = (&mut re[..len], &mut im[..len]);
+            self.one_plus_l(start, kr, re, im);
+            let (b2, at) = self.block_min(start, re, im);
+            if b2 < d2 {
+                d2 = b2;
+                argmin = start + at;
             }
+            winding.push_block(re, im);
             if let Some(inc) = incumbent {
                 let (v, o) = self.bounds(kr, d2, winding.ambiguous(), false);
                 if inc.certainly_beats(v, o) {
                     return None;
                 }
             }
-            start = end;
+            start += len;
         }
         let encirclements = -(winding.half_turns().round() as i64);
         let unstable = self.open_loop_unstable + encirclements;
@@ -586,8 +625,8 @@ mod tests {
         let mut phase = 0.0;
         let mut prev = C64::new(0.0, 0.0);
         for i in 0..p.samples() {
-            let z = p.one_plus_l(i, kr);
-            if p.in_range[i] {
+            let z = one_plus_l(p, i, kr);
+            if p.mask[i] == 0.0 {
                 dmin = dmin.min(z.norm());
             }
             if i > 0 {
@@ -612,6 +651,12 @@ mod tests {
             Objective::Thesis => (dmin - p.inv_ms).powi(2),
         };
         (violation, objective, dmin, unstable)
+    }
+
+    fn one_plus_l(p: &Problem, i: usize, kr: &[f64]) -> C64 {
+        let (mut re, mut im) = ([0.0], [0.0]);
+        p.one_plus_l(i, kr, &mut re, &mut im);
+        C64::new(re[0], im[0])
     }
 
     /// Test 1 or 2 of the thesis on a search grid like the design's, and the box radius.
