@@ -20,6 +20,10 @@
 //! direction can move the loop gain by `span` at most, with `k0` itself in the first population;
 //! the local stage is a Nelder-Mead simplex on the same ranking (Nelder-Mead needs only
 //! comparisons). The outcome says how the search ended ([`Termination`]).
+//!
+//! A candidate costs one pass over the samples (`|1 + L|^2` and the signed crossings of the ray
+//! from -1, [`WindingCounter`]), and a DE trial stops as soon as lower bounds from the samples
+//! seen so far prove that its target is better: every selection is the one the full score makes.
 
 use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
