@@ -20,12 +20,16 @@
 //! direction can move the loop gain by `span` at most, with `k0` itself in the first population;
 //! the local stage is a Nelder-Mead simplex on the same ranking (Nelder-Mead needs only
 //! comparisons). The outcome says how the search ended ([`Termination`]).
+//!
+//! A candidate costs one pass over the samples (`|1 + L|^2` and the signed crossings of the ray
+//! from -1, [`WindingCounter`]), and a DE trial stops as soon as lower bounds from the samples
+//! seen so far prove that its target is better: every selection is the one the full score makes.
 
 use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use super::nyquist::LoopGain;
+use super::nyquist::{LoopGain, WindingCounter};
 use super::placement::ReceptancePlacement;
 use super::{ReceptanceError, C64};
 
@@ -149,6 +153,8 @@ struct Score {
     objective: f64,
     min_distance: f64,
     unstable: i64,
+    /// Sample of `min |1 + L|`: where a challenger is probed first.
+    argmin: usize,
 }
 
 impl Score {
@@ -159,14 +165,29 @@ impl Score {
             self.objective < o.objective
         }
     }
+
+    /// Whether `self` is certainly better than a candidate whose violation is at least `violation`
+    /// and whose objective is at least `objective` (lower bounds from part of its samples).
+    fn certainly_beats(&self, violation: f64, objective: f64) -> bool {
+        violation > self.violation || (violation >= self.violation && self.objective < objective)
+    }
 }
 
-/// The precomputed problem: `L_i(k_r) = L0_i + sum_m W_im k_r,m`.
+/// Samples on each side of an incumbent's `min |1 + L|` that a challenger is probed at first.
+const PROBE: usize = 8;
+/// Samples evaluated together (into a stack buffer) between two checks against the incumbent.
+const BLOCK: usize = 128;
+
+/// The precomputed problem: `L_i(k_r) = L0_i + sum_m W_im k_r,m`, stored by component and
+/// column so that a block of samples is evaluated with vector instructions.
 struct Problem {
-    l0: Vec<C64>,
-    /// Whether sample i counts for Ms (the others only for the encirclement count).
-    in_range: Vec<bool>,
-    w: DMatrix<C64>,
+    l0_re: Vec<f64>,
+    l0_im: Vec<f64>,
+    /// Column `j` of `W`, real and imaginary parts.
+    w_re: Vec<Vec<f64>>,
+    w_im: Vec<Vec<f64>>,
+    /// 0 where sample i counts for Ms, `+inf` where it counts only for the encirclements.
+    mask: Vec<f64>,
     /// 1/Ms target, sharpened by the caller's margin.
     inv_ms: f64,
     open_loop_unstable: i64,
@@ -174,47 +195,178 @@ struct Problem {
 }
 
 impl Problem {
-    fn score(&self, kr: &[f64]) -> Score {
-        let m = kr.len();
-        let mut dmin = f64::INFINITY;
-        let mut phase = 0.0;
-        let mut prev = C64::new(0.0, 0.0);
-        for (i, l0) in self.l0.iter().enumerate() {
-            let mut l = *l0;
-            for (j, k) in kr.iter().enumerate().take(m) {
-                l += self.w[(i, j)] * *k;
-            }
-            let z = l + 1.0;
-            if self.in_range[i] {
-                dmin = dmin.min(z.norm());
-            }
-            if i > 0 {
-                phase += (z / prev).arg();
-            }
-            prev = z;
+    fn new(
+        l0: &[C64],
+        w: &DMatrix<C64>,
+        in_range: &[bool],
+        inv_ms: f64,
+        open_loop_unstable: i64,
+        objective: Objective,
+    ) -> Self {
+        let cols = |f: fn(&C64) -> f64| -> Vec<Vec<f64>> {
+            w.column_iter().map(|c| c.iter().map(f).collect()).collect()
+        };
+        Problem {
+            l0_re: l0.iter().map(|l| l.re).collect(),
+            l0_im: l0.iter().map(|l| l.im).collect(),
+            w_re: cols(|c| c.re),
+            w_im: cols(|c| c.im),
+            mask: in_range
+                .iter()
+                .map(|r| if *r { 0.0 } else { f64::INFINITY })
+                .collect(),
+            inv_ms,
+            open_loop_unstable,
+            objective,
         }
-        let encirclements = -((2.0 * phase / std::f64::consts::TAU).round() as i64);
+    }
+
+    fn samples(&self) -> usize {
+        self.l0_re.len()
+    }
+
+    /// `1 + L_i(k_r)` for the samples `start..start + re.len()`, into `re`, `im`.
+    #[inline(always)]
+    fn one_plus_l(&self, start: usize, kr: &[f64], re: &mut [f64], im: &mut [f64]) {
+        let n = re.len();
+        let end = start + n;
+        let im = &mut im[..n];
+        re.copy_from_slice(&self.l0_re[start..end]);
+        im.copy_from_slice(&self.l0_im[start..end]);
+        for ((wr, wi), k) in self.w_re.iter().zip(&self.w_im).zip(kr) {
+            let (wr, wi) = (&wr[start..end], &wi[start..end]);
+            for t in 0..n {
+                re[t] += wr[t] * *k;
+                im[t] += wi[t] * *k;
+            }
+        }
+        for r in re.iter_mut() {
+            *r += 1.0;
+        }
+    }
+
+    /// `min |1 + L_i|^2` over the samples of `start..` in range (`+inf` if none) and its offset.
+    #[inline(always)]
+    fn block_min(&self, start: usize, re: &[f64], im: &[f64]) -> (f64, usize) {
+        let n = re.len();
+        let mask = &self.mask[start..start + n];
+        let im = &im[..n];
+        // Four independent minima (a vector register), not one serial chain.
+        let mut lanes = [f64::INFINITY; 4];
+        let whole = n - n % 4;
+        for t in (0..whole).step_by(4) {
+            for (l, lane) in lanes.iter_mut().enumerate() {
+                let r2 = re[t + l] * re[t + l] + im[t + l] * im[t + l] + mask[t + l];
+                *lane = if r2 < *lane { r2 } else { *lane };
+            }
+        }
+        for t in whole..n {
+            let r2 = re[t] * re[t] + im[t] * im[t] + mask[t];
+            lanes[0] = if r2 < lanes[0] { r2 } else { lanes[0] };
+        }
+        let best = lanes.into_iter().fold(f64::INFINITY, f64::min);
+        let at = if best < f64::INFINITY {
+            (0..n)
+                .position(|t| re[t] * re[t] + im[t] * im[t] + mask[t] == best)
+                .unwrap_or(0)
+        } else {
+            0
+        };
+        (best, at)
+    }
+
+    /// Lower bounds of (violation, objective) from `min |1 + L|^2 <= d2` and the guard flag, all
+    /// but the instability term; with `exact` (`d2` is the minimum), the objective itself.
+    fn bounds(&self, kr: &[f64], d2: f64, ambiguous: bool, exact: bool) -> (f64, f64) {
+        let dmin = d2.sqrt();
+        let base = if ambiguous { 1.0 } else { 0.0 };
+        match self.objective {
+            Objective::MinimumGain => (
+                base + (self.inv_ms - dmin).max(0.0),
+                kr.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            ),
+            Objective::MinimumSensitivity => (base, -dmin),
+            Objective::Thesis => (
+                base,
+                if exact || dmin < self.inv_ms {
+                    (dmin - self.inv_ms).powi(2)
+                } else {
+                    0.0
+                },
+            ),
+        }
+    }
+
+    /// The score of `kr`.
+    fn score(&self, kr: &[f64]) -> Score {
+        self.challenge(kr, None).expect("no incumbent to lose to")
+    }
+
+    /// The score of `kr`, or `None` as soon as it is certain that `incumbent` is better (then
+    /// `incumbent.better_than(score(kr))` holds, so a selection made on the result is the one made
+    /// on the full score).
+    ///
+    /// One pass over the samples: `|1 + L|^2` for Ms and the signed crossings of the ray from -1
+    /// for the encirclements ([`WindingCounter`]); no square root, division or `atan2` per sample.
+    fn challenge(&self, kr: &[f64], incumbent: Option<&Score>) -> Option<Score> {
+        debug_assert_eq!(kr.len(), self.w_re.len());
+        let n = self.samples();
+        let (mut re, mut im) = ([0.0; BLOCK], [0.0; BLOCK]);
+        if let Some(inc) = incumbent {
+            let (v, o) = self.bounds(kr, f64::INFINITY, false, false);
+            if inc.certainly_beats(v, o) {
+                return None;
+            }
+            // The challenger's Ms peak is most likely where the incumbent's is.
+            let lo = inc.argmin.saturating_sub(PROBE);
+            let len = (inc.argmin + PROBE + 1).min(n) - lo;
+            self.one_plus_l(lo, kr, &mut re[..len], &mut im[..len]);
+            let (d2, _) = self.block_min(lo, &re[..len], &im[..len]);
+            let (v, o) = self.bounds(kr, d2, false, false);
+            if inc.certainly_beats(v, o) {
+                return None;
+            }
+        }
+        let mut d2 = f64::INFINITY;
+        let mut argmin = 0;
+        let mut winding = WindingCounter::default();
+        let mut start = 0;
+        while start < n {
+            let len = BLOCK.min(n - start);
+            let (re, im) = (&mut re[..len], &mut im[..len]);
+            self.one_plus_l(start, kr, re, im);
+            let (b2, at) = self.block_min(start, re, im);
+            if b2 < d2 {
+                d2 = b2;
+                argmin = start + at;
+            }
+            winding.push_block(re, im);
+            if let Some(inc) = incumbent {
+                let (v, o) = self.bounds(kr, d2, winding.ambiguous(), false);
+                if inc.certainly_beats(v, o) {
+                    return None;
+                }
+            }
+            start += len;
+        }
+        let encirclements = -(winding.half_turns().round() as i64);
         let unstable = self.open_loop_unstable + encirclements;
-        let mut violation = if unstable != 0 {
+        let instability = if unstable != 0 {
             1.0 + unstable.unsigned_abs() as f64
         } else {
             0.0
         };
-        let deficiency = (self.inv_ms - dmin).max(0.0);
-        let objective = match self.objective {
-            Objective::MinimumGain => {
-                violation += deficiency;
-                kr.iter().map(|v| v * v).sum::<f64>().sqrt()
-            }
-            Objective::MinimumSensitivity => -dmin,
-            Objective::Thesis => (dmin - self.inv_ms).powi(2),
-        };
-        Score {
+        let (bound, objective) = self.bounds(kr, d2, winding.ambiguous(), true);
+        // `bounds` holds everything but the instability term; adding it last keeps the final
+        // violation at or above every partial bound (rounding is monotone).
+        let violation = instability + bound;
+        Some(Score {
             violation,
             objective,
-            min_distance: dmin,
+            min_distance: d2.sqrt(),
             unstable,
-        }
+            argmin,
+        })
     }
 }
 
@@ -236,14 +388,14 @@ pub fn robust_search(
     let m = placement.freedom();
     let v_c = placement.null_space.map(|v| C64::new(v, 0.0));
     let w = &lg.coefficients * v_c;
-    let problem = Problem {
-        l0: lg.eval(&placement.k0),
-        in_range: in_range.to_vec(),
-        w,
-        inv_ms: inv_ms_target,
-        open_loop_unstable: open_loop_unstable as i64,
-        objective: settings.objective,
-    };
+    let problem = Problem::new(
+        &lg.eval(&placement.k0),
+        &w,
+        in_range,
+        inv_ms_target,
+        open_loop_unstable as i64,
+        settings.objective,
+    );
     if m == 0 {
         let s = problem.score(&[]);
         return Ok(SearchOutcome {
@@ -260,12 +412,7 @@ pub fn robust_search(
     // Box: direction j may move |L| by `span` at most.
     let radius: Vec<f64> = (0..m)
         .map(|j| {
-            let peak = problem
-                .w
-                .column(j)
-                .iter()
-                .map(|c| c.norm())
-                .fold(0.0, f64::max);
+            let peak = w.column(j).iter().map(|c| c.norm()).fold(0.0, f64::max);
             if peak > 0.0 {
                 settings.span / peak
             } else {
@@ -306,11 +453,13 @@ pub fn robust_search(
                     pop[i][j]
                 };
             }
-            let s = problem.score(&trial);
             evaluations += 1;
-            if !scores[i].better_than(&s) {
-                pop[i].copy_from_slice(&trial);
-                scores[i] = s;
+            // DE selection: the trial replaces its target unless the target is better.
+            if let Some(s) = problem.challenge(&trial, Some(&scores[i])) {
+                if !scores[i].better_than(&s) {
+                    pop[i].copy_from_slice(&trial);
+                    scores[i] = s;
+                }
             }
         }
         if scores.iter().all(|s| s.violation == 0.0) {
@@ -463,4 +612,174 @@ fn nelder_mead(
     order(&mut simplex);
     let (x, s) = simplex.swap_remove(0);
     (x, s, evals)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::receptance::model::tests::errata_arm;
+    use crate::receptance::model::Plant;
+    use crate::receptance::nyquist::FrequencyGrid;
+    use crate::receptance::Delays;
+
+    /// The score as it was computed before the crossing count: one `hypot` and one `atan2` of a
+    /// complex quotient per sample (the oracle of the tests below).
+    fn reference_score(p: &Problem, kr: &[f64]) -> (f64, f64, f64, i64) {
+        let mut dmin = f64::INFINITY;
+        let mut phase = 0.0;
+        let mut prev = C64::new(0.0, 0.0);
+        for i in 0..p.samples() {
+            let z = one_plus_l(p, i, kr);
+            if p.mask[i] == 0.0 {
+                dmin = dmin.min(z.norm());
+            }
+            if i > 0 {
+                phase += (z / prev).arg();
+            }
+            prev = z;
+        }
+        let encirclements = -((2.0 * phase / std::f64::consts::TAU).round() as i64);
+        let unstable = p.open_loop_unstable + encirclements;
+        let mut violation = if unstable != 0 {
+            1.0 + unstable.unsigned_abs() as f64
+        } else {
+            0.0
+        };
+        let deficiency = (p.inv_ms - dmin).max(0.0);
+        let objective = match p.objective {
+            Objective::MinimumGain => {
+                violation += deficiency;
+                kr.iter().map(|v| v * v).sum::<f64>().sqrt()
+            }
+            Objective::MinimumSensitivity => -dmin,
+            Objective::Thesis => (dmin - p.inv_ms).powi(2),
+        };
+        (violation, objective, dmin, unstable)
+    }
+
+    fn one_plus_l(p: &Problem, i: usize, kr: &[f64]) -> C64 {
+        let (mut re, mut im) = ([0.0], [0.0]);
+        p.one_plus_l(i, kr, &mut re, &mut im);
+        C64::new(re[0], im[0])
+    }
+
+    /// Test 1 or 2 of the thesis on a search grid like the design's, and the box radius.
+    fn thesis_problem(pole: C64, ms: f64, objective: Objective) -> (Problem, Vec<f64>) {
+        let plant = Plant::second_order(errata_arm()).unwrap();
+        let delays = Delays::new(0.04, 0.05).unwrap();
+        let placement = ReceptancePlacement::new(&plant, &[pole], delays).unwrap();
+        let freqs = FrequencyGrid {
+            min_frequency: 0.0,
+            max_frequency: 4000.0,
+            points: 5000,
+        }
+        .frequencies();
+        let in_range: Vec<bool> = freqs.iter().map(|w| *w <= 385.0).collect();
+        let lg = LoopGain::new(&plant, delays, freqs);
+        let w = &lg.coefficients * placement.null_space.map(|v| C64::new(v, 0.0));
+        let radius = (0..w.ncols())
+            .map(|j| 4.0 / w.column(j).iter().map(|c| c.norm()).fold(0.0, f64::max))
+            .collect();
+        let p = Problem::new(
+            &lg.eval(&placement.k0),
+            &w,
+            &in_range,
+            1.0 / ms,
+            0,
+            objective,
+        );
+        (p, radius)
+    }
+
+    fn random_point(rng: &mut StdRng, radius: &[f64], scale: f64) -> Vec<f64> {
+        radius
+            .iter()
+            .map(|r| scale * rng.random_range(-*r..=*r))
+            .collect()
+    }
+
+    const CASES: [(f64, f64, f64); 2] = [(-5.0, 38.177, 1.75), (-10.0, 20.0, 2.0)];
+    const OBJECTIVES: [Objective; 3] = [
+        Objective::MinimumGain,
+        Objective::MinimumSensitivity,
+        Objective::Thesis,
+    ];
+
+    #[test]
+    fn crossing_score_equals_the_phase_accumulation_oracle() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let mut unstable_counts = std::collections::BTreeSet::new();
+        let mut ambiguous = 0;
+        for (re, im, ms) in CASES {
+            for objective in OBJECTIVES {
+                let (p, radius) = thesis_problem(C64::new(re, im), ms, objective);
+                for i in 0..300 {
+                    // Up to 4 x the search box (its clamp), so that unstable gains are met too.
+                    let kr = random_point(&mut rng, &radius, [0.25, 1.0, 4.0][i % 3]);
+                    let s = p.score(&kr);
+                    let (v, o, d, u) = reference_score(&p, &kr);
+                    unstable_counts.insert(u);
+                    assert_eq!(s.unstable, u, "{kr:?}");
+                    assert!((s.min_distance - d).abs() <= 1e-14 * d.max(1.0), "{kr:?}");
+                    let guard = if s.violation - v > 0.5 {
+                        ambiguous += 1;
+                        // Only loops that pass close to -1 (Ms far beyond any target,
+                        // typically L(0) near -1, a real root near s = 0) are guarded.
+                        assert!(s.min_distance < 0.2, "{kr:?} {objective:?} {s:?}");
+                        1.0
+                    } else {
+                        0.0
+                    };
+                    assert!(
+                        (s.violation - guard - v).abs() <= 1e-14,
+                        "{kr:?} {objective:?} {s:?} {v} {o} {d} {u}"
+                    );
+                    assert!(
+                        (s.objective - o).abs() <= 1e-14 * o.abs().max(1.0),
+                        "{kr:?} {objective:?} {s:?} {o}"
+                    );
+                }
+            }
+        }
+        // The sample covers stable and unstable loops; the guard fires on a few near -1.
+        assert!(unstable_counts.len() >= 3, "{unstable_counts:?}");
+        assert!(unstable_counts.contains(&0));
+        assert!(ambiguous <= 90, "{ambiguous} of 1800 guarded");
+    }
+
+    #[test]
+    fn early_exit_never_changes_a_selection() {
+        let mut rng = StdRng::seed_from_u64(5);
+        let (mut exits, mut full) = (0, 0);
+        for (re, im, ms) in CASES {
+            for objective in OBJECTIVES {
+                let (p, radius) = thesis_problem(C64::new(re, im), ms, objective);
+                for i in 0..200 {
+                    let a = random_point(&mut rng, &radius, [0.1, 0.5, 2.0][i % 3]);
+                    // Challengers near the incumbent as well as far from it, as in DE.
+                    let b: Vec<f64> = if i % 2 == 0 {
+                        a.iter()
+                            .zip(&radius)
+                            .map(|(x, r)| x + 0.05 * r * rng.random_range(-1.0..1.0))
+                            .collect()
+                    } else {
+                        random_point(&mut rng, &radius, 1.0)
+                    };
+                    let incumbent = p.score(&a);
+                    let exact = p.score(&b);
+                    match p.challenge(&b, Some(&incumbent)) {
+                        None => {
+                            exits += 1;
+                            assert!(incumbent.better_than(&exact), "{a:?} {b:?}");
+                        }
+                        Some(s) => {
+                            full += 1;
+                            assert_eq!(s, exact);
+                        }
+                    }
+                }
+            }
+        }
+        assert!(exits > 100 && full > 100, "{exits} exits, {full} full");
+    }
 }
