@@ -8,6 +8,7 @@ use nalgebra::{Complex, DMatrix, DVector};
 
 use super::dense::{solve_in_place, Rk4};
 use super::internal::IdMatrices;
+use super::linear::LinearInversion;
 use super::{AlphaChoice, InternalDynamics, InversionError, Partition, PartitionedPlant};
 use crate::model::{linearize, LinearPlant, Plant};
 use crate::motion::{Kinematics, Reference};
@@ -110,10 +111,34 @@ impl Feedforward {
 }
 
 /// Compute the feedforward of `plant` for `reference` (thesis Section 6.2).
+///
+/// Linear plants take the precomputed path of [`LinearInversion`] (the same RK4 at `step` and the
+/// same algebraic inversion, to round-off, in a fraction of the time); nonlinear plants integrate
+/// the internal dynamics with the generic RK4.
 pub fn solve(
     plant: &dyn Plant,
     reference: &dyn Reference,
     settings: &Settings,
+) -> Result<Feedforward, InversionError> {
+    solve_with(plant, reference, settings, Path::Auto)
+}
+
+/// Which integration path [`solve_with`] takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Path {
+    /// The precomputed linear path where the plant is linear, the generic one otherwise.
+    Auto,
+    /// The generic RK4 of the internal dynamics and the generic algebraic part, for every plant
+    /// (to cross-check the linear path).
+    Generic,
+}
+
+/// [`solve`] along the given path.
+pub(crate) fn solve_with(
+    plant: &dyn Plant,
+    reference: &dyn Reference,
+    settings: &Settings,
+    path: Path,
 ) -> Result<Feedforward, InversionError> {
     let n = plant.dofs();
     let m = plant.inputs();
@@ -200,30 +225,80 @@ pub fn solve(
     let mut x = DVector::zeros(2 * k);
     x.rows_mut(0, k).copy_from(&q0.rows(m, k));
     work.q.rows_mut(0, m).copy_from(&q0.rows(0, m));
-    let mut rk = Rk4::new(2 * k);
+    let to_original = |work: &Work, z: &mut DVector<f64>| match &transformed {
+        Some(_) => z.gemv(1.0, &partition.q, &work.q, 0.0),
+        None => work.pp.to_original(&work.q, z),
+    };
+    let fast = match path {
+        Path::Auto => transformed
+            .as_ref()
+            .or(plant.as_linear())
+            .and_then(|lp| LinearInversion::new(lp, &internal, alpha.alpha, settings.mode, step)),
+        Path::Generic => None,
+    };
     let mut z = DVector::zeros(n);
-    let mut acc = DVector::zeros(k);
-    for i in 0..=steps {
-        let t = i as f64 * step;
-        if !work.rhs(t, &x, rk.k1_mut()) {
-            return Err(InversionError::Diverged { time: t });
-        }
-        acc.copy_from(&rk.k1_mut().rows(k, k));
-        work.algebraic(t, &x, &acc)?;
-        samples.extend(work.u.iter().copied());
-        if i % ratio == 0 {
-            match &transformed {
-                Some(_) => z.gemv(1.0, &partition.q, &work.q, 0.0),
-                None => work.pp.to_original(&work.q, &mut z),
+    if let Some(mut fast) = fast {
+        // Linear plant: the precomputed maps of [`LinearInversion`], the reference sampled at
+        // `t_i` (shared by the end of one step and the start of the next) and `t_i + step / 2`.
+        let mut kin = vec![Kinematics::default(); m];
+        let pack = |kin: &[Kinematics], w: &mut [f64]| {
+            for (j, kj) in kin.iter().enumerate() {
+                w[j] = kj.p;
+                w[m + j] = kj.v;
+                w[2 * m + j] = kj.a;
             }
-            out.push(t, &work.u, &work.q, m, &z);
-        }
-        if i < steps {
-            if !rk.step_with_k1(&mut |t, x, o| work.rhs(t, x, o), t, &mut x, step) {
+        };
+        reference.eval(0.0, &mut kin);
+        pack(&kin, fast.lti.inputs_mut().0);
+        let mut w = vec![0.0; 3 * m];
+        for i in 0..=steps {
+            let t = i as f64 * step;
+            w.copy_from_slice(fast.lti.inputs_mut().0);
+            fast.force(&x, &w, &mut work.u);
+            if !work.u.iter().chain(x.iter()).all(|v| v.is_finite()) {
                 return Err(InversionError::Diverged { time: t });
             }
-            if i % 4096 == 0 && settings.deadline.is_some_and(|d| Instant::now() > d) {
-                return Err(InversionError::Deadline);
+            samples.extend(work.u.iter().copied());
+            if i % ratio == 0 {
+                fast.coordinates(&x, &w[..m], &mut work.q);
+                to_original(&work, &mut z);
+                out.push(t, &work.u, &work.q, m, &z);
+            }
+            if i < steps {
+                let (_, wh, w1) = fast.lti.inputs_mut();
+                reference.eval(t + 0.5 * step, &mut kin);
+                pack(&kin, wh);
+                reference.eval((i + 1) as f64 * step, &mut kin);
+                pack(&kin, w1);
+                fast.lti.step(&mut x);
+                fast.lti.shift_inputs();
+                if i % 4096 == 0 && settings.deadline.is_some_and(|d| Instant::now() > d) {
+                    return Err(InversionError::Deadline);
+                }
+            }
+        }
+    } else {
+        let mut rk = Rk4::new(2 * k);
+        let mut acc = DVector::zeros(k);
+        for i in 0..=steps {
+            let t = i as f64 * step;
+            if !work.rhs(t, &x, rk.k1_mut()) {
+                return Err(InversionError::Diverged { time: t });
+            }
+            acc.copy_from(&rk.k1_mut().rows(k, k));
+            work.algebraic(t, &x, &acc)?;
+            samples.extend(work.u.iter().copied());
+            if i % ratio == 0 {
+                to_original(&work, &mut z);
+                out.push(t, &work.u, &work.q, m, &z);
+            }
+            if i < steps {
+                if !rk.step_with_k1(&mut |t, x, o| work.rhs(t, x, o), t, &mut x, step) {
+                    return Err(InversionError::Diverged { time: t });
+                }
+                if i % 4096 == 0 && settings.deadline.is_some_and(|d| Instant::now() > d) {
+                    return Err(InversionError::Deadline);
+                }
             }
         }
     }

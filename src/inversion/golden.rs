@@ -225,7 +225,7 @@ fn flexible_arm_section_6_5_pick_and_place() {
 
 /// A random chain of `n` masses with `m` dense inputs and outputs that mix actuated and unactuated
 /// coordinates (non-collocated).
-fn random_plant(seed: u64, n: usize, m: usize) -> LinearPlant {
+pub(super) fn random_plant(seed: u64, n: usize, m: usize) -> LinearPlant {
     use rand::{Rng, SeedableRng};
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let mut mass = DMatrix::zeros(n, n);

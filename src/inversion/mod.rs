@@ -32,6 +32,7 @@
 mod dense;
 mod feedforward;
 mod internal;
+mod linear;
 mod partition;
 pub mod robustness;
 pub mod verify;

@@ -7,10 +7,11 @@ use std::time::Instant;
 use nalgebra::{DMatrix, DVector};
 
 use super::dense::{solve_in_place, Rk4};
-use super::feedforward::equilibrium;
+use super::feedforward::{equilibrium, Path};
 use super::{Feedforward, InversionError, Partition, PartitionedPlant};
-use crate::model::Plant;
+use crate::model::{LinearPlant, Plant};
 use crate::motion::{Kinematics, Reference};
+use crate::numeric::LtiRk4;
 
 /// Options of the open-loop simulation.
 #[derive(Debug, Clone)]
@@ -70,11 +71,27 @@ pub struct Verification {
 }
 
 /// Simulate `plant` under `ff` and measure its tracking of `reference`.
+///
+/// A linear plant `M z'' + C z' + K z = B u` is stepped by the precomputed RK4 of [`LtiRk4`] in
+/// its state `[z; z']` (the force, piecewise linear or through the actuator lag, is a known
+/// function of time: the input of the LTI system), the same method as the generic RK4 to
+/// round-off; other plants by the generic RK4 of their nonlinear model.
 pub fn simulate(
     plant: &dyn Plant,
     reference: &dyn Reference,
     ff: &Feedforward,
     options: &SimOptions,
+) -> Result<Verification, InversionError> {
+    simulate_with(plant, reference, ff, options, Path::Auto)
+}
+
+/// [`simulate`] along the given path ([`Path::Generic`]: the generic RK4 for every plant).
+pub(crate) fn simulate_with(
+    plant: &dyn Plant,
+    reference: &dyn Reference,
+    ff: &Feedforward,
+    options: &SimOptions,
+    path: Path,
 ) -> Result<Verification, InversionError> {
     let n = plant.dofs();
     let m = plant.inputs();
@@ -101,12 +118,28 @@ pub fn simulate(
     let mut x = DVector::zeros(dim);
     x.rows_mut(0, n).copy_from(&z0);
 
-    let mut sim = Sim::new(plant, ff, lag);
+    let lag = lag.map(|w| Lag::new(w, ff));
+    let force = |t: f64, out: &mut DVector<f64>| match &lag {
+        Some(lag) => lag.force_at(ff, t, out),
+        None => ff.force_at(t, out),
+    };
     let refinement = options.refinement.max(1);
     let h = ff.step / refinement as f64;
     let steps = ((ff.samples.len() / m - 1) * refinement).max(1);
     let record_every = ((ff.output_step / h).round() as usize).max(1);
-    let mut rk = Rk4::new(dim);
+    let mut stepper = match (path, plant.as_linear()) {
+        (Path::Auto, Some(lin)) => match linear_step(lin, h) {
+            Some(lti) => {
+                let mut u = DVector::zeros(m);
+                force(0.0, &mut u);
+                let mut lti = lti;
+                lti.inputs_mut().0.copy_from_slice(u.as_slice());
+                Stepper::Lti { lti, u }
+            }
+            None => Stepper::Generic(Rk4::new(dim), Sim::new(plant, ff, &lag)),
+        },
+        _ => Stepper::Generic(Rk4::new(dim), Sim::new(plant, ff, &lag)),
+    };
     let mut kin = vec![Kinematics::default(); m];
     let mut y = DVector::zeros(m);
     let mut z = DVector::zeros(n);
@@ -146,7 +179,19 @@ pub fn simulate(
             }
         }
         if i < steps {
-            if !rk.step(&mut |t, x, o| sim.rhs(t, x, o), t, &mut x, h) {
+            let ok = match &mut stepper {
+                Stepper::Generic(rk, sim) => rk.step(&mut |t, x, o| sim.rhs(t, x, o), t, &mut x, h),
+                Stepper::Lti { lti, u } => {
+                    force(t + 0.5 * h, u);
+                    lti.inputs_mut().1.copy_from_slice(u.as_slice());
+                    force((i + 1) as f64 * h, u);
+                    lti.inputs_mut().2.copy_from_slice(u.as_slice());
+                    lti.step(&mut x);
+                    lti.shift_inputs();
+                    x.iter().all(|v| v.is_finite())
+                }
+            };
+            if !ok {
                 return Err(InversionError::Diverged { time: t });
             }
             if i % 8192 == 0 && options.deadline.is_some_and(|d| Instant::now() > d) {
@@ -270,11 +315,39 @@ impl Lag {
     }
 }
 
+/// How the plant is stepped: the generic RK4 of its model, or the precomputed RK4 of a linear one.
+enum Stepper<'a> {
+    Generic(Rk4, Sim<'a>),
+    /// `u` is the buffer of the force at the stages.
+    Lti {
+        lti: LtiRk4,
+        u: DVector<f64>,
+    },
+}
+
+/// The RK4 step `h` of `[z; z']' = [0, I; -M^{-1} K, -M^{-1} C] [z; z'] + [0; M^{-1} B] u(t)`;
+/// `None` if `M` is singular.
+fn linear_step(lin: &LinearPlant, h: f64) -> Option<LtiRk4> {
+    let n = lin.mass().nrows();
+    let m = lin.input().ncols();
+    let lu = lin.mass().clone().lu();
+    let mut a = DMatrix::zeros(2 * n, 2 * n);
+    a.view_mut((0, n), (n, n)).fill_with_identity();
+    a.view_mut((n, 0), (n, n))
+        .copy_from(&-lu.solve(lin.stiffness())?);
+    a.view_mut((n, n), (n, n))
+        .copy_from(&-lu.solve(lin.damping())?);
+    let mut e = DMatrix::zeros(2 * n, m);
+    e.view_mut((n, 0), (n, m))
+        .copy_from(&lu.solve(lin.input())?);
+    (a.iter().chain(e.iter()).all(|v| v.is_finite())).then(|| LtiRk4::new(&a, &e, h))
+}
+
 /// Right-hand side of the plant under the commanded forces: `z'' = M^{-1} (B u - b)`.
 struct Sim<'a> {
     plant: &'a dyn Plant,
     ff: &'a Feedforward,
-    lag: Option<Lag>,
+    lag: &'a Option<Lag>,
     n: usize,
     /// For linear plants: `M^{-1} [K, C, B]`.
     linear: Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)>,
@@ -288,7 +361,7 @@ struct Sim<'a> {
 }
 
 impl<'a> Sim<'a> {
-    fn new(plant: &'a dyn Plant, ff: &'a Feedforward, lag: Option<f64>) -> Self {
+    fn new(plant: &'a dyn Plant, ff: &'a Feedforward, lag: &'a Option<Lag>) -> Self {
         let n = plant.dofs();
         let m = plant.inputs();
         let linear = plant.as_linear().and_then(|lin| {
@@ -302,7 +375,7 @@ impl<'a> Sim<'a> {
         Sim {
             plant,
             ff,
-            lag: lag.map(|w| Lag::new(w, ff)),
+            lag,
             n,
             linear,
             z: DVector::zeros(n),
@@ -319,7 +392,7 @@ impl<'a> Sim<'a> {
         let n = self.n;
         self.z.copy_from(&x.rows(0, n));
         self.zd.copy_from(&x.rows(n, n));
-        match &self.lag {
+        match self.lag {
             Some(lag) => lag.force_at(self.ff, t, &mut self.u),
             None => self.ff.force_at(t, &mut self.u),
         }

@@ -1,7 +1,9 @@
 //! Numerical building blocks shared by the solvers: fixed-step integration and interpolation.
 
+pub mod lti;
 pub mod rk4;
 pub mod spline;
 
+pub use lti::LtiRk4;
 pub use rk4::rk4_step;
 pub use spline::CubicSpline;

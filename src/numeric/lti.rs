@@ -1,0 +1,239 @@
+//! The classical RK4 step of a linear time-invariant system, precomputed as one matrix.
+//!
+//! For `x' = A x + E w(t)` one RK4 step of size `h` is itself a linear map of the state and of the
+//! input at the three instants RK4 samples:
+//!
+//! ```text
+//! x_{k+1} = P x_k + G0 w(t_k) + G1 w(t_k + h/2) + G2 w(t_k + h)
+//! ```
+//!
+//! Derivation, with `Z = h A`, `F = h E`, `w0, w½, w1` the inputs at the three instants and
+//! `h k_i` the scaled stage slopes of RK4:
+//!
+//! ```text
+//! h k1 = Z x + F w0
+//! h k2 = Z (x + h k1 / 2) + F w½ = (Z + Z²/2) x        + (Z/2)  F w0 + F w½
+//! h k3 = Z (x + h k2 / 2) + F w½ = (Z + Z²/2 + Z³/4) x + (Z²/4) F w0 + (I + Z/2) F w½
+//! h k4 = Z (x + h k3)     + F w1 = (Z + Z² + Z³/2 + Z⁴/4) x + (Z³/4) F w0 + (Z + Z²/2) F w½ + F w1
+//! x_{k+1} = x + (h k1 + 2 h k2 + 2 h k3 + h k4) / 6
+//! ```
+//!
+//! and collecting terms:
+//!
+//! ```text
+//! P  = I + Z + Z²/2 + Z³/6 + Z⁴/24      (the RK4 stability polynomial R(Z))
+//! G0 = (I + Z + Z²/2 + Z³/4) F / 6
+//! G1 = (4 I + 2 Z + Z²/2) F / 6
+//! G2 = F / 6
+//! ```
+//!
+//! (Check: for a constant input the fixed point `(I - P)^{-1} (G0 + G1 + G2) w` is `-A^{-1} E w`,
+//! the true equilibrium, since `I - P = -Z (I + Z/2 + Z²/6 + Z³/24)` and
+//! `G0 + G1 + G2 = (I + Z/2 + Z²/6 + Z³/24) F`.)
+//!
+//! This is the same method as stepping [`crate::numeric::rk4_step`] on `A x + E w(t)`, to
+//! round-off, at one matrix-vector product of size `nx x (nx + 3 nw)` per step instead of four
+//! right-hand-side evaluations, and without allocation.
+
+use nalgebra::{DMatrix, DMatrixView, DVector};
+
+/// One RK4 step of `x' = A x + E w(t)`, precomputed (see the module docs).
+#[derive(Debug, Clone)]
+pub struct LtiRk4 {
+    nx: usize,
+    nw: usize,
+    /// `[P, G0, G1, G2]` (`nx x (nx + 3 nw)`), column-major.
+    coefficients: DMatrix<f64>,
+    /// The operand `[x; w0; w½; w1]` of the step.
+    operand: Vec<f64>,
+}
+
+impl LtiRk4 {
+    /// The step of size `h` of `x' = A x + E w` (`a`: `nx x nx`, `e`: `nx x nw`).
+    ///
+    /// # Panics
+    /// If the shapes do not match.
+    pub fn new(a: &DMatrix<f64>, e: &DMatrix<f64>, h: f64) -> Self {
+        let nx = a.nrows();
+        assert_eq!(a.ncols(), nx, "A must be square");
+        assert_eq!(e.nrows(), nx, "E must have as many rows as A");
+        let nw = e.ncols();
+        let z = a * h;
+        let f = e * h;
+        let z2 = &z * &z;
+        let z3 = &z2 * &z;
+        let z4 = &z3 * &z;
+        let id = DMatrix::<f64>::identity(nx, nx);
+        let p = &id + &z + &z2 * 0.5 + &z3 * (1.0 / 6.0) + &z4 * (1.0 / 24.0);
+        let g0 = (&id + &z + &z2 * 0.5 + &z3 * 0.25) * &f * (1.0 / 6.0);
+        let g1 = (&id * 4.0 + &z * 2.0 + &z2 * 0.5) * &f * (1.0 / 6.0);
+        let g2 = &f * (1.0 / 6.0);
+        let mut coefficients = DMatrix::zeros(nx, nx + 3 * nw);
+        coefficients.view_mut((0, 0), (nx, nx)).copy_from(&p);
+        coefficients.view_mut((0, nx), (nx, nw)).copy_from(&g0);
+        coefficients.view_mut((0, nx + nw), (nx, nw)).copy_from(&g1);
+        coefficients
+            .view_mut((0, nx + 2 * nw), (nx, nw))
+            .copy_from(&g2);
+        LtiRk4 {
+            nx,
+            nw,
+            coefficients,
+            operand: vec![0.0; nx + 3 * nw],
+        }
+    }
+
+    /// Size of the state.
+    pub fn states(&self) -> usize {
+        self.nx
+    }
+
+    /// Size of the input.
+    pub fn inputs(&self) -> usize {
+        self.nw
+    }
+
+    /// `P`, the state-transition matrix of one step.
+    pub fn transition(&self) -> DMatrixView<'_, f64> {
+        self.coefficients.view((0, 0), (self.nx, self.nx))
+    }
+
+    /// `G0`, `G1` or `G2` (`stage` 0, 1, 2): the gain of the input at `t_k`, `t_k + h/2`, `t_k + h`.
+    ///
+    /// # Panics
+    /// If `stage > 2`.
+    pub fn input_gain(&self, stage: usize) -> DMatrixView<'_, f64> {
+        assert!(stage <= 2, "RK4 samples the input at three instants");
+        self.coefficients
+            .view((0, self.nx + stage * self.nw), (self.nx, self.nw))
+    }
+
+    /// The input buffers `(w(t_k), w(t_k + h/2), w(t_k + h))` of the next [`LtiRk4::step`]; they
+    /// keep their values between steps.
+    pub fn inputs_mut(&mut self) -> (&mut [f64], &mut [f64], &mut [f64]) {
+        let (_, w) = self.operand.split_at_mut(self.nx);
+        let (w0, rest) = w.split_at_mut(self.nw);
+        let (wh, w1) = rest.split_at_mut(self.nw);
+        (w0, wh, w1)
+    }
+
+    /// Copy `w(t_k + h)` of the step just taken into `w(t_k)` of the next one.
+    pub fn shift_inputs(&mut self) {
+        let start = self.nx + 2 * self.nw;
+        self.operand.copy_within(start..start + self.nw, self.nx);
+    }
+
+    /// One step from `x` (in place), with the inputs set by [`LtiRk4::inputs_mut`].
+    ///
+    /// # Panics
+    /// If `x` does not have [`LtiRk4::states`] entries.
+    pub fn step(&mut self, x: &mut DVector<f64>) {
+        let nx = self.nx;
+        assert_eq!(x.len(), nx, "state size");
+        self.operand[..nx].copy_from_slice(x.as_slice());
+        matvec(
+            self.coefficients.as_slice(),
+            nx,
+            &self.operand,
+            x.as_mut_slice(),
+        );
+    }
+}
+
+/// `out = A v` for `A` column-major with `out.len()` rows: a sum of scaled columns, which the
+/// compiler vectorises (the row-by-row dot products of a transposed product would be reductions,
+/// which it may not reorder).
+pub fn matvec(a: &[f64], rows: usize, v: &[f64], out: &mut [f64]) {
+    debug_assert_eq!(a.len(), rows * v.len());
+    debug_assert_eq!(out.len(), rows);
+    out.fill(0.0);
+    for (col, &s) in a.chunks_exact(rows).zip(v) {
+        for (o, c) in out.iter_mut().zip(col) {
+            *o += c * s;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::numeric::rk4_step;
+
+    fn random(rows: usize, cols: usize, seed: &mut u64) -> DMatrix<f64> {
+        DMatrix::from_fn(rows, cols, |_, _| {
+            *seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (*seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        })
+    }
+
+    /// The precomputed step and the generic RK4 step of `A x + E w(t)` agree to round-off over a
+    /// long run, for random stable and unstable systems and a smooth input.
+    #[test]
+    fn matches_the_generic_rk4_step() {
+        let mut seed = 7;
+        for (nx, nw) in [(1, 1), (4, 2), (9, 3), (20, 9)] {
+            let a = random(nx, nx, &mut seed) * 3.0;
+            let e = random(nx, nw, &mut seed);
+            let w = |t: f64| DVector::from_fn(nw, |i, _| (t * (1.0 + i as f64)).sin() + 0.3);
+            let h = 0.01;
+            let mut lti = LtiRk4::new(&a, &e, h);
+            let mut x = DVector::from_fn(nx, |i, _| 1.0 - 0.1 * i as f64);
+            let mut reference = x.clone();
+            for k in 0..300 {
+                let t = k as f64 * h;
+                {
+                    let (w0, wh, w1) = lti.inputs_mut();
+                    w0.copy_from_slice(w(t).as_slice());
+                    wh.copy_from_slice(w(t + 0.5 * h).as_slice());
+                    w1.copy_from_slice(w(t + h).as_slice());
+                }
+                lti.step(&mut x);
+                reference = rk4_step(
+                    &mut |t, x: &DVector<f64>| &a * x + &e * w(t),
+                    t,
+                    &reference,
+                    h,
+                );
+            }
+            let scale = reference.amax().max(1.0);
+            assert!(
+                (&x - &reference).amax() <= 1e-12 * scale,
+                "nx {nx}: {} vs scale {scale}",
+                (&x - &reference).amax()
+            );
+        }
+    }
+
+    #[test]
+    fn shift_inputs_moves_the_end_sample_to_the_start() {
+        let a = DMatrix::from_row_slice(1, 1, &[-1.0]);
+        let e = DMatrix::from_row_slice(1, 2, &[1.0, 2.0]);
+        let mut lti = LtiRk4::new(&a, &e, 0.1);
+        lti.inputs_mut().2.copy_from_slice(&[3.0, 4.0]);
+        lti.shift_inputs();
+        assert_eq!(lti.inputs_mut().0, &[3.0, 4.0]);
+        // The fixed point of a constant input is the true equilibrium -A^{-1} E w.
+        let (w0, wh, w1) = lti.inputs_mut();
+        for w in [w0, wh, w1] {
+            w.copy_from_slice(&[1.0, 1.0]);
+        }
+        let mut x = DVector::from_vec(vec![3.0]);
+        lti.step(&mut x);
+        assert!((x[0] - 3.0).abs() < 1e-15, "{}", x[0]);
+    }
+
+    #[test]
+    fn matvec_is_the_matrix_product() {
+        let mut seed = 3;
+        let a = random(5, 7, &mut seed);
+        let v = random(7, 1, &mut seed);
+        let mut out = vec![0.0; 5];
+        matvec(a.as_slice(), 5, v.as_slice(), &mut out);
+        let expected = &a * &v;
+        for (o, e) in out.iter().zip(expected.iter()) {
+            assert!((o - e).abs() < 1e-14);
+        }
+    }
+}
