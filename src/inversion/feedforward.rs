@@ -187,21 +187,26 @@ pub(crate) fn solve_with(
         &(&lin.output * qm),
     )?;
 
-    let alpha = match settings.alpha {
+    let (alpha, poles) = match settings.alpha {
         Some(a) => {
-            internal.check_alpha(a, settings.step)?;
+            let poles = internal.check_alpha(a, settings.step)?;
             let (stability_limit, integrator_limit) =
                 internal.limits(settings.step, settings.rk4_margin);
-            AlphaChoice {
+            let choice = AlphaChoice {
                 alpha: a,
                 automatic: false,
                 stability_limit,
                 integrator_limit,
-            }
+            };
+            (choice, poles)
         }
-        None => internal.choose_alpha(settings.step, settings.alpha_margin, settings.rk4_margin)?,
+        None => {
+            let choice =
+                internal.choose_alpha(settings.step, settings.alpha_margin, settings.rk4_margin)?;
+            let poles = internal.check_alpha(choice.alpha, settings.step)?;
+            (choice, poles)
+        }
     };
-    let poles = internal.check_alpha(alpha.alpha, settings.step)?;
 
     let mut work = Work::new(
         work_plant,

@@ -140,18 +140,49 @@ impl LtiRk4 {
     }
 }
 
-/// `out = A v` for `A` column-major with `out.len()` rows: a sum of scaled columns, which the
-/// compiler vectorises (the row-by-row dot products of a transposed product would be reductions,
-/// which it may not reorder).
+/// `out = A v` for `A` column-major with `out.len()` rows, allocation-free.
+///
+/// Every entry is the sum over the columns in order, `out_i = sum_j a_ij v_j`, as in nalgebra's
+/// `gemv`; the rows are taken in blocks of 16, 8, 4, 2 and 1 whose partial sums stay in
+/// registers (several times faster than scaling whole columns into `out`, which loads and stores
+/// `out` per column; 16 rows are eight independent SSE2 addition chains, enough to hide their
+/// latency).
 pub fn matvec(a: &[f64], rows: usize, v: &[f64], out: &mut [f64]) {
-    debug_assert_eq!(a.len(), rows * v.len());
-    debug_assert_eq!(out.len(), rows);
-    out.fill(0.0);
+    assert_eq!(a.len(), rows * v.len(), "matvec: matrix size");
+    assert_eq!(out.len(), rows, "matvec: output size");
+    let mut r0 = 0;
+    while r0 + 16 <= rows {
+        row_block::<16>(a, rows, r0, v, out);
+        r0 += 16;
+    }
+    if r0 + 8 <= rows {
+        row_block::<8>(a, rows, r0, v, out);
+        r0 += 8;
+    }
+    if r0 + 4 <= rows {
+        row_block::<4>(a, rows, r0, v, out);
+        r0 += 4;
+    }
+    if r0 + 2 <= rows {
+        row_block::<2>(a, rows, r0, v, out);
+        r0 += 2;
+    }
+    if r0 < rows {
+        row_block::<1>(a, rows, r0, v, out);
+    }
+}
+
+/// Rows `r0..r0 + B` of [`matvec`].
+#[inline(always)]
+fn row_block<const B: usize>(a: &[f64], rows: usize, r0: usize, v: &[f64], out: &mut [f64]) {
+    let mut acc = [0.0f64; B];
     for (col, &s) in a.chunks_exact(rows).zip(v) {
-        for (o, c) in out.iter_mut().zip(col) {
-            *o += c * s;
+        let c: &[f64; B] = col[r0..r0 + B].try_into().expect("block within the column");
+        for i in 0..B {
+            acc[i] += c[i] * s;
         }
     }
+    out[r0..r0 + B].copy_from_slice(&acc);
 }
 
 #[cfg(test)]
@@ -227,13 +258,26 @@ mod tests {
     #[test]
     fn matvec_is_the_matrix_product() {
         let mut seed = 3;
-        let a = random(5, 7, &mut seed);
-        let v = random(7, 1, &mut seed);
-        let mut out = vec![0.0; 5];
-        matvec(a.as_slice(), 5, v.as_slice(), &mut out);
-        let expected = &a * &v;
-        for (o, e) in out.iter().zip(expected.iter()) {
-            assert!((o - e).abs() < 1e-14);
+        // Every combination of row blocks (16, 8, 4, 2, 1) and a single column.
+        for (rows, cols) in [
+            (1, 1),
+            (2, 3),
+            (3, 5),
+            (5, 7),
+            (8, 2),
+            (15, 4),
+            (26, 35),
+            (4, 1),
+            (47, 9),
+        ] {
+            let a = random(rows, cols, &mut seed);
+            let v = random(cols, 1, &mut seed);
+            let mut out = vec![f64::NAN; rows];
+            matvec(a.as_slice(), rows, v.as_slice(), &mut out);
+            let expected = &a * &v;
+            for (o, e) in out.iter().zip(expected.iter()) {
+                assert!((o - e).abs() < 1e-14, "{rows} x {cols}: {o} vs {e}");
+            }
         }
     }
 }
