@@ -130,6 +130,7 @@ pub(crate) enum Path {
     Auto,
     /// The generic RK4 of the internal dynamics and the generic algebraic part, for every plant
     /// (to cross-check the linear path).
+    #[cfg_attr(not(test), allow(dead_code))]
     Generic,
 }
 

@@ -11,7 +11,8 @@ use super::feedforward::{equilibrium, Path};
 use super::{Feedforward, InversionError, Partition, PartitionedPlant};
 use crate::model::{LinearPlant, Plant};
 use crate::motion::{Kinematics, Reference};
-use crate::numeric::LtiRk4;
+use crate::numeric::lti::matvec;
+use crate::numeric::{LtiRk4, LtiRk4Block};
 
 /// Options of the open-loop simulation.
 #[derive(Debug, Clone)]
@@ -73,9 +74,9 @@ pub struct Verification {
 /// Simulate `plant` under `ff` and measure its tracking of `reference`.
 ///
 /// A linear plant `M z'' + C z' + K z = B u` is stepped by the precomputed RK4 of [`LtiRk4`] in
-/// its state `[z; z']` (the force, piecewise linear or through the actuator lag, is a known
-/// function of time: the input of the LTI system), the same method as the generic RK4 to
-/// round-off; other plants by the generic RK4 of their nonlinear model.
+/// its state `[z; z']`, in blocks of [`LtiRk4Block`] (the force, piecewise linear or through the
+/// actuator lag, is a known function of time: the input of the LTI system), the same method as
+/// the generic RK4 to round-off; other plants by the generic RK4 of their nonlinear model.
 pub fn simulate(
     plant: &dyn Plant,
     reference: &dyn Reference,
@@ -127,79 +128,88 @@ pub(crate) fn simulate_with(
     let h = ff.step / refinement as f64;
     let steps = ((ff.samples.len() / m - 1) * refinement).max(1);
     let record_every = ((ff.output_step / h).round() as usize).max(1);
-    let mut stepper = match (path, plant.as_linear()) {
-        (Path::Auto, Some(lin)) => match linear_step(lin, h) {
-            Some(lti) => {
-                let mut u = DVector::zeros(m);
-                force(0.0, &mut u);
-                let mut lti = lti;
-                lti.inputs_mut().0.copy_from_slice(u.as_slice());
-                Stepper::Lti { lti, u }
-            }
-            None => Stepper::Generic(Rk4::new(dim), Sim::new(plant, ff, &lag)),
-        },
-        _ => Stepper::Generic(Rk4::new(dim), Sim::new(plant, ff, &lag)),
-    };
-    let mut kin = vec![Kinematics::default(); m];
-    let mut y = DVector::zeros(m);
-    let mut z = DVector::zeros(n);
-    let mut max = vec![0.0f64; m];
-    let mut sq = vec![0.0f64; m];
-    let mut residual = vec![0.0f64; m];
-    let mut total_sq = 0.0;
     let records = steps / record_every + 1;
-    let mut t_rec = Vec::with_capacity(records);
-    let mut outputs: Vec<Vec<f64>> = (0..m).map(|_| Vec::with_capacity(records)).collect();
-    let mut refs: Vec<Vec<f64>> = (0..m).map(|_| Vec::with_capacity(records)).collect();
-    let motion_end = reference.motion_end();
-    for i in 0..=steps {
-        let t = i as f64 * h;
-        z.copy_from(&x.rows(0, n));
-        plant.output(&z, &mut y);
-        reference.eval(t, &mut kin);
-        let mut e2 = 0.0;
-        for j in 0..m {
-            let e = y[j] - kin[j].p;
-            if !e.is_finite() {
-                return Err(InversionError::Diverged { time: t });
+    let mut stats = Stats::new(reference, records, record_every);
+    let linear = match path {
+        Path::Auto => plant
+            .as_linear()
+            .and_then(|lin| Some((lin, linear_step(lin, h)?))),
+        Path::Generic => None,
+    };
+    if let Some((lin, mut single)) = linear {
+        // Blocks of LTI_BLOCK steps give the outputs at every step without forming the states
+        // in between; the last `steps % LTI_BLOCK` steps are single steps.
+        let mut c = DMatrix::zeros(m, dim);
+        c.view_mut((0, 0), (m, n)).copy_from(lin.output_matrix());
+        let mut block = LtiRk4Block::new(&single, &c, LTI_BLOCK);
+        let mut u = DVector::zeros(m);
+        let mut y = vec![0.0; m];
+        matvec(c.as_slice(), m, x.as_slice(), &mut y);
+        stats.observe(0, 0.0, &y)?;
+        let mut i = 0;
+        while i + LTI_BLOCK <= steps {
+            let w = block.inputs_mut();
+            for l in 0..=2 * LTI_BLOCK {
+                force((2 * i + l) as f64 * 0.5 * h, &mut u);
+                w[l * m..(l + 1) * m].copy_from_slice(u.as_slice());
             }
-            max[j] = max[j].max(e.abs());
-            sq[j] += e * e;
-            e2 += e * e;
-            if t >= motion_end - 1e-12 {
-                residual[j] = residual[j].max(e.abs());
+            let ys = block.step(&mut x);
+            if !x.iter().all(|v| v.is_finite()) {
+                return Err(InversionError::Diverged { time: i as f64 * h });
             }
-        }
-        total_sq += e2;
-        if i % record_every == 0 {
-            t_rec.push(t);
-            for j in 0..m {
-                outputs[j].push(y[j]);
-                refs[j].push(kin[j].p);
+            for j in 0..LTI_BLOCK {
+                let k = i + j + 1;
+                stats.observe(k, k as f64 * h, &ys[j * m..(j + 1) * m])?;
             }
-        }
-        if i < steps {
-            let ok = match &mut stepper {
-                Stepper::Generic(rk, sim) => rk.step(&mut |t, x, o| sim.rhs(t, x, o), t, &mut x, h),
-                Stepper::Lti { lti, u } => {
-                    force(t + 0.5 * h, u);
-                    lti.inputs_mut().1.copy_from_slice(u.as_slice());
-                    force((i + 1) as f64 * h, u);
-                    lti.inputs_mut().2.copy_from_slice(u.as_slice());
-                    lti.step(&mut x);
-                    lti.shift_inputs();
-                    x.iter().all(|v| v.is_finite())
-                }
-            };
-            if !ok {
-                return Err(InversionError::Diverged { time: t });
-            }
-            if i % 8192 == 0 && options.deadline.is_some_and(|d| Instant::now() > d) {
+            if (i / LTI_BLOCK) % 2048 == 0 && options.deadline.is_some_and(|d| Instant::now() > d) {
                 return Err(InversionError::Deadline);
+            }
+            i += LTI_BLOCK;
+        }
+        while i < steps {
+            let t = i as f64 * h;
+            let (w0, wh, w1) = single.inputs_mut();
+            for (time, w) in [(t, w0), (t + 0.5 * h, wh), ((i + 1) as f64 * h, w1)] {
+                force(time, &mut u);
+                w.copy_from_slice(u.as_slice());
+            }
+            single.step(&mut x);
+            matvec(c.as_slice(), m, x.as_slice(), &mut y);
+            i += 1;
+            stats.observe(i, i as f64 * h, &y)?;
+        }
+    } else {
+        let mut sim = Sim::new(plant, ff, &lag);
+        let mut rk = Rk4::new(dim);
+        let mut y = DVector::zeros(m);
+        let mut z = DVector::zeros(n);
+        for i in 0..=steps {
+            let t = i as f64 * h;
+            z.copy_from(&x.rows(0, n));
+            plant.output(&z, &mut y);
+            stats.observe(i, t, y.as_slice())?;
+            if i < steps {
+                if !rk.step(&mut |t, x, o| sim.rhs(t, x, o), t, &mut x, h) {
+                    return Err(InversionError::Diverged { time: t });
+                }
+                if i % 8192 == 0 && options.deadline.is_some_and(|d| Instant::now() > d) {
+                    return Err(InversionError::Deadline);
+                }
             }
         }
     }
     let count = (steps + 1) as f64;
+    let Stats {
+        max,
+        sq,
+        residual,
+        total_sq,
+        t_rec,
+        outputs,
+        refs,
+        motion_end,
+        ..
+    } = stats;
     let contour = (m == 2).then(|| contour(&t_rec, &outputs, &refs, motion_end));
     Ok(Verification {
         t: t_rec,
@@ -211,6 +221,71 @@ pub(crate) fn simulate_with(
         contour,
         step: h,
     })
+}
+
+/// Steps per block of the linear verification ([`LtiRk4Block`]): 4 halves the work per step for
+/// a state much larger than the output (the feeder: 26 states, 3 outputs and inputs).
+const LTI_BLOCK: usize = 4;
+
+/// The tracking statistics, accumulated step by step.
+struct Stats<'a> {
+    reference: &'a dyn Reference,
+    kin: Vec<Kinematics>,
+    record_every: usize,
+    motion_end: f64,
+    max: Vec<f64>,
+    sq: Vec<f64>,
+    residual: Vec<f64>,
+    total_sq: f64,
+    t_rec: Vec<f64>,
+    outputs: Vec<Vec<f64>>,
+    refs: Vec<Vec<f64>>,
+}
+
+impl<'a> Stats<'a> {
+    fn new(reference: &'a dyn Reference, records: usize, record_every: usize) -> Self {
+        let m = reference.dim();
+        Stats {
+            reference,
+            kin: vec![Kinematics::default(); m],
+            record_every,
+            motion_end: reference.motion_end(),
+            max: vec![0.0; m],
+            sq: vec![0.0; m],
+            residual: vec![0.0; m],
+            total_sq: 0.0,
+            t_rec: Vec::with_capacity(records),
+            outputs: (0..m).map(|_| Vec::with_capacity(records)).collect(),
+            refs: (0..m).map(|_| Vec::with_capacity(records)).collect(),
+        }
+    }
+
+    /// The output `y` of step `i` at time `t`.
+    fn observe(&mut self, i: usize, t: f64, y: &[f64]) -> Result<(), InversionError> {
+        self.reference.eval(t, &mut self.kin);
+        let mut e2 = 0.0;
+        for (j, kin) in self.kin.iter().enumerate() {
+            let e = y[j] - kin.p;
+            if !e.is_finite() {
+                return Err(InversionError::Diverged { time: t });
+            }
+            self.max[j] = self.max[j].max(e.abs());
+            self.sq[j] += e * e;
+            e2 += e * e;
+            if t >= self.motion_end - 1e-12 {
+                self.residual[j] = self.residual[j].max(e.abs());
+            }
+        }
+        self.total_sq += e2;
+        if i % self.record_every == 0 {
+            self.t_rec.push(t);
+            for (j, kin) in self.kin.iter().enumerate() {
+                self.outputs[j].push(y[j]);
+                self.refs[j].push(kin.p);
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Distance of each output point to the reference polyline, searched in a window of samples around
@@ -313,16 +388,6 @@ impl Lag {
             out[r] = Self::advance(self.w, a0, u0, u1, ff.step, tau);
         }
     }
-}
-
-/// How the plant is stepped: the generic RK4 of its model, or the precomputed RK4 of a linear one.
-enum Stepper<'a> {
-    Generic(Rk4, Sim<'a>),
-    /// `u` is the buffer of the force at the stages.
-    Lti {
-        lti: LtiRk4,
-        u: DVector<f64>,
-    },
 }
 
 /// The RK4 step `h` of `[z; z']' = [0, I; -M^{-1} K, -M^{-1} C] [z; z'] + [0; M^{-1} B] u(t)`;

@@ -140,6 +140,97 @@ impl LtiRk4 {
     }
 }
 
+/// `s` steps of [`LtiRk4`] at once, with the outputs `y = C x` at the `s` states reached:
+///
+/// ```text
+/// [x_{k+s}; y_{k+1}; ...; y_{k+s}] = T [x_k; w(t_k); w(t_k + h/2); ...; w(t_k + s h)]
+/// ```
+///
+/// `T` is built by applying the single step `s` times to the block matrix (`x_{k+j+1} = P x_{k+j}
+/// + G0 w_{2j} + G1 w_{2j+1} + G2 w_{2j+2}` in half-step indices), so it is the same recursion, to
+/// round-off. For a state much larger than the output and the input (the open-loop verification
+/// of a linear plant) this halves the work per step: the intermediate states are never formed.
+#[derive(Debug, Clone)]
+pub struct LtiRk4Block {
+    nx: usize,
+    ny: usize,
+    s: usize,
+    /// `T` (`(nx + s ny) x (nx + (2s + 1) nw)`), column-major.
+    coefficients: DMatrix<f64>,
+    /// `[x_k; w_0; ...; w_{2s}]`.
+    operand: Vec<f64>,
+    /// `[x_{k+s}; y_{k+1}; ...; y_{k+s}]`.
+    result: Vec<f64>,
+}
+
+impl LtiRk4Block {
+    /// `s` steps of `step` (`s >= 1`) with the output matrix `c` (`ny x nx`).
+    ///
+    /// # Panics
+    /// If `s == 0` or `c` does not have `step.states()` columns.
+    pub fn new(step: &LtiRk4, c: &DMatrix<f64>, s: usize) -> Self {
+        assert!(s >= 1, "at least one step per block");
+        let (nx, nw) = (step.nx, step.nw);
+        assert_eq!(c.ncols(), nx, "C must have as many columns as the state");
+        let ny = c.nrows();
+        let cols = nx + (2 * s + 1) * nw;
+        let p = step.transition();
+        // The state x_{k+j} as a map of the operand.
+        let mut state = DMatrix::zeros(nx, cols);
+        state.view_mut((0, 0), (nx, nx)).fill_with_identity();
+        let mut coefficients = DMatrix::zeros(nx + s * ny, cols);
+        for j in 0..s {
+            let mut next = &p * &state;
+            for stage in 0..3 {
+                let col = nx + (2 * j + stage) * nw;
+                let mut target = next.view_mut((0, col), (nx, nw));
+                target += step.input_gain(stage);
+            }
+            coefficients
+                .view_mut((nx + j * ny, 0), (ny, cols))
+                .copy_from(&(c * &next));
+            state = next;
+        }
+        coefficients.view_mut((0, 0), (nx, cols)).copy_from(&state);
+        LtiRk4Block {
+            nx,
+            ny,
+            s,
+            coefficients,
+            operand: vec![0.0; cols],
+            result: vec![0.0; nx + s * ny],
+        }
+    }
+
+    /// Steps per block.
+    pub fn steps(&self) -> usize {
+        self.s
+    }
+
+    /// The input at the `2 s + 1` half steps `t_k + l h / 2`, `l = 0..=2s` (`nw` values each).
+    pub fn inputs_mut(&mut self) -> &mut [f64] {
+        &mut self.operand[self.nx..]
+    }
+
+    /// Advance `x` by `s` steps (in place) and return `[y_{k+1}; ...; y_{k+s}]`.
+    ///
+    /// # Panics
+    /// If `x` does not have the state's size.
+    pub fn step(&mut self, x: &mut DVector<f64>) -> &[f64] {
+        let nx = self.nx;
+        assert_eq!(x.len(), nx, "state size");
+        self.operand[..nx].copy_from_slice(x.as_slice());
+        matvec(
+            self.coefficients.as_slice(),
+            nx + self.s * self.ny,
+            &self.operand,
+            &mut self.result,
+        );
+        x.as_mut_slice().copy_from_slice(&self.result[..nx]);
+        &self.result[nx..]
+    }
+}
+
 /// `out = A v` for `A` column-major with `out.len()` rows, allocation-free.
 ///
 /// Every entry is the sum over the columns in order, `out_i = sum_j a_ij v_j`, as in nalgebra's
@@ -234,6 +325,51 @@ mod tests {
                 "nx {nx}: {} vs scale {scale}",
                 (&x - &reference).amax()
             );
+        }
+    }
+
+    /// Blocks of `s` steps reproduce `s` single steps and their outputs.
+    #[test]
+    fn block_matches_single_steps() {
+        let mut seed = 11;
+        for (nx, nw, ny, s) in [(2, 1, 1, 1), (6, 2, 3, 4), (26, 3, 3, 4), (5, 1, 2, 7)] {
+            let a = random(nx, nx, &mut seed) * 2.0;
+            let e = random(nx, nw, &mut seed);
+            let c = random(ny, nx, &mut seed);
+            let h = 0.02;
+            let w = |l: usize| {
+                DVector::from_fn(nw, |i, _| (0.5 * h * l as f64 * (1.0 + i as f64)).cos())
+            };
+            let mut single = LtiRk4::new(&a, &e, h);
+            let mut block = LtiRk4Block::new(&single, &c, s);
+            assert_eq!(block.steps(), s);
+            let x0 = DVector::from_fn(nx, |i, _| 0.5 - 0.05 * i as f64);
+            let (mut xs, mut xb) = (x0.clone(), x0);
+            for k in 0..5 {
+                let base = 2 * s * k;
+                for l in 0..=2 * s {
+                    block.inputs_mut()[l * nw..(l + 1) * nw]
+                        .copy_from_slice(w(base + l).as_slice());
+                }
+                let ys = block.step(&mut xb).to_vec();
+                for j in 0..s {
+                    let (w0, wh, w1) = single.inputs_mut();
+                    w0.copy_from_slice(w(base + 2 * j).as_slice());
+                    wh.copy_from_slice(w(base + 2 * j + 1).as_slice());
+                    w1.copy_from_slice(w(base + 2 * j + 2).as_slice());
+                    single.step(&mut xs);
+                    let y = &c * &xs;
+                    for r in 0..ny {
+                        let got = ys[j * ny + r];
+                        assert!(
+                            (got - y[r]).abs() <= 1e-12 * (1.0 + y[r].abs()),
+                            "{got} vs {}",
+                            y[r]
+                        );
+                    }
+                }
+                assert!((&xb - &xs).amax() <= 1e-12 * (1.0 + xs.amax()));
+            }
         }
     }
 

@@ -4,6 +4,6 @@ pub mod lti;
 pub mod rk4;
 pub mod spline;
 
-pub use lti::LtiRk4;
+pub use lti::{LtiRk4, LtiRk4Block};
 pub use rk4::rk4_step;
 pub use spline::CubicSpline;
