@@ -146,9 +146,9 @@ impl LtiRk4 {
 /// [x_{k+s}; y_{k+1}; ...; y_{k+s}] = T [x_k; w(t_k); w(t_k + h/2); ...; w(t_k + s h)]
 /// ```
 ///
-/// `T` is built by applying the single step `s` times to the block matrix (`x_{k+j+1} = P x_{k+j}
-/// + G0 w_{2j} + G1 w_{2j+1} + G2 w_{2j+2}` in half-step indices), so it is the same recursion, to
-/// round-off. For a state much larger than the output and the input (the open-loop verification
+/// `T` is built by applying the single step `s` times to the block matrix, with the inputs in
+/// half-step indices (`x_{k+j+1} = P x_{k+j} + G0 w_{2j} + G1 w_{2j+1} + G2 w_{2j+2}`), so it is
+/// the same recursion, to round-off. For a state much larger than the output and the input (the open-loop verification
 /// of a linear plant) this halves the work per step: the intermediate states are never formed.
 #[derive(Debug, Clone)]
 pub struct LtiRk4Block {
@@ -180,7 +180,7 @@ impl LtiRk4Block {
         state.view_mut((0, 0), (nx, nx)).fill_with_identity();
         let mut coefficients = DMatrix::zeros(nx + s * ny, cols);
         for j in 0..s {
-            let mut next = &p * &state;
+            let mut next = p * &state;
             for stage in 0..3 {
                 let col = nx + (2 * j + stage) * nw;
                 let mut target = next.view_mut((0, col), (nx, nw));
