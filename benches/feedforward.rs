@@ -1,7 +1,10 @@
 //! Stable-inversion feedforward (thesis Chapter 6): each test case, inversion alone and with the
-//! open-loop verification.
+//! open-loop verification; for the feeder also the whole `POST /v1/feedforward` computation of
+//! its example request (JSON in, inversion, verification, JSON out).
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use tiptrack::api::{Budget, Format};
+use tiptrack::http::feedforward::FeedforwardEndpoint;
 use tiptrack::inversion::verify::{simulate, SimOptions};
 use tiptrack::inversion::{solve, Settings};
 use tiptrack::model::{CranePlant, FlexibleArm, VibratoryFeeder};
@@ -30,6 +33,24 @@ fn feeder(c: &mut Criterion) {
     c.bench_function("feeder 13 DOF: verification at 5 us", |b| {
         b.iter(|| simulate(&plant, &wave, &ff, &SimOptions::default()).unwrap())
     });
+    let body = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/feedforward-feeder.json"
+    ))
+    .unwrap();
+    c.bench_function(
+        "feeder 13 DOF: example request, JSON in, JSON out (CLI path)",
+        |b| {
+            b.iter(|| {
+                tiptrack::api::run::<FeedforwardEndpoint>(
+                    body.as_bytes(),
+                    Format::Json,
+                    &Budget::unlimited(),
+                )
+                .unwrap()
+            })
+        },
+    );
 }
 
 fn crane(c: &mut Criterion) {
