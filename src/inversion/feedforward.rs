@@ -112,9 +112,9 @@ impl Feedforward {
 
 /// Compute the feedforward of `plant` for `reference` (thesis Section 6.2).
 ///
-/// Linear plants take the precomputed path of [`LinearInversion`] (the same RK4 at `step` and the
-/// same algebraic inversion, to round-off, in a fraction of the time); nonlinear plants integrate
-/// the internal dynamics with the generic RK4.
+/// Linear plants take the precomputed path of `inversion/linear.rs` (the same RK4 at `step` and
+/// the same algebraic inversion, to round-off, in a fraction of the time); nonlinear plants
+/// integrate the internal dynamics with the generic RK4.
 pub fn solve(
     plant: &dyn Plant,
     reference: &dyn Reference,

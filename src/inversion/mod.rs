@@ -19,6 +19,9 @@
 //!    thesis scales its stability limit `Gamma_lim` instead of `Gamma_U`; its `alpha` is ours times
 //!    `Gamma_U / Gamma_lim`, and [`Feedforward::alpha_limit`] reports the limit.)
 //! 5. **Forward integration** of the stabilised, nonlinear internal dynamics (Eq. 112) by RK4 at `step`.
+//!    For a linear plant the whole method is linear and is precomputed once per request
+//!    (`linear.rs`: the RK4 step of the LTI internal dynamics as one matrix, [`crate::numeric::LtiRk4`],
+//!    and the algebraic part as another), the same numbers to round-off in milliseconds.
 //! 6. **Exact algebraic inversion** (Eqs. 113-116): `q_A` from the true output map (closed form where
 //!    the plant has one, Newton otherwise), `q_A'` and `q_A''` from its Jacobian (Eqs. 114-115), then
 //!    `u = B_A^{-1} (M_AA q_A'' + M_AU q_U'' + b_A)`. [`Mode::Benchmark`] uses the linear
@@ -27,6 +30,7 @@
 //! 7. **Verification** ([`verify`]): `u(t)` applied open-loop to the plant (the nonlinear model),
 //!    simulated by RK4 with a finer step; max and RMS tracking error per output, the residual after
 //!    the motion and, for two outputs, the contour error.
+//!    Linear plants are stepped by the precomputed RK4 of their state `[z; z']`, in blocks.
 //! 8. **Robustness** ([`robustness`]): the Monte Carlo study of Section 6.5.4.
 
 mod dense;
