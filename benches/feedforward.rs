@@ -2,6 +2,7 @@
 //! open-loop verification.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use tiptrack::inversion::robustness::{monte_carlo, StudySettings};
 use tiptrack::inversion::verify::{simulate, SimOptions};
 use tiptrack::inversion::{solve, Settings};
 use tiptrack::model::{CranePlant, FlexibleArm, VibratoryFeeder};
@@ -94,6 +95,12 @@ fn arm(c: &mut Criterion) {
     let ff = solve(&arm, &reference, &settings).unwrap();
     c.bench_function("flexible arm 30 deg: verification at 0.5 ms", |b| {
         b.iter(|| simulate(&arm, &reference, &ff, &SimOptions::default()).unwrap())
+    });
+    // Section 6.5.4's Monte Carlo study (the thesis runs 2000), rayon over all cores, at the
+    // automatic simulation step (1 ms here).
+    let study = StudySettings::thesis(200, 1);
+    c.bench_function("robustness arm 30 deg, 200 runs", |b| {
+        b.iter(|| monte_carlo(&arm, &reference, &ff, &study).unwrap())
     });
 }
 

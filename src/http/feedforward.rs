@@ -12,7 +12,9 @@ use super::crane::{
 };
 use super::{compute, AppState, FormatQuery, Problem};
 use crate::api::{ApiError, Budget, Check, Endpoint, Violation};
-use crate::inversion::robustness::{monte_carlo, Study, StudySettings};
+use crate::inversion::robustness::{
+    monte_carlo, unknown_parameter, verification_refinement, Study, StudySettings,
+};
 use crate::inversion::verify::{simulate, SimOptions, Verification};
 use crate::inversion::{solve, Feedforward, InversionError, Mode, Settings};
 use crate::model::{CranePlant, FlexibleArm, LinearPlant, ModelError, Plant};
@@ -272,6 +274,14 @@ pub struct StudyWire {
     /// Seed; default 0.
     #[serde(default)]
     pub seed: u64,
+    /// Names of the plant parameters to perturb (wire field names of the plant, e.g.
+    /// `link1_length`). Default: the plant's own list; for `flexible_arm` the thesis's
+    /// (link masses and lengths, `motor_inertia`, `joint_stiffness`, `motor_damping`,
+    /// `joint_damping`; not `joint_mass` nor `coupling_inertia`, which it may also name). Only for
+    /// `flexible_arm`; other plants perturb all their physical parameters.
+    #[serde(default)]
+    #[schema(example = json!(["link1_length", "link2_length"]))]
+    pub perturbed_parameters: Option<Vec<String>>,
 }
 
 /// A robustness request: a feedforward request plus the study.
@@ -296,7 +306,9 @@ pub struct RobustnessRequest {
     /// `exact` (default) or `benchmark`.
     #[serde(default)]
     pub mode: ModeWire,
-    /// Verification substeps; default 2.
+    /// Simulation substeps per `step` (1 to 16) of the nominal and the perturbed runs. Default:
+    /// the smallest number with `(step / substeps) |lambda_max| <= 0.1` for the fastest pole of
+    /// the linearised nominal plant (1 for the arm at `step` = 1 ms).
     #[serde(default)]
     pub verification_substeps: Option<u32>,
     /// The study.
@@ -403,6 +415,8 @@ pub struct StudyResult {
     pub percentiles: Vec<PercentileWire>,
     /// RMS error of each run, in run order.
     pub rms_errors: Vec<f64>,
+    /// The parameters perturbed (empty for plants whose parameters are not named).
+    pub perturbed_parameters: Vec<String>,
 }
 
 /// One percentile.
@@ -1163,6 +1177,21 @@ impl Endpoint for RobustnessEndpoint {
                 "must be [low, high] with 0 < low <= high (Hz)",
             );
         }
+        if let (Some(names), Some(v)) = (&s.perturbed_parameters, &v) {
+            let known = v.plant.uncertain_parameters();
+            if known.is_empty() {
+                c.fail(
+                    "/study/perturbed_parameters",
+                    "this plant's uncertain parameters are not named: omit the field",
+                );
+            } else if let Some(i) = unknown_parameter(v.plant.as_ref(), names) {
+                let list: Vec<&str> = known.iter().map(|p| p.name).collect();
+                c.fail(
+                    format!("/study/perturbed_parameters/{i}"),
+                    format!("unknown parameter; one of {}", list.join(", ")),
+                );
+            }
+        }
         c.finish()?;
         let Validated {
             plant,
@@ -1170,6 +1199,10 @@ impl Endpoint for RobustnessEndpoint {
             mut settings,
             substeps,
         } = v.ok_or_else(|| ApiError::Internal("validation passed without a result".into()))?;
+        let substeps = match req.verification_substeps {
+            Some(_) => substeps,
+            None => verification_refinement(plant.as_ref(), settings.step),
+        };
         let steps = reference.end_time() / settings.step;
         budget.admit(
             steps * (1.0 + substeps as f64 * (1.0 + s.runs as f64)),
@@ -1184,7 +1217,8 @@ impl Endpoint for RobustnessEndpoint {
             relative_std: s.relative_std,
             actuator_bandwidth: s.actuator_bandwidth.map(|[lo, hi]| (lo, hi)),
             seed: s.seed,
-            refinement: substeps,
+            refinement: Some(substeps),
+            perturbed_parameters: s.perturbed_parameters.clone(),
             deadline: settings.deadline,
         };
         let study: Study = monte_carlo(plant.as_ref(), reference.as_ref(), &ff, &study_settings)
@@ -1215,8 +1249,13 @@ impl Endpoint for RobustnessEndpoint {
                     .map(|&(percent, value)| PercentileWire { percent, value })
                     .collect(),
                 rms_errors: study.rms,
+                perturbed_parameters: study
+                    .perturbed_parameters
+                    .iter()
+                    .map(|p| p.to_string())
+                    .collect(),
             },
-            settings: settings_wire(&ff, &settings, settings.step / substeps as f64),
+            settings: settings_wire(&ff, &settings, study.step),
             forces: ff.forces,
             t: ff.t,
         })

@@ -1,20 +1,52 @@
 //! Monte Carlo robustness study of a feedforward (thesis Section 6.5.4): the forces computed on the
-//! nominal model drive plants whose uncertain parameters are perturbed (Gaussian, relative standard
-//! deviation `sigma`), optionally through a first-order actuator lag whose bandwidth is drawn
-//! uniformly from a range; the RMS tracking errors of the runs are summarised.
+//! nominal model drive plants whose uncertain parameters are perturbed, optionally through a
+//! first-order actuator lag; the RMS tracking errors of the runs are summarised.
+//!
+//! What each run does, and where the thesis leaves a choice open:
+//!
+//! - **Parameters.** Each uncertain parameter `p` of [`Plant::uncertain_parameters`] becomes
+//!   `p (1 + sigma N(0, 1))` (Gaussian, standard deviation `sigma` relative to the nominal value,
+//!   as the thesis states; floored at 5 % of nominal so that masses and lengths stay positive).
+//!   Which parameters: [`StudySettings::perturbed_parameters`], by default the plant's own list,
+//!   which for the flexible arm is the thesis's: motor inertia, link masses and lengths (with the
+//!   link inertias following), spring stiffness and both damping coefficients, but not the encoder
+//!   mass `m_B` nor the coupling inertia `J_d`, which the thesis does not name.
+//! - **Actuator.** A first-order lag `a' = 2 pi f (u - a)` between the commanded and the applied
+//!   force (the thesis's current loop "modeled as a first order system with a bandwidth" `f`, read
+//!   as its -3 dB bandwidth in Hz), `f` uniform in the given range (the thesis: 500-5000 Hz),
+//!   starting at rest (`a(0) = u(0)`). `None`: ideal actuator.
+//! - **Initial state.** Each perturbed plant starts at rest in its own static equilibrium with the
+//!   reference's initial output.
+//! - **Error.** The RMS over the whole reference (the thesis's "over a cycle": the pick-and-place
+//!   cycle is the whole reference), at every simulation step, of the norm of `y - y_des`, where
+//!   `y` is the perturbed plant's own output map (for the arm: the physical tip displacement of
+//!   the perturbed links, so that a length error shows as the kinematic error the thesis names).
+//! - **Simulation step.** `step / refinement`; by default ([`verification_refinement`]) the
+//!   smallest refinement with `h |lambda_max| <= 0.1` for the fastest pole of the linearised plant
+//!   (for the arm at `step` = 1 ms: `h` = 1 ms, `h |lambda| ~ 0.04`; its statistics agree with
+//!   `h` = 0.5 ms and 0.25 ms to four digits).
 //!
 //! Runs are independent and seeded per run (`seed`, run index), so the result does not depend on
-//! how rayon schedules them.
+//! how rayon schedules them or on the number of threads.
+//!
+//! With the thesis's own `sigma = 0.05` the arm's errors are about three times the published ones
+//! (30 degrees: mean 2.8 mm, max 10.5 mm against 1.0 / 3.0 mm). An open-loop arm hangs on its
+//! gravity torque, and a 5 % error in `l1` scales that torque by 5 %: at the place pose the tip
+//! settles several millimetres off (1 sigma of `l1` alone: about 2 mm RMS over the cycle), and the
+//! lengths also enter the tip's kinematics. The published statistics are reproduced, all four
+//! within about 20 %, with `sigma = 0.05 / 3`, that is if the thesis's "5 %" is a 3-sigma bound;
+//! see the golden test.
 
 use std::time::Instant;
 
+use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
 use super::verify::{simulate, SimOptions};
 use super::{Feedforward, InversionError};
-use crate::model::Plant;
+use crate::model::{linearize, Plant};
 use crate::motion::Reference;
 
 /// Settings of a Monte Carlo study.
@@ -22,16 +54,36 @@ use crate::motion::Reference;
 pub struct StudySettings {
     /// Number of runs (the thesis uses 2000).
     pub runs: usize,
-    /// Relative standard deviation of the parameter perturbations (the thesis uses 0.05).
+    /// Relative standard deviation of the parameter perturbations (the thesis states 0.05).
     pub relative_std: f64,
     /// Range (Hz) of the uniformly drawn actuator bandwidth (the thesis uses 500-5000 Hz); `None`: ideal.
     pub actuator_bandwidth: Option<(f64, f64)>,
     /// Seed of the random draws.
     pub seed: u64,
-    /// Simulation step refinement (see [`SimOptions::refinement`]).
-    pub refinement: usize,
+    /// Simulation substeps per inversion step (see [`SimOptions::refinement`]); `None`:
+    /// [`verification_refinement`].
+    pub refinement: Option<usize>,
+    /// Names of the parameters to perturb (see [`Plant::uncertain_parameters`]); `None`: those
+    /// the plant perturbs by default. Ignored for plants whose parameters are not named.
+    pub perturbed_parameters: Option<Vec<String>>,
     /// Deadline.
     pub deadline: Option<Instant>,
+}
+
+impl StudySettings {
+    /// The thesis's study (Section 6.5.4): `runs` runs, `sigma` = 5 %, bandwidth 500-5000 Hz,
+    /// automatic simulation step, the plant's default parameters, no deadline.
+    pub fn thesis(runs: usize, seed: u64) -> Self {
+        StudySettings {
+            runs,
+            relative_std: 0.05,
+            actuator_bandwidth: Some((500.0, 5000.0)),
+            seed,
+            refinement: None,
+            perturbed_parameters: None,
+            deadline: None,
+        }
+    }
 }
 
 /// Summary of a study.
@@ -53,10 +105,59 @@ pub struct Study {
     pub lower: Vec<Vec<f64>>,
     /// Highest output of all runs at each time, per output.
     pub upper: Vec<Vec<f64>>,
+    /// Simulation substeps per inversion step used.
+    pub refinement: usize,
+    /// Simulation step used (s).
+    pub step: f64,
+    /// Names of the parameters perturbed (empty for plants whose parameters are not named).
+    pub perturbed_parameters: Vec<&'static str>,
 }
 
 /// Smallest factor a perturbation may apply (keeps masses and lengths positive at large sigma).
 const MIN_FACTOR: f64 = 0.05;
+
+/// Bound on `h |lambda_max|` of the automatic simulation step: RK4's relative error per step on
+/// the fastest mode is then about `(h lambda)^5 / 120 < 1e-7`.
+pub const RK4_ACCURACY_BOUND: f64 = 0.1;
+
+/// Largest automatic refinement.
+const MAX_REFINEMENT: usize = 16;
+
+/// The smallest number of simulation substeps per inversion `step` (1 to 16) with
+/// `(step / substeps) |lambda_max| <= RK4_ACCURACY_BOUND`, `lambda_max` the fastest pole of the
+/// plant linearised about its equilibrium. The command is piecewise linear between the inversion
+/// steps, so substeps only serve the plant's own dynamics. 2 if the poles cannot be computed.
+pub fn verification_refinement(plant: &dyn Plant, step: f64) -> usize {
+    let lin = linearize(plant);
+    let n = lin.mass.nrows();
+    let Some(inv) = lin.mass.clone().try_inverse() else {
+        return 2;
+    };
+    let mut a = DMatrix::zeros(2 * n, 2 * n);
+    a.view_mut((0, n), (n, n)).fill_with_identity();
+    a.view_mut((n, 0), (n, n))
+        .copy_from(&(-&inv * &lin.stiffness));
+    a.view_mut((n, n), (n, n))
+        .copy_from(&(-&inv * &lin.damping));
+    let fastest = a
+        .complex_eigenvalues()
+        .iter()
+        .map(|l| l.norm())
+        .fold(0.0f64, f64::max);
+    if !fastest.is_finite() {
+        return 2;
+    }
+    ((step * fastest / RK4_ACCURACY_BOUND).ceil() as usize).clamp(1, MAX_REFINEMENT)
+}
+
+/// The index in `names` of the first name that is not one of the plant's uncertain parameters;
+/// `Some(0)` for any list if the plant's parameters are not named.
+pub fn unknown_parameter(plant: &dyn Plant, names: &[String]) -> Option<usize> {
+    let known = plant.uncertain_parameters();
+    names
+        .iter()
+        .position(|n| !known.iter().any(|p| p.name == n))
+}
 
 /// Run the study of `ff` (computed for `plant` and `reference`).
 pub fn monte_carlo(
@@ -65,12 +166,24 @@ pub fn monte_carlo(
     ff: &Feedforward,
     settings: &StudySettings,
 ) -> Result<Study, InversionError> {
+    let refinement = settings
+        .refinement
+        .unwrap_or_else(|| verification_refinement(plant, ff.step))
+        .max(1);
+    let named = plant.uncertain_parameters();
+    let mask: Vec<bool> = named
+        .iter()
+        .map(|p| match &settings.perturbed_parameters {
+            Some(list) => list.iter().any(|n| n == p.name),
+            None => p.perturbed_by_default,
+        })
+        .collect();
     let nominal = simulate(
         plant,
         reference,
         ff,
         &SimOptions {
-            refinement: settings.refinement,
+            refinement,
             deadline: settings.deadline,
             ..SimOptions::default()
         },
@@ -94,9 +207,18 @@ pub fn monte_carlo(
                 settings.seed ^ (run as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
             );
             let sigma = settings.relative_std;
+            let mut index = 0;
             let mut factor = || {
+                // Every parameter draws, held or not, so that the stream does not depend on
+                // which parameters are perturbed.
                 let g: f64 = StandardNormal.sample(&mut rng);
-                (1.0 + sigma * g).max(MIN_FACTOR)
+                let perturb = mask.get(index).copied().unwrap_or(named.is_empty());
+                index += 1;
+                if perturb {
+                    (1.0 + sigma * g).max(MIN_FACTOR)
+                } else {
+                    1.0
+                }
             };
             let perturbed = plant.perturbed(&mut factor);
             let bandwidth = settings.actuator_bandwidth.map(|(lo, hi)| {
@@ -107,7 +229,7 @@ pub fn monte_carlo(
                 }
             });
             let options = SimOptions {
-                refinement: settings.refinement,
+                refinement,
                 actuator_bandwidth: bandwidth,
                 own_equilibrium: true,
                 deadline: settings.deadline,
@@ -166,6 +288,14 @@ pub fn monte_carlo(
         t: nominal.t,
         lower: acc.lower,
         upper: acc.upper,
+        refinement,
+        step: nominal.step,
+        perturbed_parameters: named
+            .iter()
+            .zip(&mask)
+            .filter(|(_, &on)| on)
+            .map(|(p, _)| p.name)
+            .collect(),
     })
 }
 
@@ -201,37 +331,146 @@ mod tests {
         (arm, reference, ff)
     }
 
-    #[test]
-    fn zero_perturbation_reproduces_the_nominal_run_and_seeds_repeat() {
-        let (arm, reference, ff) = arm_case();
-        let base = StudySettings {
-            runs: 4,
+    fn quiet(runs: usize) -> StudySettings {
+        StudySettings {
             relative_std: 0.0,
             actuator_bandwidth: None,
-            seed: 7,
-            refinement: 1,
-            deadline: None,
-        };
-        let s = monte_carlo(&arm, &reference, &ff, &base).unwrap();
-        for r in &s.rms {
-            assert!((r - s.nominal_rms).abs() < 1e-12 * s.nominal_rms.max(1e-12));
+            ..StudySettings::thesis(runs, 7)
         }
-        let noisy = StudySettings {
-            relative_std: 0.05,
-            actuator_bandwidth: Some((500.0, 5000.0)),
-            runs: 16,
-            ..base
-        };
+    }
+
+    #[test]
+    fn zero_perturbation_and_no_lag_reproduce_the_nominal_rms_exactly() {
+        let (arm, reference, ff) = arm_case();
+        let s = monte_carlo(&arm, &reference, &ff, &quiet(4)).unwrap();
+        assert!(s.nominal_rms > 0.0);
+        for r in &s.rms {
+            assert_eq!(*r, s.nominal_rms);
+        }
+        assert_eq!(s.mean_rms, s.nominal_rms);
+        assert_eq!(s.max_rms, s.nominal_rms);
+        // The nominal run is the verification of the feedforward at the same step.
+        let v = simulate(
+            &arm,
+            &reference,
+            &ff,
+            &SimOptions {
+                refinement: s.refinement,
+                ..SimOptions::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(v.rms_total, s.nominal_rms);
+        assert_eq!(s.lower, s.upper, "identical runs make a band of zero width");
+    }
+
+    #[test]
+    fn seeded_runs_repeat_and_perturbations_hurt() {
+        let (arm, reference, ff) = arm_case();
+        let noisy = StudySettings::thesis(16, 7);
         let a = monte_carlo(&arm, &reference, &ff, &noisy).unwrap();
         let b = monte_carlo(&arm, &reference, &ff, &noisy).unwrap();
         assert_eq!(a.rms, b.rms, "seeded runs must repeat");
         assert!(
-            a.mean_rms > s.nominal_rms,
+            a.mean_rms > a.nominal_rms,
             "perturbations should hurt on average"
         );
         assert!(a.max_rms >= a.percentiles[3].1 && a.percentiles[3].1 >= a.percentiles[0].1);
         for i in 0..a.t.len() {
             assert!(a.lower[0][i] <= a.upper[0][i]);
+        }
+        let other = monte_carlo(
+            &arm,
+            &reference,
+            &ff,
+            &StudySettings {
+                seed: 8,
+                ..noisy.clone()
+            },
+        )
+        .unwrap();
+        assert_ne!(a.rms, other.rms, "another seed draws other plants");
+    }
+
+    #[test]
+    fn statistics_do_not_depend_on_the_number_of_threads() {
+        let (arm, reference, ff) = arm_case();
+        let settings = StudySettings::thesis(24, 3);
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| monte_carlo(&arm, &reference, &ff, &settings).unwrap())
+        };
+        let one = on(1);
+        for threads in [2, 3] {
+            let many = on(threads);
+            assert_eq!(one.rms, many.rms, "{threads} threads");
+            assert_eq!(one.mean_rms, many.mean_rms);
+            assert_eq!(one.max_rms, many.max_rms);
+            assert_eq!(one.percentiles, many.percentiles);
+            assert_eq!(one.lower, many.lower);
+            assert_eq!(one.upper, many.upper);
+        }
+    }
+
+    #[test]
+    fn the_thesis_list_holds_the_encoder_mass_unless_asked() {
+        let (arm, reference, ff) = arm_case();
+        let thesis = StudySettings {
+            actuator_bandwidth: None,
+            ..StudySettings::thesis(12, 5)
+        };
+        let a = monte_carlo(&arm, &reference, &ff, &thesis).unwrap();
+        assert!(!a.perturbed_parameters.contains(&"joint_mass"));
+        assert_eq!(a.perturbed_parameters.len(), 8);
+        let only = |names: &[&str]| {
+            let s = StudySettings {
+                perturbed_parameters: Some(names.iter().map(|n| n.to_string()).collect()),
+                ..thesis.clone()
+            };
+            monte_carlo(&arm, &reference, &ff, &s).unwrap()
+        };
+        // Listing the defaults explicitly is the same study (the draws do not depend on the list).
+        let listed = only(&a.perturbed_parameters.clone());
+        assert_eq!(listed.rms, a.rms);
+        let mb = only(&["joint_mass"]);
+        assert_eq!(mb.perturbed_parameters, ["joint_mass"]);
+        assert!(
+            mb.mean_rms > 2.0 * mb.nominal_rms,
+            "m_B moves the arm's gravity torque"
+        );
+        let none = only(&[]);
+        assert!(none.rms.iter().all(|r| *r == none.nominal_rms));
+        assert_eq!(
+            unknown_parameter(&arm, &["link1_mass".into(), "mass".into()]),
+            Some(1)
+        );
+        assert_eq!(unknown_parameter(&arm, &["joint_mass".into()]), None);
+    }
+
+    #[test]
+    fn automatic_step_resolves_the_fastest_pole() {
+        let arm = FlexibleArm::default();
+        // The arm's fastest linearised pole is near 38 rad/s (the passive joint's mode).
+        assert_eq!(verification_refinement(&arm, 1e-3), 1);
+        assert_eq!(verification_refinement(&arm, 1e-2), 4);
+        let (_, reference, ff) = arm_case();
+        let fine = monte_carlo(
+            &arm,
+            &reference,
+            &ff,
+            &StudySettings {
+                refinement: Some(4),
+                ..StudySettings::thesis(8, 2)
+            },
+        )
+        .unwrap();
+        let auto = monte_carlo(&arm, &reference, &ff, &StudySettings::thesis(8, 2)).unwrap();
+        assert_eq!(auto.refinement, 1);
+        for (a, f) in auto.rms.iter().zip(&fine.rms) {
+            assert!((a - f).abs() < 1e-3 * f, "h = 1 ms {a} vs 0.25 ms {f}");
         }
     }
 
@@ -240,12 +479,8 @@ mod tests {
         let (arm, reference, ff) = arm_case();
         let study = |f: f64| {
             let s = StudySettings {
-                runs: 1,
-                relative_std: 0.0,
                 actuator_bandwidth: Some((f, f)),
-                seed: 1,
-                refinement: 2,
-                deadline: None,
+                ..quiet(1)
             };
             monte_carlo(&arm, &reference, &ff, &s).unwrap().mean_rms
         };

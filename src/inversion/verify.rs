@@ -101,8 +101,8 @@ pub fn simulate(
     let mut x = DVector::zeros(dim);
     x.rows_mut(0, n).copy_from(&z0);
 
-    let mut sim = Sim::new(plant, ff, lag);
     let refinement = options.refinement.max(1);
+    let mut sim = Sim::new(plant, ff, lag, refinement);
     let h = ff.step / refinement as f64;
     let steps = ((ff.samples.len() / m - 1) * refinement).max(1);
     let record_every = ((ff.output_step / h).round() as usize).max(1);
@@ -219,13 +219,18 @@ struct Lag {
     w: f64,
     /// `a` at every command sample.
     at_samples: Vec<f64>,
+    /// Half the simulation step: RK4 asks for the force at whole multiples of it.
+    half: f64,
+    /// `exp(-w j half)` for `j = 0..=2 refinement`.
+    decay: Vec<f64>,
 }
 
 impl Lag {
-    fn new(w: f64, ff: &Feedforward) -> Self {
+    fn new(w: f64, ff: &Feedforward, refinement: usize) -> Self {
         let m = ff.inputs;
         let count = ff.samples.len() / m;
         let h = ff.step;
+        let decay_h = (-w * h).exp();
         let mut at = Vec::with_capacity(ff.samples.len());
         at.extend_from_slice(&ff.samples[..m]);
         for k in 0..count - 1 {
@@ -238,17 +243,36 @@ impl Lag {
                     ff.samples[(k + 1) * m + r],
                     h,
                     h,
+                    decay_h,
                 );
                 at.push(value);
             }
         }
-        Lag { w, at_samples: at }
+        let half = h / (2 * refinement) as f64;
+        let decay = (0..=2 * refinement)
+            .map(|j| (-w * j as f64 * half).exp())
+            .collect();
+        Lag {
+            w,
+            at_samples: at,
+            half,
+            decay,
+        }
     }
 
-    /// `a(tau)` from `a(0) = a0` under `u = u0 + (u1 - u0) tau / h`.
-    fn advance(w: f64, a0: f64, u0: f64, u1: f64, h: f64, tau: f64) -> f64 {
+    /// `a(tau)` from `a(0) = a0` under `u = u0 + (u1 - u0) tau / h`; `decay = exp(-w tau)`.
+    fn advance(w: f64, a0: f64, u0: f64, u1: f64, h: f64, tau: f64, decay: f64) -> f64 {
         let s = (u1 - u0) / h;
-        u0 + s * tau - s / w + (a0 - u0 + s / w) * (-w * tau).exp()
+        u0 + s * tau - s / w + (a0 - u0 + s / w) * decay
+    }
+
+    /// `exp(-w tau)`, from the table when `tau` is a multiple of half a simulation step.
+    fn decay(&self, tau: f64) -> f64 {
+        let j = (tau / self.half).round();
+        match self.decay.get(j as usize) {
+            Some(&d) if j >= 0.0 && (tau - j * self.half).abs() <= 1e-9 * self.half => d,
+            _ => (-self.w * tau).exp(),
+        }
     }
 
     fn force_at(&self, ff: &Feedforward, t: f64, out: &mut DVector<f64>) {
@@ -257,6 +281,7 @@ impl Lag {
         let pos = (t / ff.step).max(0.0);
         let k = (pos.floor() as usize).min(last);
         let tau = t - k as f64 * ff.step;
+        let decay = self.decay(tau);
         for r in 0..m {
             let a0 = self.at_samples[k * m + r];
             let u0 = ff.samples[k * m + r];
@@ -265,7 +290,7 @@ impl Lag {
             } else {
                 u0
             };
-            out[r] = Self::advance(self.w, a0, u0, u1, ff.step, tau);
+            out[r] = Self::advance(self.w, a0, u0, u1, ff.step, tau, decay);
         }
     }
 }
@@ -278,6 +303,8 @@ struct Sim<'a> {
     n: usize,
     /// For linear plants: `M^{-1} [K, C, B]`.
     linear: Option<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)>,
+    /// The plant has a closed-form [`Plant::acceleration`].
+    closed_form: bool,
     z: DVector<f64>,
     zd: DVector<f64>,
     u: DVector<f64>,
@@ -288,9 +315,15 @@ struct Sim<'a> {
 }
 
 impl<'a> Sim<'a> {
-    fn new(plant: &'a dyn Plant, ff: &'a Feedforward, lag: Option<f64>) -> Self {
+    fn new(plant: &'a dyn Plant, ff: &'a Feedforward, lag: Option<f64>, refinement: usize) -> Self {
         let n = plant.dofs();
         let m = plant.inputs();
+        let closed_form = plant.acceleration(
+            &vec![0.0; n],
+            &vec![0.0; n],
+            &vec![0.0; m],
+            &mut vec![0.0; n],
+        );
         let linear = plant.as_linear().and_then(|lin| {
             let lu = lin.mass().clone().lu();
             Some((
@@ -302,9 +335,10 @@ impl<'a> Sim<'a> {
         Sim {
             plant,
             ff,
-            lag: lag.map(|w| Lag::new(w, ff)),
+            lag: lag.map(|w| Lag::new(w, ff, refinement)),
             n,
             linear,
+            closed_form,
             z: DVector::zeros(n),
             zd: DVector::zeros(n),
             u: DVector::zeros(m),
@@ -317,12 +351,20 @@ impl<'a> Sim<'a> {
 
     fn rhs(&mut self, t: f64, x: &DVector<f64>, out: &mut DVector<f64>) -> bool {
         let n = self.n;
-        self.z.copy_from(&x.rows(0, n));
-        self.zd.copy_from(&x.rows(n, n));
         match &self.lag {
             Some(lag) => lag.force_at(self.ff, t, &mut self.u),
             None => self.ff.force_at(t, &mut self.u),
         }
+        if self.closed_form && self.linear.is_none() {
+            let (z, zd) = x.as_slice().split_at(n);
+            let (velocity, acceleration) = out.as_mut_slice().split_at_mut(n);
+            velocity.copy_from_slice(zd);
+            self.plant
+                .acceleration(z, zd, self.u.as_slice(), acceleration);
+            return acceleration.iter().all(|v| v.is_finite());
+        }
+        self.z.copy_from(&x.rows(0, n));
+        self.zd.copy_from(&x.rows(n, n));
         out.rows_mut(0, n).copy_from(&self.zd);
         if let Some((ak, ac, ab)) = &self.linear {
             let mut acc = out.rows_mut(n, n);

@@ -13,7 +13,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{ModelError, Plant};
+use super::{ModelError, Plant, UncertainParameter};
 
 /// Parameters of the flexible arm (SI units). [`Default`] is Table 9 with the documented damping.
 #[derive(Debug, Clone, PartialEq)]
@@ -121,6 +121,39 @@ impl FlexibleArm {
         0.5 * self.link2_mass * self.link1_length * self.link2_length
     }
 
+    /// `M_11` of Eq. 131 without its `theta_2`-dependent part `2 k cos(theta_2)`.
+    fn m11_constant(&self) -> f64 {
+        self.motor_inertia
+            + self.coupling_inertia
+            + self.link1_inertia
+            + (self.link2_mass + self.joint_mass) * self.link1_length * self.link1_length
+            + self.link2_inertia
+    }
+
+    /// The bias of Eq. 131 (everything but `M z''` and `B u`, gravity moved to the left-hand side)
+    /// from the sines `s1 = sin(theta_1)`, `s2 = sin(theta_2)`, `s12 = sin(theta_1 + theta_2)`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn bias_terms(&self, t2: f64, w1: f64, w2: f64, s1: f64, s2: f64, s12: f64) -> (f64, f64) {
+        let k = self.coupling();
+        let g = self.gravity;
+        let grav2 = 0.5 * self.link2_mass * g * self.link2_length * s12;
+        let grav1 = (0.5 * self.link1_mass + self.link2_mass + self.joint_mass)
+            * g
+            * self.link1_length
+            * s1
+            + grav2;
+        let coulomb = if self.coulomb_friction > 0.0 {
+            self.coulomb_friction * (w1 / self.coulomb_velocity).tanh()
+        } else {
+            0.0
+        };
+        (
+            -k * s2 * w2 * (2.0 * w1 + w2) + self.motor_damping * w1 + coulomb + grav1,
+            k * s2 * w1 * w1 + self.joint_damping * w2 + self.joint_stiffness * t2 + grav2,
+        )
+    }
+
     /// Kinetic plus potential energy (for tests of the model's consistency).
     pub fn energy(&self, z: &DVector<f64>, zd: &DVector<f64>) -> f64 {
         let mut m = DMatrix::zeros(2, 2);
@@ -148,38 +181,35 @@ impl Plant for FlexibleArm {
         let c2 = z[1].cos();
         let k = self.coupling();
         let j2 = self.link2_inertia;
-        let m11 = self.motor_inertia
-            + self.coupling_inertia
-            + self.link1_inertia
-            + (self.link2_mass + self.joint_mass) * self.link1_length * self.link1_length
-            + 2.0 * k * c2
-            + j2;
         let m12 = k * c2 + j2;
-        out[(0, 0)] = m11;
+        out[(0, 0)] = self.m11_constant() + 2.0 * k * c2;
         out[(0, 1)] = m12;
         out[(1, 0)] = m12;
         out[(1, 1)] = j2;
     }
     fn bias(&self, z: &DVector<f64>, zd: &DVector<f64>, out: &mut DVector<f64>) {
         let (t1, t2) = (z[0], z[1]);
-        let (w1, w2) = (zd[0], zd[1]);
+        let (b0, b1) = self.bias_terms(t2, zd[0], zd[1], t1.sin(), t2.sin(), (t1 + t2).sin());
+        out[0] = b0;
+        out[1] = b1;
+    }
+    /// Eq. 131 solved for the accelerations with the closed-form inverse of the 2 x 2 mass matrix,
+    /// the trigonometric terms evaluated once.
+    fn acceleration(&self, z: &[f64], zd: &[f64], u: &[f64], zdd: &mut [f64]) -> bool {
+        let (s1, c1) = z[0].sin_cos();
+        let (s2, c2) = z[1].sin_cos();
+        let s12 = s1 * c2 + c1 * s2;
+        let (b0, b1) = self.bias_terms(z[1], zd[0], zd[1], s1, s2, s12);
         let k = self.coupling();
-        let s2 = t2.sin();
-        let g = self.gravity;
-        let grav2 = 0.5 * self.link2_mass * g * self.link2_length * (t1 + t2).sin();
-        let grav1 = (0.5 * self.link1_mass + self.link2_mass + self.joint_mass)
-            * g
-            * self.link1_length
-            * t1.sin()
-            + grav2;
-        let coulomb = if self.coulomb_friction > 0.0 {
-            self.coulomb_friction * (w1 / self.coulomb_velocity).tanh()
-        } else {
-            0.0
-        };
-        // Eq. 131 with f moved to the left-hand side.
-        out[0] = -k * s2 * w2 * (2.0 * w1 + w2) + self.motor_damping * w1 + coulomb + grav1;
-        out[1] = k * s2 * w1 * w1 + self.joint_damping * w2 + self.joint_stiffness * t2 + grav2;
+        let j2 = self.link2_inertia;
+        let m11 = self.m11_constant() + 2.0 * k * c2;
+        let m12 = k * c2 + j2;
+        // B = [1, 0]^T.
+        let (r0, r1) = (u[0] - b0, -b1);
+        let det = m11 * j2 - m12 * m12;
+        zdd[0] = (j2 * r0 - m12 * r1) / det;
+        zdd[1] = (m11 * r1 - m12 * r0) / det;
+        true
     }
     fn input_matrix(&self, _z: &DVector<f64>, out: &mut DMatrix<f64>) {
         out[(0, 0)] = 1.0;
@@ -223,8 +253,13 @@ impl Plant for FlexibleArm {
         };
         true
     }
-    /// Section 6.5.4: motor inertia, link masses and lengths (the link inertias follow as
-    /// `m l^2`), joint mass, spring stiffness and both damping coefficients.
+    /// Section 6.5.4: "the motor moment of inertia, the masses and lengths of the links (and hence
+    /// the related moment of inertia), the stiffness of the rotational spring and the entries of
+    /// the damping matrix". The link inertias follow as `m l^2` (Table 9's `J1`, `J2` are
+    /// `m l^2 / 3`, uniform rods about their joints). The encoder mass `m_B` and the coupling
+    /// inertia `J_d` are not in the thesis's list: they are drawn but held at nominal unless
+    /// asked for (see [`Plant::uncertain_parameters`]). `m_B` is the largest mass of the arm and
+    /// dominates its gravity torque, so perturbing it roughly doubles the spread of the errors.
     fn perturbed(&self, factor: &mut dyn FnMut() -> f64) -> Box<dyn Plant> {
         let mut p = self.clone();
         let (fm1, fl1, fm2, fl2) = (factor(), factor(), factor(), factor());
@@ -239,7 +274,29 @@ impl Plant for FlexibleArm {
         p.joint_stiffness *= factor();
         p.motor_damping *= factor();
         p.joint_damping *= factor();
+        p.coupling_inertia *= factor();
         Box::new(p)
+    }
+    fn uncertain_parameters(&self) -> &'static [UncertainParameter] {
+        const fn p(name: &'static str, perturbed_by_default: bool) -> UncertainParameter {
+            UncertainParameter {
+                name,
+                perturbed_by_default,
+            }
+        }
+        const LIST: [UncertainParameter; 10] = [
+            p("link1_mass", true),
+            p("link1_length", true),
+            p("link2_mass", true),
+            p("link2_length", true),
+            p("motor_inertia", true),
+            p("joint_mass", false),
+            p("joint_stiffness", true),
+            p("motor_damping", true),
+            p("joint_damping", true),
+            p("coupling_inertia", false),
+        ];
+        &LIST
     }
 }
 
@@ -255,6 +312,89 @@ mod tests {
         let zd = DVector::from_vec(vec![1.5, -2.0]);
         testing::check_output_derivatives(&arm, &z, &zd);
         testing::check_inverse_output(&arm, &z);
+    }
+
+    #[test]
+    fn closed_form_acceleration_solves_the_mass_matrix() {
+        let arm = FlexibleArm {
+            coulomb_friction: 0.01,
+            ..FlexibleArm::default()
+        };
+        for (i, (z, zd, u)) in [
+            ([0.0, 0.0], [0.0, 0.0], 0.0),
+            ([0.4, -0.3], [1.5, -2.0], 0.2),
+            ([-1.2, 0.9], [-0.3, 4.0], -0.5),
+            ([2.5, -1.4], [2e-4, 0.1], 1.0),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let (zv, zdv) = (DVector::from_row_slice(&z), DVector::from_row_slice(&zd));
+            let mut m = DMatrix::zeros(2, 2);
+            let mut b = DVector::zeros(2);
+            arm.mass(&zv, &mut m);
+            arm.bias(&zv, &zdv, &mut b);
+            let expected = m
+                .lu()
+                .solve(&(DVector::from_vec(vec![u, 0.0]) - b))
+                .unwrap();
+            let mut zdd = [0.0; 2];
+            assert!(arm.acceleration(&z, &zd, &[u], &mut zdd));
+            for j in 0..2 {
+                assert!(
+                    (zdd[j] - expected[j]).abs() <= 1e-12 * (1.0 + expected[j].abs()),
+                    "case {i}, z''[{j}] = {} vs {}",
+                    zdd[j],
+                    expected[j]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn perturbs_the_thesis_parameters_in_the_listed_order() {
+        let arm = FlexibleArm::default();
+        let list = arm.uncertain_parameters();
+        let mut calls = 0;
+        let p = arm.perturbed(&mut || {
+            calls += 1;
+            1.0
+        });
+        assert_eq!(calls, list.len(), "one factor per listed parameter");
+        let mut y = DVector::zeros(1);
+        p.output(&DVector::from_vec(vec![0.3, 0.1]), &mut y);
+        let mut y0 = DVector::zeros(1);
+        arm.output(&DVector::from_vec(vec![0.3, 0.1]), &mut y0);
+        assert_eq!(y, y0, "unit factors leave the arm unchanged");
+        // Doubling only the k-th factor changes the parameter named k-th.
+        for (k, param) in list.iter().enumerate() {
+            let mut i = 0;
+            let p = arm.perturbed(&mut || {
+                i += 1;
+                if i == k + 1 {
+                    2.0
+                } else {
+                    1.0
+                }
+            });
+            let mut m = DMatrix::zeros(2, 2);
+            let mut b = DVector::zeros(2);
+            let mut m0 = DMatrix::zeros(2, 2);
+            let mut b0 = DVector::zeros(2);
+            let z = DVector::from_vec(vec![0.3, 0.1]);
+            let zd = DVector::from_vec(vec![0.5, 0.7]);
+            p.mass(&z, &mut m);
+            p.bias(&z, &zd, &mut b);
+            arm.mass(&z, &mut m0);
+            arm.bias(&z, &zd, &mut b0);
+            assert!(m != m0 || b != b0, "{} has no effect", param.name);
+        }
+        let held: Vec<_> = list
+            .iter()
+            .filter(|p| !p.perturbed_by_default)
+            .map(|p| p.name)
+            .collect();
+        assert_eq!(held, ["joint_mass", "coupling_inertia"]);
     }
 
     #[test]

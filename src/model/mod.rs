@@ -126,10 +126,34 @@ pub trait Plant: Send + Sync {
     fn as_linear(&self) -> Option<&LinearPlant> {
         None
     }
+    /// Closed-form forward dynamics `z'' = M(z)^{-1} (B(z) u - b(z, z'))`, written into `zdd`
+    /// (`n`), for plants whose mass matrix is small enough to invert by formula: the hot path of
+    /// the verification and Monte Carlo simulations. Slices, so that a caller can pass the halves
+    /// of a state vector without copying them. Returns `false` when the plant has no closed form
+    /// (the default): callers then assemble `M`, `b` and `B` and solve. A singular `M` shows as
+    /// non-finite values in `zdd`.
+    fn acceleration(&self, _z: &[f64], _zd: &[f64], _u: &[f64], _zdd: &mut [f64]) -> bool {
+        false
+    }
     /// A copy of the plant with its uncertain physical parameters multiplied by factors drawn from
     /// `factor` (one call per parameter, e.g. `1 + 0.05 N(0, 1)`), for the Monte Carlo study of
     /// thesis Section 6.5.4.
     fn perturbed(&self, factor: &mut dyn FnMut() -> f64) -> Box<dyn Plant>;
+    /// The parameters that [`Plant::perturbed`] multiplies, in the order in which it calls
+    /// `factor`, each with whether the study perturbs it unless told otherwise. Empty (the
+    /// default): the parameters are not named and every factor is applied.
+    fn uncertain_parameters(&self) -> &'static [UncertainParameter] {
+        &[]
+    }
+}
+
+/// A physical parameter that [`Plant::perturbed`] may perturb.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UncertainParameter {
+    /// Its name (the plant's wire field name).
+    pub name: &'static str,
+    /// Whether a study perturbs it when the caller does not list the parameters itself.
+    pub perturbed_by_default: bool,
 }
 
 /// The linearisation of a plant about `z = 0, z' = 0` (its static equilibrium):
