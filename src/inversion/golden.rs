@@ -223,6 +223,57 @@ fn flexible_arm_section_6_5_pick_and_place() {
     }
 }
 
+/// Section 6.5.4's Monte Carlo study of the arm: 2000 runs with Gaussian parameter errors and a
+/// first-order actuator lag of 500-5000 Hz; published RMS errors, mean / max: 1.0 / 3.0 mm at
+/// 30 degrees, 1.8 / 5.6 mm at 50 degrees.
+///
+/// With the thesis's stated `sigma = 5 %` the errors come out about 2.7 times larger (2000 runs,
+/// seed 1: 2.72 / 10.5 mm and 4.46 / 17.8 mm; see [`super::robustness`] for why). They are
+/// reproduced with `sigma = 5 % / 3` (the "5 %" read as a 3-sigma bound); 2000 runs, seed 1:
+/// 0.92 / 4.0 mm and 1.53 / 6.8 mm. Here 200 runs: the mean within 25 % of the thesis's (its
+/// sampling error over 200 runs is about 5 %; perturbing the encoder mass as well would add
+/// about 50 %); the 200-run maximum, which can only be lower than a 2000-run one, between 0.6
+/// and 1.4 times the thesis's maximum. With `sigma = 5 %` the mean must be 2 to 3.5 times the thesis's.
+#[test]
+fn flexible_arm_section_6_5_4_monte_carlo() {
+    use super::robustness::{monte_carlo, StudySettings};
+    let arm = FlexibleArm::default();
+    for (opening, rest, thesis_mean, thesis_max) in
+        [(30.0, 1.0, 1.0e-3, 3.0e-3), (50.0, 2.0, 1.8e-3, 5.6e-3)]
+    {
+        let reference = pick_and_place(&arm, opening, rest);
+        let ff = solve(&arm, &reference, &Settings::new(1e-3, 1e-2)).unwrap();
+        let third = StudySettings {
+            relative_std: 0.05 / 3.0,
+            ..StudySettings::thesis(200, 1)
+        };
+        let s = monte_carlo(&arm, &reference, &ff, &third).unwrap();
+        let stated = monte_carlo(&arm, &reference, &ff, &StudySettings::thesis(200, 1)).unwrap();
+        eprintln!(
+            "arm {opening} deg, 200 runs, sigma 5%/3: mean {:.3} max {:.3} p50 {:.3} p90 {:.3} p99 {:.3} mm; sigma 5%: mean {:.3} max {:.3} mm; thesis {:.1} / {:.1} mm",
+            s.mean_rms * 1e3, s.max_rms * 1e3, s.percentiles[0].1 * 1e3, s.percentiles[1].1 * 1e3,
+            s.percentiles[3].1 * 1e3, stated.mean_rms * 1e3, stated.max_rms * 1e3,
+            thesis_mean * 1e3, thesis_max * 1e3
+        );
+        assert!(s.perturbed_parameters.len() == 8 && s.refinement == 1);
+        assert!(
+            (s.mean_rms / thesis_mean - 1.0).abs() < 0.25,
+            "{opening} deg: mean {} vs thesis {thesis_mean}",
+            s.mean_rms
+        );
+        assert!(
+            (0.6..1.4).contains(&(s.max_rms / thesis_max)),
+            "{opening} deg: max {} vs thesis {thesis_max}",
+            s.max_rms
+        );
+        assert!(
+            (2.0..3.5).contains(&(stated.mean_rms / thesis_mean)),
+            "{opening} deg, sigma 5 %: mean {} vs thesis {thesis_mean}",
+            stated.mean_rms
+        );
+    }
+}
+
 /// A random chain of `n` masses with `m` dense inputs and outputs that mix actuated and unactuated
 /// coordinates (non-collocated).
 fn random_plant(seed: u64, n: usize, m: usize) -> LinearPlant {

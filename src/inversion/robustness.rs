@@ -29,13 +29,17 @@
 //! Runs are independent and seeded per run (`seed`, run index), so the result does not depend on
 //! how rayon schedules them or on the number of threads.
 //!
-//! With the thesis's own `sigma = 0.05` the arm's errors are about three times the published ones
-//! (30 degrees: mean 2.8 mm, max 10.5 mm against 1.0 / 3.0 mm). An open-loop arm hangs on its
-//! gravity torque, and a 5 % error in `l1` scales that torque by 5 %: at the place pose the tip
-//! settles several millimetres off (1 sigma of `l1` alone: about 2 mm RMS over the cycle), and the
-//! lengths also enter the tip's kinematics. The published statistics are reproduced, all four
-//! within about 20 %, with `sigma = 0.05 / 3`, that is if the thesis's "5 %" is a 3-sigma bound;
-//! see the golden test.
+//! With the thesis's own `sigma = 0.05` the arm's errors are about 2.7 times the published ones
+//! (2000 runs, 30 degrees: mean 2.72 mm, max 10.5 mm against 1.0 / 3.0 mm; 50 degrees: 4.46 /
+//! 17.8 mm against 1.8 / 5.6 mm). This is physics, not a slip: the open-loop arm hangs on its
+//! gravity torque `(m1/2 + m2 + m_B) g l1 sin(theta_1)`, so a 5 % error in `l1` leaves the tip
+//! several millimetres off at the place pose (`l1` alone at 1 sigma: about 2 mm RMS over the
+//! cycle), and the lengths also enter the tip's kinematics. The published statistics are
+//! reproduced with `sigma = 0.05 / 3`, as if the thesis's "5 %" were a 3-sigma bound (2000 runs:
+//! means 0.92 and 1.53 mm, -8 % and -15 %; maxima 4.0 and 6.8 mm, +34 % and +21 %: this
+//! model's distribution has a longer tail than the thesis's, whose max is three times its mean).
+//! The first-order lag adds little here (500 Hz: nominal RMS 0.152 -> 0.157 mm), less than the
+//! thesis's Figure 57 suggests. See the golden test `flexible_arm_section_6_5_4_monte_carlo`.
 
 use std::time::Instant;
 

@@ -268,9 +268,10 @@ impl Lag {
 
     /// `exp(-w tau)`, from the table when `tau` is a multiple of half a simulation step.
     fn decay(&self, tau: f64) -> f64 {
-        let j = (tau / self.half).round();
-        match self.decay.get(j as usize) {
-            Some(&d) if j >= 0.0 && (tau - j * self.half).abs() <= 1e-9 * self.half => d,
+        // `tau >= 0`: truncation rounds (cheaper than `f64::round`, a library call).
+        let j = (tau / self.half + 0.5) as usize;
+        match self.decay.get(j) {
+            Some(&d) if (tau - j as f64 * self.half).abs() <= 1e-9 * self.half => d,
             _ => (-self.w * tau).exp(),
         }
     }
@@ -278,8 +279,8 @@ impl Lag {
     fn force_at(&self, ff: &Feedforward, t: f64, out: &mut DVector<f64>) {
         let m = ff.inputs;
         let last = ff.samples.len() / m - 1;
-        let pos = (t / ff.step).max(0.0);
-        let k = (pos.floor() as usize).min(last);
+        // Truncation is the floor for `t >= 0`.
+        let k = ((t / ff.step).max(0.0) as usize).min(last);
         let tau = t - k as f64 * ff.step;
         let decay = self.decay(tau);
         for r in 0..m {
