@@ -274,6 +274,28 @@ async fn robustness_study_through_http() {
     let mut big = body.clone();
     big["study"]["runs"] = json!(1_000_000);
     assert_points_at(ROBUSTNESS, &big, "/study/runs").await;
+    // Section 6.5.4's list by default (not the encoder mass), at the automatic step (1 ms).
+    let used: Vec<&str> = s["perturbed_parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(used.len(), 8, "{used:?}");
+    assert!(!used.contains(&"joint_mass"));
+    assert_eq!(d["settings"]["verification_step"], json!(0.001));
+    let mut named = body.clone();
+    named["study"]["perturbed_parameters"] = json!(["joint_mass"]);
+    let n = post(ROBUSTNESS, &named).await.json();
+    assert_eq!(n["study"]["perturbed_parameters"], json!(["joint_mass"]));
+    assert_ne!(n["study"]["rms_errors"], s["rms_errors"]);
+    let mut unknown = body.clone();
+    unknown["study"]["perturbed_parameters"] = json!(["link1_length", "link_length"]);
+    assert_points_at(ROBUSTNESS, &unknown, "/study/perturbed_parameters/1").await;
+    let mut crane = example("feedforward-crane-circle.json");
+    crane["study"] =
+        json!({"runs": 2, "relative_std": 0.05, "perturbed_parameters": ["load_mass"]});
+    assert_points_at(ROBUSTNESS, &crane, "/study/perturbed_parameters").await;
 }
 
 #[tokio::test]
