@@ -126,6 +126,20 @@ impl Plant for CranePlant {
         let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
         out.copy_from(&(crane.bias(&q_u, &qd, &platform) - crane.gravity_forces(&q_u)));
     }
+    /// Eq. 126 solved for the accelerations with fixed-size matrices (the mass matrix is positive
+    /// definite: Cholesky), for the verification's hot path.
+    fn acceleration(&self, z: &[f64], zd: &[f64], u: &[f64], zdd: &mut [f64]) -> bool {
+        let (crane, platform) = self.model();
+        let q_u = Vector2::new(z[2], z[3]);
+        let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
+        let rhs = Vector4::new(u[0], u[1], 0.0, 0.0) - crane.bias(&q_u, &qd, &platform)
+            + crane.gravity_forces(&q_u);
+        match crane.mass_matrix(&q_u, &platform).cholesky() {
+            Some(m) => zdd.copy_from_slice(m.solve(&rhs).as_slice()),
+            None => zdd.fill(f64::NAN),
+        }
+        true
+    }
     fn input_matrix(&self, _z: &DVector<f64>, out: &mut DMatrix<f64>) {
         out.fill(0.0);
         out[(0, 0)] = 1.0;
@@ -185,6 +199,28 @@ mod tests {
         let zd = DVector::from_vec(vec![0.5, -0.7, 1.2, 0.8]);
         testing::check_output_derivatives(&crane, &z, &zd);
         testing::check_inverse_output(&crane, &z);
+    }
+
+    #[test]
+    fn closed_form_acceleration_matches_the_generic_solve() {
+        let crane = CranePlant::default();
+        let z = DVector::from_vec(vec![0.3, -0.2, 0.25, -0.4]);
+        let zd = DVector::from_vec(vec![0.5, -0.7, 1.2, 0.8]);
+        let u = [3.0, -2.0];
+        let (mut m, mut b) = (DMatrix::zeros(4, 4), DVector::zeros(4));
+        crane.mass(&z, &mut m);
+        crane.bias(&z, &zd, &mut b);
+        let expected = m
+            .lu()
+            .solve(&(DVector::from_vec(vec![u[0], u[1], 0.0, 0.0]) - b))
+            .unwrap();
+        let mut zdd = [0.0; 4];
+        assert!(crane.acceleration(z.as_slice(), zd.as_slice(), &u, &mut zdd));
+        let got = DVector::from_column_slice(&zdd);
+        assert!(
+            (got - &expected).norm() < 1e-12 * expected.norm(),
+            "{expected}"
+        );
     }
 
     #[test]
