@@ -64,6 +64,9 @@ async fn malformed_json_is_400_with_problem_json() {
         "{\"crane\": }",
         "",
         "{\"crane\": {\"cable_length\": 1.0,",
+        // A type error first, a syntax error later: still malformed, not a 422.
+        "{\"crane\": 1",
+        "{\"crane\": \"x\", ]",
     ] {
         let r = send("POST", "/v1/crane/plan", body, None).await;
         assert_eq!(r.status, StatusCode::BAD_REQUEST, "{body:?}: {}", r.body);

@@ -87,6 +87,14 @@ pub fn parse_request<E: Endpoint>(body: &[u8]) -> Result<E::Request, ApiError> {
             let message = strip_position(&inner.to_string());
             return Err(match inner.classify() {
                 serde_json::error::Category::Data => {
+                    // A type error can come before a syntax error later in the body: a body that
+                    // is not JSON at all is malformed (400), whatever its first field holds.
+                    if let Err(syntax) = serde_json::from_slice::<serde::de::IgnoredAny>(body) {
+                        return Err(ApiError::Malformed(Violation::new(
+                            "",
+                            strip_position(&syntax.to_string()),
+                        )));
+                    }
                     ApiError::Invalid(vec![Violation::new(pointer, message)])
                 }
                 _ => ApiError::Malformed(Violation::new(pointer, message)),
