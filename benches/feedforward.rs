@@ -9,7 +9,7 @@ use tiptrack::inversion::robustness::{monte_carlo, StudySettings};
 use tiptrack::inversion::verify::{simulate, SimOptions};
 use tiptrack::inversion::{solve, Settings};
 use tiptrack::model::{CranePlant, FlexibleArm, VibratoryFeeder};
-use tiptrack::motion::{Law, Moves, Path, PeriodicWave, PlanarTrajectory, Segment, Timing};
+use tiptrack::motion::{Law, Moves, Path, PeriodicWave, PlanarTrajectory, Timing};
 
 fn feeder(c: &mut Criterion) {
     let plant = VibratoryFeeder::default().assemble().unwrap();
@@ -90,24 +90,7 @@ fn crane(c: &mut Criterion) {
 fn arm(c: &mut Criterion) {
     let arm = FlexibleArm::default();
     let reach = 0.325 * 30f64.to_radians().sin();
-    let reference = Moves::new(
-        vec![0.0],
-        &[
-            Segment::Move {
-                to: vec![reach],
-                duration: 1.2,
-                law: Law::Poly5,
-            },
-            Segment::Dwell(1.0),
-            Segment::Move {
-                to: vec![0.0],
-                duration: 1.2,
-                law: Law::Poly5,
-            },
-            Segment::Dwell(1.0),
-        ],
-    )
-    .unwrap();
+    let reference = Moves::out_and_back(reach, 1.2, 1.0, Law::Poly5).unwrap();
     let settings = Settings::new(1e-3, 1e-3);
     c.bench_function(
         "flexible arm 30 deg, 4.4 s at 1 ms: inversion (automatic alpha)",

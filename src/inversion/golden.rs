@@ -167,24 +167,7 @@ fn crane_section_6_4_circle() {
 /// 1.2 s poly5 moves with rests of `rest` seconds after each.
 fn pick_and_place(arm: &FlexibleArm, opening_deg: f64, rest: f64) -> Moves {
     let reach = (arm.link1_length + arm.link2_length) * opening_deg.to_radians().sin();
-    Moves::new(
-        vec![0.0],
-        &[
-            Segment::Move {
-                to: vec![reach],
-                duration: 1.2,
-                law: Law::Poly5,
-            },
-            Segment::Dwell(rest),
-            Segment::Move {
-                to: vec![0.0],
-                duration: 1.2,
-                law: Law::Poly5,
-            },
-            Segment::Dwell(rest),
-        ],
-    )
-    .unwrap()
+    Moves::out_and_back(reach, 1.2, rest, Law::Poly5).unwrap()
 }
 
 #[test]

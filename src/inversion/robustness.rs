@@ -308,29 +308,12 @@ mod tests {
     use super::*;
     use crate::inversion::{solve, Settings};
     use crate::model::FlexibleArm;
-    use crate::motion::{Law, Moves, Segment};
+    use crate::motion::{Law, Moves};
 
     fn arm_case() -> (FlexibleArm, Moves, Feedforward) {
         let arm = FlexibleArm::default();
         let reach = 0.325 * 30f64.to_radians().sin();
-        let reference = Moves::new(
-            vec![0.0],
-            &[
-                Segment::Move {
-                    to: vec![reach],
-                    duration: 1.2,
-                    law: Law::Poly5,
-                },
-                Segment::Dwell(1.0),
-                Segment::Move {
-                    to: vec![0.0],
-                    duration: 1.2,
-                    law: Law::Poly5,
-                },
-                Segment::Dwell(1.0),
-            ],
-        )
-        .unwrap();
+        let reference = Moves::out_and_back(reach, 1.2, 1.0, Law::Poly5).unwrap();
         let ff = solve(&arm, &reference, &Settings::new(1e-3, 1e-2)).unwrap();
         (arm, reference, ff)
     }

@@ -86,6 +86,30 @@ pub struct Moves {
 }
 
 impl Moves {
+    /// A pick-and-place cycle of one output from rest at 0: a move to `reach` in `duration`, a
+    /// rest of `rest`, the move back, and another rest (thesis Section 6.5).
+    pub fn out_and_back(
+        reach: f64,
+        duration: f64,
+        rest: f64,
+        law: Law,
+    ) -> Result<Self, MotionError> {
+        let out = |to: f64| Segment::Move {
+            to: vec![to],
+            duration,
+            law,
+        };
+        Moves::new(
+            vec![0.0],
+            &[
+                out(reach),
+                Segment::Dwell(rest),
+                out(0.0),
+                Segment::Dwell(rest),
+            ],
+        )
+    }
+
     /// Builds the reference; the motion ends with the last move, the trajectory with the last segment.
     pub fn new(start: Vec<f64>, segments: &[Segment]) -> Result<Self, MotionError> {
         let dim = start.len();
