@@ -7,6 +7,7 @@
 //! modules never import axum or utoipa):
 //!
 //! - [`api`]: the transport-free endpoint trait, request validation and the compute budget.
+//! - [`cancel`]: the one deadline, cancellation and progress handle of every long computation.
 //! - [`motion`]: motion laws and references.
 //! - [`model`]: plant models behind one trait: linear, the overhead crane of Eq. 126, the flexible arm of Eq. 131.
 //! - [`numeric`]: integrators and interpolation.
@@ -20,6 +21,7 @@
 #![warn(missing_docs)]
 
 pub mod api;
+pub mod cancel;
 pub mod http;
 pub mod inversion;
 pub mod model;

@@ -53,9 +53,23 @@ pub enum ApiError {
         /// The limit in seconds.
         limit_seconds: f64,
     },
+    /// 503: the computation was cancelled (the client went away, the job was deleted, shutdown).
+    #[error("computation was cancelled")]
+    Cancelled,
     /// 500: a defect in tiptrack (never caused by what a client sent). The text is logged, not sent.
     #[error("internal error: {0}")]
     Internal(String),
+}
+
+impl From<crate::cancel::Stopped> for ApiError {
+    fn from(s: crate::cancel::Stopped) -> Self {
+        match s {
+            crate::cancel::Stopped::Deadline { limit_seconds } => {
+                ApiError::Deadline { limit_seconds }
+            }
+            crate::cancel::Stopped::Cancelled => ApiError::Cancelled,
+        }
+    }
 }
 
 impl ApiError {

@@ -105,6 +105,13 @@ impl Problem {
                 err.to_string(),
                 vec![],
             ),
+            ApiError::Cancelled => Problem::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "cancelled",
+                "Computation cancelled",
+                err.to_string(),
+                vec![],
+            ),
             ApiError::Internal(_) => Problem::new(
                 StatusCode::INTERNAL_SERVER_ERROR,
                 "internal",
