@@ -1,6 +1,7 @@
-//! Numerical building blocks shared by the solvers: fixed-step integration and interpolation.
+//! Numerical building blocks shared by the solvers: fixed-step integration, interpolation and dense QPs.
 
 pub mod lti;
+pub mod qp;
 pub mod rk4;
 pub mod spline;
 
