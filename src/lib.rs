@@ -26,6 +26,7 @@ pub mod http;
 pub mod inversion;
 pub mod model;
 pub mod motion;
+pub mod mpc;
 pub mod numeric;
 pub mod planning;
 pub mod plot;

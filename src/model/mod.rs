@@ -21,6 +21,7 @@ mod crane_plant;
 mod feeder;
 mod flexible_arm;
 mod linear;
+pub mod two_link_arm;
 
 pub use crane::{Crane, Platform};
 pub use crane_plant::CranePlant;
