@@ -23,3 +23,7 @@ mod shaping;
 
 /// The `tiptrack` command: `run`, `endpoints`, `openapi`, and serving with no arguments.
 mod cli;
+
+/// MPC with embedded reference dynamics (thesis Chapter 2): Figs. 4 and 10, encoders, the exported
+/// QP re-solved independently, several inputs with active bounds, infeasible and soft bounds.
+mod mpc;

@@ -47,6 +47,7 @@ macro_rules! post_endpoint {
 
 pub mod crane;
 pub mod feedforward;
+pub mod mpc;
 pub mod problem;
 pub mod receptance;
 pub mod shaping;
@@ -86,6 +87,8 @@ pub const ENDPOINTS: &[(&str, RunFn)] = &[
     (feedforward::RobustnessEndpoint::NAME, api::run::<feedforward::RobustnessEndpoint>),
     (receptance::DesignEndpoint::NAME, api::run::<receptance::DesignEndpoint>),
     (receptance::AnalyzeEndpoint::NAME, api::run::<receptance::AnalyzeEndpoint>),
+    (mpc::DesignEndpoint::NAME, api::run::<mpc::DesignEndpoint>),
+    (mpc::SimulateEndpoint::NAME, api::run::<mpc::SimulateEndpoint>),
 ];
 
 /// Service limits.
@@ -133,6 +136,7 @@ pub struct AppState {
         (name = "shaping", description = "Input shapers (ZV, ZVD, MZV, EI family) and their sensitivity"),
         (name = "feedforward", description = "Stable-inversion feedforward for underactuated plants (thesis Chapter 6)"),
         (name = "receptance", description = "Receptance-designed feedback gains for systems with time delay (thesis Chapter 3)"),
+        (name = "mpc", description = "Model predictive control with embedded reference dynamics (thesis Chapter 2)"),
         (name = "service", description = "Health and documentation")
     ),
     components(schemas(Problem, FieldError))
@@ -150,6 +154,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(feedforward::robustness))
         .routes(routes!(receptance::design))
         .routes(routes!(receptance::analyze))
+        .routes(routes!(mpc::design_handler))
+        .routes(routes!(mpc::simulate_handler))
 }
 
 /// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).

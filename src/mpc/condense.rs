@@ -28,6 +28,9 @@
 //!   (plus `r(k+i|k)` when relative to the reference); soft rows are one-sided,
 //!   `y + ε ≥ y_min` and `y − ε ≤ y_max`, followed by `ε ≥ 0`.
 
+// Dense numerical kernels index several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{DMatrix, DVector};
 
 use super::model::Augmented;

@@ -7,6 +7,9 @@
 //! QP goes to [`crate::numeric::qp`], warm-started from the previous step's active set. Every
 //! buffer is allocated when the controller is built; a step does not allocate.
 
+// Dense numerical kernels index several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::DVector;
 
 use super::condense::{Condensed, RowInfo};

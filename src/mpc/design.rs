@@ -18,6 +18,9 @@
 //! disk; its pure gain margin is `±20 log10((2 + α)/(2 − α))` dB and its pure phase margin
 //! `2 atan(α / 2)`. The current loop's low pass that the thesis adds (1 kHz) is not included.
 
+// Dense numerical kernels index several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Complex, DMatrix};
 
 use super::condense::Condensed;
@@ -116,7 +119,7 @@ pub fn prepare(
         .iter()
         .map(|p| p.norm())
         .fold(0.0, f64::max);
-    if !(spectral_radius < 1.0 - 1e-12) {
+    if spectral_radius.is_nan() || spectral_radius >= 1.0 - 1e-12 {
         return Err(MpcError::Unstable { spectral_radius });
     }
     Ok(Prepared {

@@ -8,6 +8,9 @@
 //! - `preview`: `ρ = [r(k+1); ...; r(k+N_p)]`, the true future samples, `N = I`. A benchmark, not
 //!   ERD.
 
+// Dense numerical kernels index several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{Complex, DMatrix, DVector};
 
 use super::MpcError;

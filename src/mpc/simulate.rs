@@ -8,6 +8,9 @@
 //! `u(k) = u(k−1) + Δu(k)` goes through the optional delay (samples) and first-order actuator lag,
 //! plus the input disturbances, into the plant until `k + 1`.
 
+// Dense numerical kernels index several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
 use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};

@@ -39,6 +39,9 @@
 //! infeasible. Sizes here are tens of variables, so the small Gram system `Vᵀ V` is refactorised
 //! at each step instead of updating a QR factorisation.
 
+// Dense numerical kernels index several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -1004,8 +1007,9 @@ pub enum QpMethod {
     Clarabel,
 }
 
-/// Either solver behind one call.
+/// Either solver behind one call (the active-set workspace is inline: it is the hot path).
 #[derive(Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum QpSolver {
     /// The dual active-set method.
     ActiveSet(ActiveSetSolver),
@@ -1018,7 +1022,7 @@ impl QpSolver {
     pub fn new(method: QpMethod, n: usize, m: usize) -> Self {
         match method {
             QpMethod::ActiveSet => QpSolver::ActiveSet(ActiveSetSolver::new(n, m)),
-            QpMethod::Clarabel => QpSolver::Clarabel(Box::new(ClarabelQp::new())),
+            QpMethod::Clarabel => QpSolver::Clarabel(Box::default()),
         }
     }
 
