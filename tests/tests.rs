@@ -23,3 +23,9 @@ mod shaping;
 
 /// The `tiptrack` command: `run`, `endpoints`, `openapi`, and serving with no arguments.
 mod cli;
+
+/// Every request in `examples/` through `tiptrack run`, the endpoint named by the file's prefix.
+mod examples_cli;
+
+/// The documents hold together: "ERRATA item N" citations and relative links in README.md and docs/.
+mod docs_links;
