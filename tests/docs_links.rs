@@ -140,3 +140,22 @@ fn relative_links_in_the_documents_resolve() {
     }
     assert!(broken.is_empty(), "broken links:\n{}", broken.join("\n"));
 }
+
+/// The README shows one `curl` example for every endpoint the service has.
+#[test]
+fn the_readme_has_an_example_for_every_endpoint() {
+    let readme = std::fs::read_to_string(root().join("README.md")).expect("README.md");
+    let curls: Vec<&str> = readme
+        .lines()
+        .filter(|l| l.trim_start().starts_with("curl "))
+        .collect();
+    for (name, _) in tiptrack::http::ENDPOINTS {
+        let url = format!("localhost:8080/v1/{name} ");
+        assert!(
+            curls
+                .iter()
+                .any(|l| l.contains(&url) && l.contains("@examples/")),
+            "README.md has no `curl ... {url}-d @examples/...` line for `{name}`"
+        );
+    }
+}
