@@ -159,3 +159,37 @@ fn the_readme_has_an_example_for_every_endpoint() {
         );
     }
 }
+
+/// Every `examples/NAME.json` that the README or a document names exists (placeholders with `...`
+/// excepted).
+#[test]
+fn example_files_named_in_the_documents_exist() {
+    let mut docs = vec![root().join("README.md")];
+    files(&root().join("docs"), &["md"], &mut docs);
+    let mut missing = Vec::new();
+    let mut named = 0;
+    for doc in &docs {
+        let text = std::fs::read_to_string(doc).expect("a document");
+        for (i, _) in text.match_indices("examples/") {
+            let rest = &text[i + "examples/".len()..];
+            let end = rest
+                .find(|c: char| !(c.is_ascii_alphanumeric() || "-_.".contains(c)))
+                .unwrap_or(rest.len());
+            let name = &rest[..end];
+            if !name.ends_with(".json") || name.contains("..") {
+                continue;
+            }
+            named += 1;
+            if !root().join("examples").join(name).is_file() {
+                let shown = doc.strip_prefix(root()).unwrap_or(doc).display();
+                missing.push(format!("{shown}: examples/{name}"));
+            }
+        }
+    }
+    assert!(named > 8, "the scan found only {named} example names");
+    assert!(
+        missing.is_empty(),
+        "example files named but missing:\n{}",
+        missing.join("\n")
+    );
+}
