@@ -33,3 +33,6 @@ mod docs_links;
 /// MPC with embedded reference dynamics (thesis Chapter 2): Figs. 4 and 10, encoders, the exported
 /// QP re-solved independently, several inputs with active bounds, infeasible and soft bounds.
 mod mpc;
+/// `POST /v1/mpc/simulate` and `/v1/mpc/design` through the router: the request, golden
+/// design numbers, CSV and SVG, problem+json for bad input and infeasible hard constraints.
+mod mpc_http;

@@ -333,6 +333,22 @@ pub struct MpcSimulation {
 /// `POST /v1/mpc/simulate`.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema, PartialEq)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "plant": { "kind": "two_link_arm", "link2_length": 0.15 },
+    "sample_time": 0.001,
+    "controller": { "formulation": "erd", "reference_model": "position_velocity_acceleration",
+                    "prediction_horizon": 140, "control_horizon": 1,
+                    "output_weight": 1.0, "move_weight": 50.0,
+                    "input_bounds": { "min": [-0.4], "max": [0.4] },
+                    "move_bounds": { "min": [-0.05], "max": [0.05] },
+                    "output_bounds": { "min": [-0.012], "max": [0.012], "relative_to_reference": true,
+                                       "soft": { "l1": 1e3, "l2": 1e4 } } },
+    "reference": { "kind": "moves", "start": [-0.106],
+                   "segments": [ { "to": [0.106], "duration": 3.0, "law": "poly5" }, { "dwell": 0.5 } ] },
+    "simulation": { "initial": "static_equilibrium", "substeps": 4,
+                    "sensors": { "counts_per_revolution": [2000, 2000], "speed_filter_cutoff": 15.0 } },
+    "compare": ["ei", "erd"]
+}))]
 pub struct MpcSimulateRequest {
     /// The plant.
     pub plant: MpcPlant,
@@ -354,6 +370,16 @@ pub struct MpcSimulateRequest {
 /// `POST /v1/mpc/design`.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema, PartialEq)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "plant": { "kind": "two_link_arm" },
+    "sample_time": 0.001,
+    "controller": { "formulation": "erd", "reference_model": "position_velocity_acceleration",
+                    "prediction_horizon": 140, "control_horizon": 1,
+                    "output_weight": 1.0, "move_weight": 50.0,
+                    "input_bounds": { "min": [-0.4], "max": [0.4] } },
+    "reference": { "kind": "moves", "start": [-0.10603],
+                   "segments": [ { "to": [0.10603], "duration": 3.0 }, { "to": [-0.10603], "duration": 3.0 } ] }
+}))]
 pub struct MpcDesignRequest {
     /// The plant.
     pub plant: MpcPlant,
