@@ -232,11 +232,11 @@ fn exported_qp_reproduces_the_moves() {
     s.control_horizon = 3;
     s.input_bounds = Some(Bounds {
         min: vec![-0.15],
-        max: vec![0.4],
+        max: vec![0.1],
     });
     s.move_bounds = Some(Bounds {
-        min: vec![-2e-3],
-        max: vec![2e-3],
+        min: vec![-1.5e-4],
+        max: vec![1.5e-4],
     });
     let mut sim = fig4_sim(None);
     sim.record_trace = true;

@@ -12,13 +12,13 @@
 
 use nalgebra::DVector;
 
-use super::condense::{Condensed, RowInfo};
+use super::condense::{Condensed, RowInfo, RowKind};
 use crate::numeric::qp::{Active, QpError, QpMethod, QpProblem, QpSolver, Side};
 
 /// What a step reports besides the move.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepReport {
-    /// Active constraint rows at the solution.
+    /// Active constraint rows at the solution (slack rows `ε ≥ 0` not counted).
     pub active: usize,
     /// QP iterations (0 for the clamp).
     pub iterations: usize,
@@ -33,6 +33,27 @@ pub struct StepFailure {
     pub error: QpError,
     /// The row that could not be satisfied, when known.
     pub row: Option<RowInfo>,
+    /// The rows that, held at their bounds, exclude it (when known).
+    pub conflict: Vec<RowInfo>,
+}
+
+impl StepFailure {
+    /// The failed row and its conflict in words (`None` when the solver did not name a row).
+    pub fn describe(&self) -> Option<String> {
+        let row = self.row?;
+        let mut s = row.to_string();
+        if !self.conflict.is_empty() {
+            s.push_str("; conflicts with ");
+            let parts: Vec<String> = self
+                .conflict
+                .iter()
+                .take(4)
+                .map(|r| r.to_string())
+                .collect();
+            s.push_str(&parts.join(" and "));
+        }
+        Some(s)
+    }
 }
 
 /// The online part of the controller.
@@ -145,8 +166,14 @@ impl<'a> Controller<'a> {
                 }
                 self.warm.clear();
                 self.warm.extend_from_slice(&sol.active);
+                // `ε ≥ 0` held means no output bound is violated: not an active constraint
+                let active = sol
+                    .active
+                    .iter()
+                    .filter(|a| info.get(a.row).is_some_and(|r| r.kind != RowKind::Slack))
+                    .count();
                 Ok(StepReport {
-                    active: sol.active.len(),
+                    active,
                     iterations: sol.iterations,
                     kkt_residual: sol.kkt_residual,
                 })
@@ -159,7 +186,17 @@ impl<'a> Controller<'a> {
                     } => info.get(a.row).copied(),
                     _ => None,
                 };
-                Err(StepFailure { error, row })
+                let conflict = self
+                    .solver
+                    .conflict()
+                    .iter()
+                    .filter_map(|a| info.get(a.row).copied())
+                    .collect();
+                Err(StepFailure {
+                    error,
+                    row,
+                    conflict,
+                })
             }
         }
     }
@@ -196,6 +233,11 @@ impl<'a> Controller<'a> {
                     }),
                 },
                 row: self.c.row_info.get(r).copied(),
+                conflict: lo_row
+                    .filter(|l| *l != r)
+                    .and_then(|l| self.c.row_info.get(l).copied())
+                    .into_iter()
+                    .collect(),
             });
         }
         let free = -g / h;

@@ -498,11 +498,11 @@ pub fn run(
             }
             Err(f) => {
                 if !sim.hold_on_failure {
-                    return Err(match f.row {
-                        Some(row) => MpcError::Infeasible {
+                    return Err(match f.describe() {
+                        Some(constraint) => MpcError::Infeasible {
                             step: k,
                             time: t,
-                            constraint: row.to_string(),
+                            constraint,
                         },
                         None => MpcError::Qp {
                             step: k,

@@ -354,6 +354,8 @@ pub struct ActiveSetSolver {
     z: Vec<f64>,
     t: Vec<f64>,
     rownorm: Vec<f64>,
+    /// The active set when the last solve proved infeasibility.
+    conflict: Vec<Active>,
     solution: QpSolution,
 }
 
@@ -438,6 +440,12 @@ impl ActiveSetSolver {
     /// The last solution.
     pub fn solution(&self) -> &QpSolution {
         &self.solution
+    }
+
+    /// When the last solve returned [`QpError::Infeasible`]: the active constraints that, with the
+    /// reported one, cannot hold together (empty otherwise).
+    pub fn conflict(&self) -> &[Active] {
+        &self.conflict
     }
 
     /// Normal `n_c` of constraint `c` (written as `n_cᵀ x ≥ b_c`) into `out`, returns `b_c`.
@@ -566,6 +574,7 @@ impl ActiveSetSolver {
         let m = p.rows();
         self.reserve(n, m);
         self.set.clear();
+        self.conflict.clear();
         // H = L Lᵀ (symmetric part)
         for i in 0..n {
             for j in 0..n {
@@ -697,6 +706,7 @@ impl ActiveSetSolver {
                 if qq <= 1e-12 * vv {
                     // n_p depends on the active normals
                     let Some(d) = drop else {
+                        self.conflict.extend_from_slice(&self.set);
                         return Err(QpError::Infeasible {
                             constraint: Some(c),
                         });
@@ -1031,6 +1041,14 @@ impl QpSolver {
         match self {
             QpSolver::ActiveSet(_) => QpMethod::ActiveSet,
             QpSolver::Clarabel(_) => QpMethod::Clarabel,
+        }
+    }
+
+    /// See [`ActiveSetSolver::conflict`] (always empty for Clarabel).
+    pub fn conflict(&self) -> &[Active] {
+        match self {
+            QpSolver::ActiveSet(s) => s.conflict(),
+            QpSolver::Clarabel(_) => &[],
         }
     }
 

@@ -598,11 +598,16 @@ pub fn error_to_api(e: MpcError) -> ApiError {
             time,
             ref constraint,
         } => {
-            let field = constraint
-                .split([' ', ','])
-                .next()
-                .filter(|f| f.ends_with("_bounds"))
-                .unwrap_or("output_bounds");
+            // the output bounds are the ones to relax when they take part
+            let field = if constraint.contains("output_bounds") {
+                "output_bounds"
+            } else {
+                constraint
+                    .split([' ', ','])
+                    .next()
+                    .filter(|f| f.ends_with("_bounds"))
+                    .unwrap_or("input_bounds")
+            };
             ApiError::Invalid(vec![Violation::new(
                 format!("/controller/{field}"),
                 format!(
