@@ -207,11 +207,13 @@ fn enumerate_qp(p: &QpProblem) -> DVector<f64> {
             continue;
         };
         let v = sol.rows(0, n).into_owned();
-        // multipliers: H v + g + Aᵀ y = 0 with y = -sol[n + j]
+        // multipliers: H v + g + Aᵀ y = 0 with y = sol[n + j], y >= 0 at an upper bound (side
+        // +1) and y <= 0 at a lower one (side -1)
+        let scale = 1.0 + sol.rows(n, k).amax();
         let ok_sign = act
             .iter()
             .enumerate()
-            .all(|(j, (_, _, side))| -sol[n + j] * side >= -1e-12);
+            .all(|(j, (_, _, side))| sol[n + j] * side >= -1e-10 * scale);
         let av = &p.a * &v;
         let feasible = (0..m).all(|i| av[i] >= p.l[i] - 1e-12 && av[i] <= p.u[i] + 1e-12);
         if ok_sign && feasible {
