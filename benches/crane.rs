@@ -4,7 +4,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use tiptrack::api::{Budget, Endpoint, Format};
-use tiptrack::http::crane::{PlanEndpoint, PlanRequest};
+use tiptrack::http::crane::wire::PlanRequest;
+use tiptrack::http::crane::PlanEndpoint;
 use tiptrack::model::Crane;
 use tiptrack::motion::{Law, Path, PlanarTrajectory, Timing};
 use tower::ServiceExt;
@@ -40,8 +41,15 @@ fn bench(c: &mut Criterion) {
         "crane/plan test1: planner only (Eq. 151, 14000 RK4 steps)",
         |b| {
             b.iter(|| {
-                tiptrack::planning::plan(&crane, &traj, 0.9999, 1e-3, 14_000, &Budget::unlimited())
-                    .unwrap()
+                tiptrack::planning::plan(
+                    &crane,
+                    &traj,
+                    0.9999,
+                    1e-3,
+                    14_000,
+                    &tiptrack::cancel::Cancel::never(),
+                )
+                .unwrap()
             })
         },
     );

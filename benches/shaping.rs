@@ -3,7 +3,8 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use tiptrack::api::{Budget, Endpoint};
-use tiptrack::http::shaping::{CompareEndpoint, CompareRequest};
+use tiptrack::http::crane::wire::CompareRequest;
+use tiptrack::http::crane::CompareEndpoint;
 use tiptrack::shaping::{sensitivity_curve, Mode, Shaper, ShaperKind};
 
 fn bench(c: &mut Criterion) {

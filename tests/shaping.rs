@@ -6,7 +6,8 @@ use std::f64::consts::PI;
 use axum::http::StatusCode;
 use serde_json::{json, Value};
 use tiptrack::api::{Budget, Endpoint};
-use tiptrack::http::shaping::{CompareEndpoint, CompareRequest, CompareResponse};
+use tiptrack::http::crane::wire::{CompareRequest, CompareResponse};
+use tiptrack::http::crane::CompareEndpoint;
 
 use crate::support::{self, example};
 

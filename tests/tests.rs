@@ -21,5 +21,8 @@ mod receptance;
 /// the Chapter 7 comparison (Tables 11-14, computed), bad input.
 mod shaping;
 
+/// Snapshot of every metric of the crane examples, to compare before and after a change.
+mod crane_metrics;
+
 /// The `tiptrack` command: `run`, `endpoints`, `openapi`, and serving with no arguments.
 mod cli;

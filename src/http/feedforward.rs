@@ -7,9 +7,9 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::crane::{
-    reference_from_wire as planar_reference, ComplexWire, LawWire, PathWire, TimingWire,
-};
+use super::common::ComplexWire;
+use super::crane::reference_from_wire as planar_reference;
+use super::crane::wire::{LawWire, PathWire, TimingWire};
 use super::{compute, AppState, FormatQuery, Problem};
 use crate::api::{ApiError, Budget, Check, Endpoint, Violation};
 use crate::inversion::robustness::{

@@ -45,11 +45,12 @@ macro_rules! post_endpoint {
     };
 }
 
+pub mod common;
 pub mod crane;
 pub mod feedforward;
 pub mod problem;
 pub mod receptance;
-pub mod shaping;
+pub mod shapers;
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -79,9 +80,9 @@ pub type RunFn = fn(&[u8], Format, &Budget) -> Result<(String, &'static str), Ap
 #[rustfmt::skip]
 pub const ENDPOINTS: &[(&str, RunFn)] = &[
     (crane::PlanEndpoint::NAME, api::run::<crane::PlanEndpoint>),
-    (shaping::ShapersEndpoint::NAME, api::run::<shaping::ShapersEndpoint>),
-    (shaping::ShapeEndpoint::NAME, api::run::<shaping::ShapeEndpoint>),
-    (shaping::CompareEndpoint::NAME, api::run::<shaping::CompareEndpoint>),
+    (shapers::ShapersEndpoint::NAME, api::run::<shapers::ShapersEndpoint>),
+    (crane::ShapeEndpoint::NAME, api::run::<crane::ShapeEndpoint>),
+    (crane::CompareEndpoint::NAME, api::run::<crane::CompareEndpoint>),
     (feedforward::FeedforwardEndpoint::NAME, api::run::<feedforward::FeedforwardEndpoint>),
     (feedforward::RobustnessEndpoint::NAME, api::run::<feedforward::RobustnessEndpoint>),
     (receptance::DesignEndpoint::NAME, api::run::<receptance::DesignEndpoint>),
@@ -143,9 +144,9 @@ fn api_router() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(healthz))
         .routes(routes!(crane::plan))
-        .routes(routes!(shaping::shapers))
-        .routes(routes!(shaping::shape))
-        .routes(routes!(shaping::compare))
+        .routes(routes!(shapers::shapers))
+        .routes(routes!(crane::shape))
+        .routes(routes!(crane::compare))
         .routes(routes!(feedforward::feedforward))
         .routes(routes!(feedforward::robustness))
         .routes(routes!(receptance::design))

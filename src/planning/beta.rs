@@ -13,8 +13,8 @@
 //! by five bisections. If no beta >= 0.9 does, beta = 0.9 is used and the response says which
 //! limits are exceeded (the tracking error grows roughly as `1 - beta`).
 
-use super::{internal_dynamics_poles, plan, CranePlan};
-use crate::api::{ApiError, Budget};
+use super::{internal_dynamics_poles, plan, CranePlan, PlanningError};
+use crate::cancel::Cancel;
 use crate::model::Crane;
 use crate::motion::Reference;
 
@@ -63,6 +63,23 @@ impl Limits {
                 .platform_acceleration
                 .is_none_or(|a| plan.peak_acceleration <= a)
     }
+
+    /// The limits that peaks `speed` (m/s) and `acceleration` (m/s^2) exceed, in words with the
+    /// values (empty when both are respected).
+    pub fn violations(&self, speed: f64, acceleration: f64) -> Vec<String> {
+        let mut out = Vec::new();
+        if let Some(v) = self.platform_speed.filter(|v| speed > *v) {
+            out.push(format!(
+                "peak platform speed {speed:.4} m/s exceeds the limit {v} m/s"
+            ));
+        }
+        if let Some(a) = self.platform_acceleration.filter(|a| acceleration > *a) {
+            out.push(format!(
+                "peak platform acceleration {acceleration:.4} m/s^2 exceeds the limit {a} m/s^2"
+            ));
+        }
+        out
+    }
 }
 
 /// The outcome of the beta choice, with the plan computed at that beta.
@@ -70,6 +87,8 @@ impl Limits {
 pub struct BetaChoice {
     /// The plan at the chosen beta.
     pub plan: CranePlan,
+    /// The chosen beta.
+    pub beta: f64,
     /// How beta was chosen.
     pub rule: BetaRule,
     /// The integrator's bound (largest beta within the RK4 margin).
@@ -114,15 +133,14 @@ pub fn choose_beta(
     n_steps: usize,
     margin: f64,
     limits: &Limits,
-    budget: &Budget,
-) -> Result<BetaChoice, ApiError> {
-    let bound = integrator_bound(crane, step, margin).ok_or_else(|| {
-        ApiError::invalid("/step", "the step is too large for the swing dynamics of this crane: no beta in (0, 1) is integrated stably")
-    })?;
-    let top = plan(crane, reference, bound, step, n_steps, budget)?;
+    cancel: &Cancel,
+) -> Result<BetaChoice, PlanningError> {
+    let bound = integrator_bound(crane, step, margin).ok_or(PlanningError::StepTooLarge)?;
+    let top = plan(crane, reference, bound, step, n_steps, cancel)?;
     if limits.respected_by(&top) {
         return Ok(BetaChoice {
             plan: top,
+            beta: bound,
             rule: BetaRule::Integrator,
             integrator_bound: bound,
         });
@@ -139,23 +157,24 @@ pub fn choose_beta(
             break None;
         }
         s = (s - LIMIT_SCAN_STEP).max(s_floor);
-        let p = plan(crane, reference, beta_of(s), step, n_steps, budget)?;
+        let p = plan(crane, reference, beta_of(s), step, n_steps, cancel)?;
         if limits.respected_by(&p) {
             break Some((s, p));
         }
         hi = s;
     };
     let Some((mut lo, mut best)) = found else {
-        let floor = plan(crane, reference, BETA_FLOOR, step, n_steps, budget)?;
+        let floor = plan(crane, reference, BETA_FLOOR, step, n_steps, cancel)?;
         return Ok(BetaChoice {
             plan: floor,
+            beta: BETA_FLOOR,
             rule: BetaRule::LimitsUnmet,
             integrator_bound: bound,
         });
     };
     for _ in 0..LIMIT_BISECTIONS {
         let mid = 0.5 * (lo + hi);
-        let p = plan(crane, reference, beta_of(mid), step, n_steps, budget)?;
+        let p = plan(crane, reference, beta_of(mid), step, n_steps, cancel)?;
         if limits.respected_by(&p) {
             lo = mid;
             best = p;
@@ -165,7 +184,40 @@ pub fn choose_beta(
     }
     Ok(BetaChoice {
         plan: best,
+        beta: beta_of(lo),
         rule: BetaRule::Limits,
         integrator_bound: bound,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn violations_name_each_exceeded_limit_with_its_value() {
+        let none = Limits::default();
+        assert!(none.violations(1e9, 1e9).is_empty());
+        let l = Limits {
+            platform_speed: Some(1.0),
+            platform_acceleration: Some(2.0),
+        };
+        assert!(l.violations(1.0, 2.0).is_empty());
+        let v = l.violations(1.5, 2.5);
+        assert_eq!(v.len(), 2);
+        assert!(
+            v[0].contains("speed 1.5000 m/s exceeds the limit 1 m/s"),
+            "{v:?}"
+        );
+        assert!(v[1].contains("acceleration 2.5000 m/s^2 exceeds the limit 2 m/s^2"));
+        assert_eq!(l.violations(0.5, 3.0).len(), 1);
+    }
+
+    #[test]
+    fn integrator_bound_meets_the_margin() {
+        let crane = Crane::table10();
+        let b = integrator_bound(&crane, 1e-3, DEFAULT_RK4_MARGIN).unwrap();
+        assert!((rk4_ratio(&crane, b, 1e-3) - DEFAULT_RK4_MARGIN).abs() < 1e-6);
+        assert!(b > 0.9999 && b < 1.0, "{b}");
+    }
 }

@@ -19,33 +19,37 @@
 #![allow(non_snake_case)]
 
 mod beta;
+mod error;
+mod verify;
 
 pub use beta::{
     choose_beta, integrator_bound, rk4_ratio, BetaChoice, BetaRule, Limits, DEFAULT_RK4_MARGIN,
     MAX_LIMIT_PLANS,
 };
+pub use error::PlanningError;
+pub use verify::{
+    check_integrable, plan_and_verify, verify_positions, Grid, PlanSpec, Verified, VerifiedPlan,
+};
 
 use nalgebra::{Complex, Vector2, Vector4};
 
-use crate::api::{ApiError, Budget};
+use crate::cancel::Cancel;
 use crate::model::Crane;
 use crate::motion::{Kinematics, Reference};
 use crate::numeric::rk4_step;
 
-/// A platform plan at the integration step: every series has one entry per step.
+/// A platform motion at the integration step, every series with one entry per step (at
+/// `k * step`): what the planner returns, and what `shaping` returns for a shaped command, so
+/// that both are verified and rendered alike.
 #[derive(Debug, Clone, Default)]
 pub struct CranePlan {
-    /// The beta used.
-    pub beta: f64,
-    /// Integration step [s].
+    /// Integration step (s).
     pub step: f64,
-    /// Times `k * step` [s].
-    pub t: Vec<f64>,
     /// Platform position, velocity and acceleration (Eq. 152), x and y.
     pub platform: [Vec<Kinematics>; 2],
     /// Load reference position, x and y.
     pub load_reference: [Vec<f64>; 2],
-    /// Planned swing angles `q_U*` [rad].
+    /// Swing angles `q_U*` (rad): planned (Eq. 151), or simulated for a shaped command.
     pub swing: [Vec<f64>; 2],
     /// Platform forces of Eq. 153 [N], where the platform is known.
     pub forces: Option<[Vec<f64>; 2]>,
@@ -90,8 +94,8 @@ pub fn plan(
     beta: f64,
     step: f64,
     n_steps: usize,
-    budget: &Budget,
-) -> Result<CranePlan, ApiError> {
+    cancel: &Cancel,
+) -> Result<CranePlan, PlanningError> {
     let yref = |t: f64| {
         let mut r = [Kinematics::default(); 2];
         reference.eval(t, &mut r);
@@ -116,11 +120,9 @@ pub fn plan(
 
     let n = n_steps + 1;
     let mut out = CranePlan {
-        beta,
         step,
         ..Default::default()
     };
-    out.t.reserve(n);
     for i in 0..2 {
         out.platform[i].reserve(n);
         out.load_reference[i].reserve(n);
@@ -150,7 +152,6 @@ pub fn plan(
         {
             return Err(diverged(crane, t, peak_reference_acceleration));
         }
-        out.t.push(t);
         for i in 0..2 {
             out.platform[i].push(Kinematics {
                 p: q_a[i],
@@ -178,7 +179,7 @@ pub fn plan(
             break;
         }
         if k % 8192 == 0 {
-            budget.check()?;
+            cancel.check()?;
         }
         x = rk4_step(&mut f, t, &x, step);
     }
@@ -186,37 +187,13 @@ pub fn plan(
     Ok(out)
 }
 
-/// The answer when the stabilised internal dynamics blows up. Away from the vertical, the fast
-/// swing mode of Eq. 151 is slow (its effective mass `m h^2 (sin^2 theta + (1 - beta) cos^2 theta)`
-/// grows with the swing angle that the load's acceleration demands, about `atan(a / g)`), so an
-/// aggressive motion excites it, and the next pass through the vertical, where that mass collapses
-/// (ERRATA 11), whips it up. Lengthening the motion lowers `a / g`; a smaller step helps only where
-/// the integrator was the limit.
-/// Peak load acceleration (in g) above which a divergence is blamed on the motion, not the step.
-const AGGRESSIVE_ACCELERATION: f64 = 0.05;
-
-fn diverged(crane: &Crane, t: f64, peak_acceleration: f64) -> ApiError {
-    let ratio = peak_acceleration / crane.gravity;
-    let (pointer, advice) = if ratio > AGGRESSIVE_ACCELERATION {
-        (
-            "/timing",
-            format!(
-                "the load reference accelerates up to {peak_acceleration:.3} m/s^2 ({ratio:.2} g) \
-                 before then, too fast for the stabilised swing dynamics of a {:.3} m cable: \
-                 lengthen the motion (1.4 times as long halves the acceleration)",
-                crane.cable_length
-            ),
-        )
-    } else {
-        (
-            "/beta",
-            "choose a smaller beta or a smaller step".to_string(),
-        )
-    };
-    ApiError::invalid(
-        pointer,
-        format!("the internal dynamics diverged at t = {t:.4} s; {advice}"),
-    )
+fn diverged(crane: &Crane, t: f64, peak_acceleration: f64) -> PlanningError {
+    PlanningError::Diverged {
+        t,
+        peak_reference_acceleration: peak_acceleration,
+        gravity: crane.gravity,
+        cable_length: crane.cable_length,
+    }
 }
 
 #[cfg(test)]
@@ -274,14 +251,14 @@ mod golden {
         );
         let step = 1e-3;
         let n = 14_000;
-        let budget = Budget::unlimited();
-        let p = plan(&crane, &traj, 0.9999, step, n, &budget).unwrap();
+        let cancel = Cancel::never();
+        let p = plan(&crane, &traj, 0.9999, step, n, &cancel).unwrap();
         let x: Vec<f64> = p.platform[0].iter().map(|k| k.p).collect();
         let y: Vec<f64> = p.platform[1].iter().map(|k| k.p).collect();
         let spline = PlatformSpline::through(0.0, step, &x, &y);
         let index = reference_path(&traj, step);
         let (m, _) =
-            verify_crane(&crane, &traj, &index, &spline, 14.0, step / 2.0, 2, &budget).unwrap();
+            verify_crane(&crane, &traj, &index, &spline, 14.0, step / 2.0, 2, &cancel).unwrap();
         eprintln!("{m:?}");
         assert!(m.max_tracking_error < 1e-5, "max {}", m.max_tracking_error);
         assert!(m.rms_tracking_error < 5e-6, "rms {}", m.rms_tracking_error);
@@ -295,7 +272,7 @@ mod golden {
         let yd: Vec<f64> = y.iter().step_by(16).copied().collect();
         let spline = PlatformSpline::through(0.0, 0.016, &xd, &yd);
         let (m16, _) =
-            verify_crane(&crane, &traj, &index, &spline, 14.0, step / 2.0, 2, &budget).unwrap();
+            verify_crane(&crane, &traj, &index, &spline, 14.0, step / 2.0, 2, &cancel).unwrap();
         eprintln!("{m16:?}");
     }
 }

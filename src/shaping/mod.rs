@@ -42,10 +42,14 @@
 //! Multi-mode shaping convolves one shaper per mode ([`Shaper::convolve`]); the residual vibration
 //! of the product at each mode is the product of the factors' ([`MAX_MODES`] modes at most).
 
+mod crane;
+#[cfg(test)]
+mod properties;
 mod sensitivity;
 mod shaped;
 mod shaper;
 
+pub use crane::shaped_plan;
 pub use sensitivity::{residual_vibration, sensitivity_curve, SensitivityCurve};
 pub use shaped::ShapedReference;
 pub use shaper::{Impulse, Mode, Shaper, ShaperKind, DEFAULT_TOLERANCE, MAX_MODES, MAX_TOLERANCE};

@@ -9,7 +9,7 @@
 use nalgebra::{Vector2, Vector4};
 
 use super::ContourIndex;
-use crate::api::{ApiError, Budget};
+use crate::cancel::{Cancel, Stopped};
 use crate::model::Crane;
 use crate::motion::{Kinematics, Reference};
 use crate::numeric::{rk4_step, CubicSpline};
@@ -50,6 +50,20 @@ impl PlatformSpline {
     }
 }
 
+/// Why a crane simulation stopped before its end.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// The state became non-finite (a platform motion far outside the crane's range).
+    #[error("the crane simulation diverged at t = {t:.4} s")]
+    Diverged {
+        /// Time of the last finite state (s).
+        t: f64,
+    },
+    /// Deadline or cancellation.
+    #[error(transparent)]
+    Stopped(#[from] Stopped),
+}
+
 /// Load and swing time histories of a simulation, at every simulation step.
 #[derive(Debug, Clone, Default)]
 pub struct SwingSimulation {
@@ -67,8 +81,8 @@ pub fn simulate_swing(
     platform: &PlatformSpline,
     t_end: f64,
     h: f64,
-    budget: &Budget,
-) -> Result<SwingSimulation, ApiError> {
+    cancel: &Cancel,
+) -> Result<SwingSimulation, SimError> {
     let n = (t_end / h).round() as usize;
     let mut out = SwingSimulation {
         t: Vec::with_capacity(n + 1),
@@ -98,14 +112,11 @@ pub fn simulate_swing(
             break;
         }
         if k % 8192 == 0 {
-            budget.check()?;
+            cancel.check()?;
         }
         x = rk4_step(&mut f, t, &x, h);
         if !x.iter().all(|v| v.is_finite()) {
-            return Err(ApiError::invalid(
-                "",
-                format!("the crane simulation diverged at t = {t:.4} s"),
-            ));
+            return Err(SimError::Diverged { t });
         }
     }
     Ok(out)
@@ -148,9 +159,9 @@ pub fn verify_crane(
     t_end: f64,
     h: f64,
     contour_stride: usize,
-    budget: &Budget,
-) -> Result<(CraneMetrics, SwingSimulation), ApiError> {
-    let sim = simulate_swing(crane, platform, t_end, h, budget)?;
+    cancel: &Cancel,
+) -> Result<(CraneMetrics, SwingSimulation), SimError> {
+    let sim = simulate_swing(crane, platform, t_end, h, cancel)?;
     let m = measure(reference, path, &sim, contour_stride);
     Ok((m, sim))
 }
