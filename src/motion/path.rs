@@ -9,11 +9,11 @@ use super::{Kinematics, Law, Reference};
 pub struct Timing {
     /// Rest-to-rest law of the motion.
     pub law: Law,
-    /// Idle time before the motion [s].
+    /// Idle time before the motion (s).
     pub start: f64,
-    /// Motion time [s].
+    /// Motion time (s).
     pub duration: f64,
-    /// Idle time after the motion [s].
+    /// Idle time after the motion (s).
     pub hold: f64,
 }
 
@@ -23,11 +23,11 @@ pub struct Timing {
 pub enum Path {
     /// Circle: the law drives the angle `start_angle + 2 pi turns s` (negative sense if `clockwise`).
     Circle {
-        /// Centre [m].
+        /// Centre (m).
         center: [f64; 2],
-        /// Radius [m].
+        /// Radius (m).
         radius: f64,
-        /// Angle of the start point [rad].
+        /// Angle of the start point (rad).
         start_angle: f64,
         /// Number of turns (may be fractional).
         turns: f64,
@@ -36,26 +36,26 @@ pub enum Path {
     },
     /// Archimedean spiral: radius linear in the angle, `r = r0 + (r1 - r0) s`.
     Spiral {
-        /// Centre [m].
+        /// Centre (m).
         center: [f64; 2],
-        /// Radius at the start [m].
+        /// Radius at the start (m).
         radius_start: f64,
-        /// Radius at the end [m].
+        /// Radius at the end (m).
         radius_end: f64,
         /// Number of turns.
         turns: f64,
-        /// Angle of the start point [rad].
+        /// Angle of the start point (rad).
         start_angle: f64,
         /// Direction.
         clockwise: bool,
     },
     /// Polyline: a rest-to-rest move along each segment, the load at rest at every vertex.
     Polyline {
-        /// Vertices [m]; a closed polyline returns to the first one.
+        /// Vertices (m); a closed polyline returns to the first one.
         points: Vec<[f64; 2]>,
         /// Whether to close the polyline.
         closed: bool,
-        /// Duration of each segment [s]; `None` gives durations proportional to segment length.
+        /// Duration of each segment (s); `None` gives durations proportional to segment length.
         segment_durations: Option<Vec<f64>>,
     },
 }
@@ -76,7 +76,7 @@ pub enum PathGeometry {
         /// Signed angle swept.
         sweep: f64,
     },
-    /// Segments from vertex `i` to `i + 1`, starting at `times[i]` (relative to the motion start).
+    /// Segments from vertex `i` to `i + 1`, starting at `times(i)` (relative to the motion start).
     Segments {
         /// Vertices.
         points: Vec<[f64; 2]>,

@@ -51,13 +51,13 @@ pub struct CranePlan {
     pub load_reference: [Vec<f64>; 2],
     /// Swing angles `q_U*` (rad): planned (Eq. 151), or simulated for a shaped command.
     pub swing: [Vec<f64>; 2],
-    /// Platform forces of Eq. 153 [N], where the platform is known.
+    /// Platform forces of Eq. 153 (N), where the platform is known.
     pub forces: Option<[Vec<f64>; 2]>,
-    /// Peak platform speed (norm of the planar velocity) [m/s].
+    /// Peak platform speed (norm of the planar velocity) (m/s).
     pub peak_speed: f64,
-    /// Peak platform acceleration (norm) [m/s^2].
+    /// Peak platform acceleration (norm) (m/s^2).
     pub peak_acceleration: f64,
-    /// Peak force (norm) [N], where computed.
+    /// Peak force (norm) (N), where computed.
     pub peak_force: Option<f64>,
 }
 

@@ -21,7 +21,7 @@ pub struct PlatformSpline {
 }
 
 impl PlatformSpline {
-    /// Clamped cubic splines (zero end slopes) through positions `x[i], y[i]` at `t0 + i * step`.
+    /// Clamped cubic splines (zero end slopes) through positions `x(i), y(i)` at `t0 + i * step`.
     pub fn through(t0: f64, step: f64, x: &[f64], y: &[f64]) -> Self {
         PlatformSpline {
             axes: [
@@ -67,11 +67,11 @@ pub enum SimError {
 /// Load and swing time histories of a simulation, at every simulation step.
 #[derive(Debug, Clone, Default)]
 pub struct SwingSimulation {
-    /// Times [s].
+    /// Times (s).
     pub t: Vec<f64>,
-    /// Load position [m], x and y.
+    /// Load position (m), x and y.
     pub load: [Vec<f64>; 2],
-    /// Swing angles [rad].
+    /// Swing angles (rad).
     pub theta: [Vec<f64>; 2],
 }
 

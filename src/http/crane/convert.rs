@@ -515,6 +515,64 @@ pub(crate) fn sim_error(e: SimError) -> ApiError {
     }
 }
 
+/// A validated crane benchmark request: the shaped reference, its shaper and its grid.
+pub(crate) struct ShapeInputs {
+    /// The crane.
+    pub crane: Crane,
+    /// The load reference convolved with the shaper.
+    pub shaped: crate::shaping::ShapedReference,
+    /// The shaper and what it was designed for.
+    pub design: CraneShaper,
+    /// The grid (over the shaped reference's length).
+    pub grid: Grid,
+    /// Platform limits (checked and reported).
+    pub limits: Limits,
+}
+
+/// Validate the fields of a crane benchmark request, the shaper at `shaper_ptr`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn shape_inputs(
+    crane: &CraneWire,
+    path: &PathWire,
+    timing: &TimingWire,
+    spec: &ShaperSpecWire,
+    shaper_ptr: &str,
+    step: f64,
+    output_step: Option<f64>,
+    limits: Option<LimitsWire>,
+    verification_substeps: Option<u32>,
+) -> Result<ShapeInputs, ApiError> {
+    let mut c = Check::new();
+    let crane = crane_from_wire(crane, "/crane", &mut c);
+    let reference = reference_from_wire(path, timing, &mut c);
+    let shaper = crane
+        .as_ref()
+        .and_then(|cr| crane_shaper(spec, cr, shaper_ptr, &mut c));
+    let limits = limits_from_wire(limits, &mut c);
+    let (Some(crane), Some(reference), Some(design)) = (crane, reference, shaper) else {
+        return Err(c.finish().err().unwrap_or_else(|| {
+            ApiError::Internal("crane/shape validation lost its error".into())
+        }));
+    };
+    let shaped = crate::shaping::ShapedReference::new(reference, design.shaper.clone());
+    let grid = time_grid(
+        step,
+        output_step,
+        verification_substeps,
+        Some(&shaped),
+        &mut c,
+    );
+    c.finish()?;
+    let grid = grid.ok_or_else(|| ApiError::Internal("crane/shape grid missing".into()))?;
+    Ok(ShapeInputs {
+        crane,
+        shaped,
+        design,
+        grid,
+        limits,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -627,62 +685,4 @@ mod tests {
             ApiError::Cancelled
         ));
     }
-}
-
-/// A validated crane benchmark request: the shaped reference, its shaper and its grid.
-pub(crate) struct ShapeInputs {
-    /// The crane.
-    pub crane: Crane,
-    /// The load reference convolved with the shaper.
-    pub shaped: crate::shaping::ShapedReference,
-    /// The shaper and what it was designed for.
-    pub design: CraneShaper,
-    /// The grid (over the shaped reference's length).
-    pub grid: Grid,
-    /// Platform limits (checked and reported).
-    pub limits: Limits,
-}
-
-/// Validate the fields of a crane benchmark request, the shaper at `shaper_ptr`.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn shape_inputs(
-    crane: &CraneWire,
-    path: &PathWire,
-    timing: &TimingWire,
-    spec: &ShaperSpecWire,
-    shaper_ptr: &str,
-    step: f64,
-    output_step: Option<f64>,
-    limits: Option<LimitsWire>,
-    verification_substeps: Option<u32>,
-) -> Result<ShapeInputs, ApiError> {
-    let mut c = Check::new();
-    let crane = crane_from_wire(crane, "/crane", &mut c);
-    let reference = reference_from_wire(path, timing, &mut c);
-    let shaper = crane
-        .as_ref()
-        .and_then(|cr| crane_shaper(spec, cr, shaper_ptr, &mut c));
-    let limits = limits_from_wire(limits, &mut c);
-    let (Some(crane), Some(reference), Some(design)) = (crane, reference, shaper) else {
-        return Err(c.finish().err().unwrap_or_else(|| {
-            ApiError::Internal("crane/shape validation lost its error".into())
-        }));
-    };
-    let shaped = crate::shaping::ShapedReference::new(reference, design.shaper.clone());
-    let grid = time_grid(
-        step,
-        output_step,
-        verification_substeps,
-        Some(&shaped),
-        &mut c,
-    );
-    c.finish()?;
-    let grid = grid.ok_or_else(|| ApiError::Internal("crane/shape grid missing".into()))?;
-    Ok(ShapeInputs {
-        crane,
-        shaped,
-        design,
-        grid,
-        limits,
-    })
 }

@@ -14,20 +14,20 @@ use crate::motion::Law;
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"cable_length": 0.9624, "load_mass": 0.2011, "swing_damping": 0.001, "gravity": 9.81}))]
 pub struct CraneWire {
-    /// Cable length h [m], from the platform attachment to the load.
+    /// Cable length h (m), from the platform attachment to the load.
     pub cable_length: f64,
-    /// Load mass m [kg].
+    /// Load mass m (kg).
     pub load_mass: f64,
-    /// Viscous friction of the swing c_theta [N m s/rad]; default 0.
+    /// Viscous friction of the swing c_theta (N m s/rad); default 0.
     #[serde(default)]
     pub swing_damping: f64,
-    /// Gravity [m/s^2]; default 9.81.
+    /// Gravity (m/s^2); default 9.81.
     #[serde(default = "default_gravity")]
     pub gravity: f64,
-    /// Platform masses M_X, M_Y [kg]; only needed for the platform forces (Eq. 153).
+    /// Platform masses M_X, M_Y (kg); only needed for the platform forces (Eq. 153).
     #[serde(default)]
     pub platform_mass: Option<[f64; 2]>,
-    /// Platform viscous friction c_X, c_Y [N s/m]; default 0 when `platform_mass` is given.
+    /// Platform viscous friction c_X, c_Y (N s/m); default 0 when `platform_mass` is given.
     #[serde(default)]
     pub platform_damping: Option<[f64; 2]>,
 }
@@ -62,11 +62,11 @@ impl From<LawWire> for Law {
 pub enum PathWire {
     /// Circle through `center + radius [cos a, sin a]`, `a` from `start_angle` over `turns` turns.
     Circle {
-        /// Centre [m].
+        /// Centre (m).
         center: [f64; 2],
-        /// Radius [m].
+        /// Radius (m).
         radius: f64,
-        /// Angle of the start point [rad]; default 0.
+        /// Angle of the start point (rad); default 0.
         #[serde(default)]
         start_angle: f64,
         /// Turns; default 1.
@@ -78,28 +78,28 @@ pub enum PathWire {
     },
     /// Vertices joined by rest-to-rest moves (the load rests at each vertex).
     Polyline {
-        /// Vertices [m].
+        /// Vertices (m).
         points: Vec<[f64; 2]>,
         /// Return to the first vertex; default false.
         #[serde(default)]
         closed: bool,
-        /// Duration of each segment [s]; default proportional to segment length. Their sum is the
+        /// Duration of each segment (s); default proportional to segment length. Their sum is the
         /// motion time (`timing.duration` may then be omitted).
         #[serde(default)]
         segment_durations: Option<Vec<f64>>,
     },
     /// Archimedean spiral: the radius changes linearly with the angle.
     Spiral {
-        /// Centre [m]; default the origin.
+        /// Centre (m); default the origin.
         #[serde(default)]
         center: [f64; 2],
-        /// Radius at the start [m].
+        /// Radius at the start (m).
         radius_start: f64,
-        /// Radius at the end [m].
+        /// Radius at the end (m).
         radius_end: f64,
         /// Turns.
         turns: f64,
-        /// Angle of the start point [rad]; default 0.
+        /// Angle of the start point (rad); default 0.
         #[serde(default)]
         start_angle: f64,
         /// Clockwise; default false.
@@ -109,22 +109,22 @@ pub enum PathWire {
     /// The load path as samples at a fixed step, starting at `timing.start`. Without derivatives,
     /// they come from a clamped cubic spline (zero end slopes), after optional Whittaker smoothing.
     Samples {
-        /// Sample step [s].
+        /// Sample step (s).
         step: f64,
-        /// x positions [m].
+        /// x positions (m).
         x: Vec<f64>,
-        /// y positions [m].
+        /// y positions (m).
         y: Vec<f64>,
-        /// x velocities [m/s] (with `vy`, `ax`, `ay`: quintic Hermite interpolation).
+        /// x velocities (m/s) (with `vy`, `ax`, `ay`: quintic Hermite interpolation).
         #[serde(default)]
         vx: Option<Vec<f64>>,
-        /// y velocities [m/s].
+        /// y velocities (m/s).
         #[serde(default)]
         vy: Option<Vec<f64>>,
-        /// x accelerations [m/s^2].
+        /// x accelerations (m/s^2).
         #[serde(default)]
         ax: Option<Vec<f64>>,
-        /// y accelerations [m/s^2].
+        /// y accelerations (m/s^2).
         #[serde(default)]
         ay: Option<Vec<f64>>,
         /// Whittaker-Henderson smoothing weight (0: interpolate the samples); default 0.
@@ -145,13 +145,13 @@ pub struct TimingWire {
     /// Motion law; default `poly7`. Not used with `samples`.
     #[serde(default)]
     pub law: Option<LawWire>,
-    /// Idle time before the motion [s]; default 0.
+    /// Idle time before the motion (s); default 0.
     #[serde(default)]
     pub start: f64,
-    /// Motion time [s]; required except for `samples` and for a polyline with `segment_durations`.
+    /// Motion time (s); required except for `samples` and for a polyline with `segment_durations`.
     #[serde(default)]
     pub duration: Option<f64>,
-    /// Idle time after the motion [s]; default 0.
+    /// Idle time after the motion (s); default 0.
     #[serde(default)]
     pub hold: f64,
 }
@@ -160,10 +160,10 @@ pub struct TimingWire {
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, Default)]
 #[serde(deny_unknown_fields)]
 pub struct LimitsWire {
-    /// Max platform speed (norm of the planar velocity) [m/s].
+    /// Max platform speed (norm of the planar velocity) (m/s).
     #[serde(default)]
     pub platform_speed: Option<f64>,
-    /// Max platform acceleration (norm) [m/s^2].
+    /// Max platform acceleration (norm) (m/s^2).
     #[serde(default)]
     pub platform_acceleration: Option<f64>,
 }
@@ -190,10 +190,10 @@ pub struct PlanRequest {
     /// (the largest beta with `step |lambda| <= rk4_margin`, lowered to respect `limits`).
     #[serde(default)]
     pub beta: Option<f64>,
-    /// RK4 step of the internal dynamics [s]; default 0.001.
+    /// RK4 step of the internal dynamics (s); default 0.001.
     #[serde(default = "default_step")]
     pub step: f64,
-    /// Step of the returned series [s], a whole multiple of `step` (e.g. the 16 ms of a robot
+    /// Step of the returned series (s), a whole multiple of `step` (e.g. the 16 ms of a robot
     /// controller); default `step`.
     #[serde(default)]
     pub output_step: Option<f64>,
@@ -217,70 +217,70 @@ fn default_step() -> f64 {
 /// Platform reference (Eq. 152) at `output_step`.
 #[derive(Debug, Clone, Serialize, ToSchema, Default)]
 pub struct PlatformSeries {
-    /// x [m].
+    /// x (m).
     pub x: Vec<f64>,
-    /// y [m].
+    /// y (m).
     pub y: Vec<f64>,
-    /// x velocity [m/s].
+    /// x velocity (m/s).
     pub vx: Vec<f64>,
-    /// y velocity [m/s].
+    /// y velocity (m/s).
     pub vy: Vec<f64>,
-    /// x acceleration [m/s^2].
+    /// x acceleration (m/s^2).
     pub ax: Vec<f64>,
-    /// y acceleration [m/s^2].
+    /// y acceleration (m/s^2).
     pub ay: Vec<f64>,
 }
 
 /// A planar position series.
 #[derive(Debug, Clone, Serialize, ToSchema, Default)]
 pub struct XySeries {
-    /// x [m].
+    /// x (m).
     pub x: Vec<f64>,
-    /// y [m].
+    /// y (m).
     pub y: Vec<f64>,
 }
 
-/// Swing angles [rad].
+/// Swing angles (rad).
 #[derive(Debug, Clone, Serialize, ToSchema, Default)]
 pub struct SwingSeries {
-    /// Swing projected on the XZ plane [rad].
+    /// Swing projected on the XZ plane (rad).
     pub theta_x: Vec<f64>,
-    /// Swing out of the XZ plane [rad].
+    /// Swing out of the XZ plane (rad).
     pub theta_y: Vec<f64>,
 }
 
-/// Platform forces (Eq. 153) [N].
+/// Platform forces (Eq. 153) (N).
 #[derive(Debug, Clone, Serialize, ToSchema, Default)]
 pub struct ForceSeries {
-    /// x [N].
+    /// x (N).
     pub x: Vec<f64>,
-    /// y [N].
+    /// y (N).
     pub y: Vec<f64>,
 }
 /// What the verification simulation measured (metres, radians) and the plan's peaks.
 #[derive(Debug, Clone, Serialize, ToSchema, Default)]
 pub struct MetricsWire {
-    /// Max |load - reference| [m].
+    /// Max |load - reference| (m).
     pub max_tracking_error: f64,
-    /// RMS tracking error pooled over both axes [m] (the per-axis RMS the thesis reports, combined).
+    /// RMS tracking error pooled over both axes (m) (the per-axis RMS the thesis reports, combined).
     pub rms_tracking_error: f64,
-    /// Max tracking error per axis [m], x and y.
+    /// Max tracking error per axis (m), x and y.
     pub max_tracking_error_xy: [f64; 2],
-    /// RMS tracking error per axis [m], x and y.
+    /// RMS tracking error per axis (m), x and y.
     pub rms_tracking_error_xy: [f64; 2],
-    /// Max distance of the load from the reference path [m].
+    /// Max distance of the load from the reference path (m).
     pub max_contour_error: f64,
-    /// RMS distance of the load from the reference path [m].
+    /// RMS distance of the load from the reference path (m).
     pub rms_contour_error: f64,
-    /// Max |load - reference| after the motion [m].
+    /// Max |load - reference| after the motion (m).
     pub residual_swing: f64,
-    /// Max swing angle after the motion [rad].
+    /// Max swing angle after the motion (rad).
     pub residual_swing_angle: f64,
-    /// Peak platform speed (norm) [m/s].
+    /// Peak platform speed (norm) (m/s).
     pub peak_platform_speed: f64,
-    /// Peak platform acceleration (norm) [m/s^2].
+    /// Peak platform acceleration (norm) (m/s^2).
     pub peak_platform_acceleration: f64,
-    /// Peak platform force (norm) [N]; null without platform masses.
+    /// Peak platform force (norm) (N); null without platform masses.
     pub peak_force: Option<f64>,
     /// Whether the plan respects the requested `limits` (true without limits).
     pub within_limits: bool,
@@ -302,22 +302,22 @@ pub struct PlanSettings {
     pub rk4_ratio: f64,
     /// RK4 margin for the automatic beta.
     pub rk4_margin: f64,
-    /// RK4 step [s].
+    /// RK4 step (s).
     pub step: f64,
-    /// Output step [s].
+    /// Output step (s).
     pub output_step: f64,
-    /// Step of the verification simulation [s].
+    /// Step of the verification simulation (s).
     pub verification_step: f64,
     /// How the controller is assumed to reconstruct the motion from the points.
     pub reconstruction: String,
-    /// End of the returned series [s] (the trajectory's end rounded up to a whole output step).
+    /// End of the returned series (s) (the trajectory's end rounded up to a whole output step).
     pub end_time: f64,
 }
 
 /// A crane plan (the fixed contract of DESIGN.md). Every series is sampled at `output_step`.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct PlanResponse {
-    /// Times [s].
+    /// Times (s).
     pub t: Vec<f64>,
     /// Platform reference: upload `x`, `y` to the controller.
     pub platform: PlatformSeries,
@@ -347,7 +347,7 @@ pub struct PlanResponse {
 pub struct ShaperSpecWire {
     /// Shaper family (`unshaped` sends the load reference itself to the platform).
     pub kind: ShaperKindWire,
-    /// Design frequency [Hz]; default `sqrt(g / h) / (2 pi)`.
+    /// Design frequency (Hz); default `sqrt(g / h) / (2 pi)`.
     #[serde(default)]
     pub frequency: Option<f64>,
     /// Design damping ratio; default `c_theta / (2 m h^2 omega_n)`.
@@ -377,10 +377,10 @@ pub struct ShapeRequest {
     pub timing: TimingWire,
     /// The shaper.
     pub shaper: ShaperSpecWire,
-    /// Sample step of the platform command [s]; default 0.001.
+    /// Sample step of the platform command (s); default 0.001.
     #[serde(default = "default_step")]
     pub step: f64,
-    /// Step of the returned series [s], a whole multiple of `step`; default `step`.
+    /// Step of the returned series (s), a whole multiple of `step`; default `step`.
     #[serde(default)]
     pub output_step: Option<f64>,
     /// Platform limits (checked, reported in `metrics`).
@@ -396,7 +396,7 @@ pub struct ShapeRequest {
 pub struct ShapeSettings {
     /// Shaper family.
     pub shaper: ShaperKindWire,
-    /// Design frequency [Hz].
+    /// Design frequency (Hz).
     pub frequency: f64,
     /// Design damping ratio.
     pub damping_ratio: f64,
@@ -406,24 +406,24 @@ pub struct ShapeSettings {
     pub tolerance: Option<f64>,
     /// The impulses the load reference was convolved with, per axis.
     pub impulses: Vec<ShaperImpulse>,
-    /// Delay the shaper adds to the motion (time of its last impulse) [s].
+    /// Delay the shaper adds to the motion (time of its last impulse) (s).
     pub delay: f64,
-    /// Sample step of the command [s].
+    /// Sample step of the command (s).
     pub step: f64,
-    /// Output step [s].
+    /// Output step (s).
     pub output_step: f64,
-    /// Step of the verification simulation [s].
+    /// Step of the verification simulation (s).
     pub verification_step: f64,
     /// How the controller is assumed to reconstruct the motion from the points.
     pub reconstruction: String,
-    /// End of the returned series [s].
+    /// End of the returned series (s).
     pub end_time: f64,
 }
 
 /// A shaped benchmark: the crane/plan response shape, so that both compare field by field.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct ShapeResponse {
-    /// Times [s].
+    /// Times (s).
     pub t: Vec<f64>,
     /// Platform command: the load reference convolved with the impulses.
     pub platform: PlatformSeries,
@@ -467,10 +467,10 @@ pub struct CompareRequest {
     /// beta of the plan (see crane/plan); default automatic.
     #[serde(default)]
     pub beta: Option<f64>,
-    /// Step [s]; default 0.001.
+    /// Step (s); default 0.001.
     #[serde(default = "default_step")]
     pub step: f64,
-    /// Output step [s]; default `step`.
+    /// Output step (s); default `step`.
     #[serde(default)]
     pub output_step: Option<f64>,
     /// Platform limits.
@@ -489,7 +489,7 @@ pub struct CompareRequest {
 pub struct CompareEntry {
     /// `plan` (stable inversion), a shaper kind, or `unshaped`.
     pub method: String,
-    /// Delay the method adds to the motion [s] (0 for the plan and the unshaped command).
+    /// Delay the method adds to the motion (s) (0 for the plan and the unshaped command).
     pub delay: f64,
     /// beta of the plan, else null.
     pub beta: Option<f64>,
@@ -497,7 +497,7 @@ pub struct CompareEntry {
     pub impulses: Vec<ShaperImpulse>,
     /// Verification metrics (as crane/plan and crane/shape report them).
     pub metrics: MetricsWire,
-    /// Times of `load_simulated` [s].
+    /// Times of `load_simulated` (s).
     pub t: Vec<f64>,
     /// Simulated load under the method's decimated platform motion.
     pub load_simulated: XySeries,
@@ -506,7 +506,7 @@ pub struct CompareEntry {
 /// The comparison.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct CompareResponse {
-    /// Times of `load_reference` [s].
+    /// Times of `load_reference` (s).
     pub t: Vec<f64>,
     /// The load reference.
     pub load_reference: XySeries,

@@ -45,7 +45,7 @@ impl From<ShaperKindWire> for ShaperKind {
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"frequency": 0.5081, "damping_ratio": 0.00084}))]
 pub struct ModeWire {
-    /// Undamped natural frequency [Hz].
+    /// Undamped natural frequency (Hz).
     pub frequency: f64,
     /// Damping ratio in [0, 1) (the EI family: [0, 0.3], EI3 [0, 0.2]); default 0.
     #[serde(default)]
@@ -102,7 +102,7 @@ pub struct ShapersRequest {
 /// One impulse.
 #[derive(Debug, Clone, Copy, Serialize, ToSchema, PartialEq)]
 pub struct ShaperImpulse {
-    /// Time after the first impulse [s].
+    /// Time after the first impulse (s).
     pub time: f64,
     /// Amplitude (the amplitudes sum to one).
     pub amplitude: f64,
@@ -111,7 +111,7 @@ pub struct ShaperImpulse {
 /// A mode as designed for, with the shaper's residual vibration there.
 #[derive(Debug, Clone, Copy, Serialize, ToSchema)]
 pub struct DesignedMode {
-    /// Natural frequency [Hz].
+    /// Natural frequency (Hz).
     pub frequency: f64,
     /// Damping ratio.
     pub damping_ratio: f64,
@@ -126,7 +126,7 @@ pub struct SensitivityCurveWire {
     pub damping_ratio: f64,
     /// Frequency over the first mode's frequency.
     pub ratio: Vec<f64>,
-    /// Frequency [Hz].
+    /// Frequency (Hz).
     pub frequency: Vec<f64>,
     /// Residual vibration [%] of the unshaped command's.
     pub vibration_percent: Vec<f64>,
@@ -143,7 +143,7 @@ pub struct ShapersResponse {
     pub modes: Vec<DesignedMode>,
     /// Impulses in causal form (first at t = 0, amplitudes summing to one).
     pub impulses: Vec<ShaperImpulse>,
-    /// Time of the last impulse: the delay added to a move [s].
+    /// Time of the last impulse: the delay added to a move (s).
     pub duration: f64,
     /// Sensitivity curve.
     pub sensitivity: SensitivityCurveWire,
