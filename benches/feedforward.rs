@@ -4,6 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use tiptrack::api::{Budget, Format};
+use tiptrack::cancel::Cancel;
 use tiptrack::http::feedforward::FeedforwardEndpoint;
 use tiptrack::inversion::robustness::{monte_carlo, StudySettings};
 use tiptrack::inversion::verify::{simulate, SimOptions};
@@ -28,11 +29,11 @@ fn feeder(c: &mut Criterion) {
     let mut settings = Settings::new(1e-5, 1e-4);
     settings.alpha = Some(0.99);
     c.bench_function("feeder 13 DOF, 0.39 s at 10 us: inversion", |b| {
-        b.iter(|| solve(&plant, &wave, &settings).unwrap())
+        b.iter(|| solve(&plant, &wave, &settings, &Cancel::never()).unwrap())
     });
-    let ff = solve(&plant, &wave, &settings).unwrap();
+    let ff = solve(&plant, &wave, &settings, &Cancel::never()).unwrap();
     c.bench_function("feeder 13 DOF: verification at 5 us", |b| {
-        b.iter(|| simulate(&plant, &wave, &ff, &SimOptions::default()).unwrap())
+        b.iter(|| simulate(&plant, &wave, &ff, &SimOptions::default(), &Cancel::never()).unwrap())
     });
     let body = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -76,14 +77,23 @@ fn crane(c: &mut Criterion) {
         let mut settings = Settings::new(step, 1e-2);
         settings.alpha = Some(0.99);
         c.bench_function(&format!("crane circle 18 s at {step} s: inversion"), |b| {
-            b.iter(|| solve(&crane, &circle, &settings).unwrap())
+            b.iter(|| solve(&crane, &circle, &settings, &Cancel::never()).unwrap())
         });
     }
     let mut settings = Settings::new(1e-4, 1e-2);
     settings.alpha = Some(0.99);
-    let ff = solve(&crane, &circle, &settings).unwrap();
+    let ff = solve(&crane, &circle, &settings, &Cancel::never()).unwrap();
     c.bench_function("crane circle: verification at 50 us", |b| {
-        b.iter(|| simulate(&crane, &circle, &ff, &SimOptions::default()).unwrap())
+        b.iter(|| {
+            simulate(
+                &crane,
+                &circle,
+                &ff,
+                &SimOptions::default(),
+                &Cancel::never(),
+            )
+            .unwrap()
+        })
     });
 }
 
@@ -94,17 +104,26 @@ fn arm(c: &mut Criterion) {
     let settings = Settings::new(1e-3, 1e-3);
     c.bench_function(
         "flexible arm 30 deg, 4.4 s at 1 ms: inversion (automatic alpha)",
-        |b| b.iter(|| solve(&arm, &reference, &settings).unwrap()),
+        |b| b.iter(|| solve(&arm, &reference, &settings, &Cancel::never()).unwrap()),
     );
-    let ff = solve(&arm, &reference, &settings).unwrap();
+    let ff = solve(&arm, &reference, &settings, &Cancel::never()).unwrap();
     c.bench_function("flexible arm 30 deg: verification at 0.5 ms", |b| {
-        b.iter(|| simulate(&arm, &reference, &ff, &SimOptions::default()).unwrap())
+        b.iter(|| {
+            simulate(
+                &arm,
+                &reference,
+                &ff,
+                &SimOptions::default(),
+                &Cancel::never(),
+            )
+            .unwrap()
+        })
     });
     // Section 6.5.4's Monte Carlo study (the thesis runs 2000), rayon over all cores, at the
     // automatic simulation step (1 ms here).
     let study = StudySettings::thesis(200, 1);
     c.bench_function("robustness arm 30 deg, 200 runs", |b| {
-        b.iter(|| monte_carlo(&arm, &reference, &ff, &study).unwrap())
+        b.iter(|| monte_carlo(&arm, &reference, &ff, &study, &Cancel::never()).unwrap())
     });
 }
 

@@ -26,7 +26,7 @@ fn arm() -> Plant {
 fn bench(c: &mut Criterion) {
     let plant = arm();
     let delays = Delays::new(0.04, 0.05).unwrap();
-    let never = || false;
+    let never = tiptrack::cancel::Cancel::never();
     c.bench_function("receptance design test 1 (Ms 1.75)", |b| {
         b.iter(|| {
             design(
@@ -53,7 +53,7 @@ fn bench(c: &mut Criterion) {
     });
     let gains = Gains::from_stacked(&DVector::from_vec(vec![-0.0388, -0.0071, 0.2311, -0.3180]));
     c.bench_function("receptance analysis (no impulse)", |b| {
-        b.iter(|| analyze(&plant, &gains, delays, &AnalysisSettings::default()).unwrap())
+        b.iter(|| analyze(&plant, &gains, delays, &AnalysisSettings::default(), &never).unwrap())
     });
     let eq = DelayEquation::closed_loop(&plant, &gains, delays);
     c.bench_function("receptance spectrum (degree 40)", |b| {

@@ -2,16 +2,15 @@
 //! dynamics, then the exact (or, for the benchmark, linearly combined) algebraic inversion of the
 //! actuated sub-system at every step.
 
-use std::time::Instant;
-
 use nalgebra::{Complex, DMatrix, DVector};
 
-use super::dense::{solve_in_place, Rk4};
 use super::internal::IdMatrices;
 use super::linear::LinearInversion;
 use super::{AlphaChoice, InternalDynamics, InversionError, Partition, PartitionedPlant};
+use crate::cancel::Cancel;
 use crate::model::{linearize, LinearPlant, Plant};
 use crate::motion::{Kinematics, Reference};
+use crate::numeric::{solve_in_place, Rk4};
 
 /// How the actuated references are computed from `y_des` and `q_U` (Eqs. 113-115).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -39,12 +38,10 @@ pub struct Settings {
     pub output_step: f64,
     /// Exact inversion or benchmark I.
     pub mode: Mode,
-    /// Stop with [`InversionError::Deadline`] after this instant.
-    pub deadline: Option<Instant>,
 }
 
 impl Settings {
-    /// Automatic alpha, exact inversion, no deadline.
+    /// Automatic alpha, exact inversion.
     pub fn new(step: f64, output_step: f64) -> Self {
         Settings {
             alpha: None,
@@ -53,7 +50,6 @@ impl Settings {
             step,
             output_step,
             mode: Mode::Exact,
-            deadline: None,
         }
     }
 }
@@ -114,13 +110,16 @@ impl Feedforward {
 ///
 /// Linear plants take the precomputed path of `inversion/linear.rs` (the same RK4 at `step` and
 /// the same algebraic inversion, to round-off, in a fraction of the time); nonlinear plants
-/// integrate the internal dynamics with the generic RK4.
+/// integrate the internal dynamics with the generic RK4. `cancel` is checked (and told the
+/// progress) every few thousand steps; the computation ends with [`InversionError::Stopped`] when
+/// it says stop.
 pub fn solve(
     plant: &dyn Plant,
     reference: &dyn Reference,
     settings: &Settings,
+    cancel: &Cancel,
 ) -> Result<Feedforward, InversionError> {
-    solve_with(plant, reference, settings, Path::Auto)
+    solve_with(plant, reference, settings, Path::Auto, cancel)
 }
 
 /// Which integration path [`solve_with`] takes.
@@ -140,6 +139,7 @@ pub(crate) fn solve_with(
     reference: &dyn Reference,
     settings: &Settings,
     path: Path,
+    cancel: &Cancel,
 ) -> Result<Feedforward, InversionError> {
     let n = plant.dofs();
     let m = plant.inputs();
@@ -278,8 +278,9 @@ pub(crate) fn solve_with(
                 pack(&kin, w1);
                 fast.lti.step(&mut x);
                 fast.lti.shift_inputs();
-                if i % 4096 == 0 && settings.deadline.is_some_and(|d| Instant::now() > d) {
-                    return Err(InversionError::Deadline);
+                if i % 4096 == 0 {
+                    cancel.check_now()?;
+                    cancel.report(i as f64 / steps as f64);
                 }
             }
         }
@@ -302,8 +303,9 @@ pub(crate) fn solve_with(
                 if !rk.step_with_k1(&mut |t, x, o| work.rhs(t, x, o), t, &mut x, step) {
                     return Err(InversionError::Diverged { time: t });
                 }
-                if i % 4096 == 0 && settings.deadline.is_some_and(|d| Instant::now() > d) {
-                    return Err(InversionError::Deadline);
+                if i % 4096 == 0 {
+                    cancel.check_now()?;
+                    cancel.report(i as f64 / steps as f64);
                 }
             }
         }

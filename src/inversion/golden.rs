@@ -5,6 +5,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::verify::{simulate, SimOptions, Verification};
 use super::{solve, Feedforward, InversionError, Mode, Settings};
+use crate::cancel::Cancel;
 use crate::model::{CranePlant, FlexibleArm, LinearPlant, Plant, VibratoryFeeder};
 use crate::motion::{Kinematics, Law, Moves, PeriodicWave, Reference, Segment};
 
@@ -13,8 +14,15 @@ fn run(
     reference: &dyn Reference,
     settings: &Settings,
 ) -> (Feedforward, Verification) {
-    let ff = solve(plant, reference, settings).unwrap();
-    let v = simulate(plant, reference, &ff, &SimOptions::default()).unwrap();
+    let ff = solve(plant, reference, settings, &Cancel::never()).unwrap();
+    let v = simulate(
+        plant,
+        reference,
+        &ff,
+        &SimOptions::default(),
+        &Cancel::never(),
+    )
+    .unwrap();
     (ff, v)
 }
 
@@ -72,7 +80,7 @@ fn feeder_section_6_3_alpha_0_99_tracks_within_about_one_percent() {
     // alpha = 1 leaves the internal dynamics unstable.
     settings.alpha = Some(1.0);
     assert!(matches!(
-        solve(&plant, &wave, &settings),
+        solve(&plant, &wave, &settings, &Cancel::never()),
         Err(InversionError::Unstable { .. })
     ));
 }
@@ -224,13 +232,26 @@ fn flexible_arm_section_6_5_4_monte_carlo() {
         [(30.0, 1.0, 1.0e-3, 3.0e-3), (50.0, 2.0, 1.8e-3, 5.6e-3)]
     {
         let reference = pick_and_place(&arm, opening, rest);
-        let ff = solve(&arm, &reference, &Settings::new(1e-3, 1e-2)).unwrap();
+        let ff = solve(
+            &arm,
+            &reference,
+            &Settings::new(1e-3, 1e-2),
+            &Cancel::never(),
+        )
+        .unwrap();
         let third = StudySettings {
             relative_std: 0.05 / 3.0,
             ..StudySettings::thesis(200, 1)
         };
-        let s = monte_carlo(&arm, &reference, &ff, &third).unwrap();
-        let stated = monte_carlo(&arm, &reference, &ff, &StudySettings::thesis(200, 1)).unwrap();
+        let s = monte_carlo(&arm, &reference, &ff, &third, &Cancel::never()).unwrap();
+        let stated = monte_carlo(
+            &arm,
+            &reference,
+            &ff,
+            &StudySettings::thesis(200, 1),
+            &Cancel::never(),
+        )
+        .unwrap();
         eprintln!(
             "arm {opening} deg, 200 runs, sigma 5%/3: mean {:.3} max {:.3} p50 {:.3} p90 {:.3} p99 {:.3} mm; sigma 5%: mean {:.3} max {:.3} mm; thesis {:.1} / {:.1} mm",
             s.mean_rms * 1e3, s.max_rms * 1e3, s.percentiles[0].1 * 1e3, s.percentiles[1].1 * 1e3,
@@ -301,7 +322,12 @@ fn random_linear_plants_track_and_improve_as_alpha_approaches_its_limit() {
             ],
         )
         .unwrap();
-        let auto = match solve(&plant, &reference, &Settings::new(1e-3, 1e-2)) {
+        let auto = match solve(
+            &plant,
+            &reference,
+            &Settings::new(1e-3, 1e-2),
+            &Cancel::never(),
+        ) {
             Ok(ff) => ff,
             Err(
                 InversionError::GammaANotInvertible { .. } | InversionError::NoStableAlpha { .. },
@@ -315,8 +341,15 @@ fn random_linear_plants_track_and_improve_as_alpha_approaches_its_limit() {
         for alpha in [0.5, 0.9, 0.99, 1.0] {
             let mut s = Settings::new(1e-3, 1e-2);
             s.alpha = Some(alpha);
-            let ff = solve(&plant, &reference, &s).unwrap();
-            let v = simulate(&plant, &reference, &ff, &SimOptions::default()).unwrap();
+            let ff = solve(&plant, &reference, &s, &Cancel::never()).unwrap();
+            let v = simulate(
+                &plant,
+                &reference,
+                &ff,
+                &SimOptions::default(),
+                &Cancel::never(),
+            )
+            .unwrap();
             errors.push(v.max_tracking_error.iter().cloned().fold(0.0, f64::max));
         }
         let amplitude = to.iter().cloned().fold(0.0, f64::max);
@@ -387,8 +420,14 @@ fn nonlinear_newton_path_matches_closed_form() {
     };
     let mut settings = Settings::new(1e-3, 1e-2);
     settings.alpha = Some(0.99);
-    let a = solve(&CranePlant::default(), &circle, &settings).unwrap();
-    let b = solve(&NoClosedForm(CranePlant::default()), &circle, &settings).unwrap();
+    let a = solve(&CranePlant::default(), &circle, &settings, &Cancel::never()).unwrap();
+    let b = solve(
+        &NoClosedForm(CranePlant::default()),
+        &circle,
+        &settings,
+        &Cancel::never(),
+    )
+    .unwrap();
     for i in 0..2 {
         for (x, y) in a.forces[i].iter().zip(&b.forces[i]) {
             assert!((x - y).abs() < 1e-8 * (1.0 + x.abs()), "{x} vs {y}");

@@ -150,11 +150,7 @@ impl InternalDynamics {
         if smin.is_nan() || smin <= 1e-10 * smax {
             return Some(vec![Complex::new(0.0, 0.0)]);
         }
-        let schur = nalgebra::linalg::Schur::try_new(a, 1e-14, 20_000)?;
-        let mut poles: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
-        if poles.iter().any(|p| !p.re.is_finite() || !p.im.is_finite()) {
-            return None;
-        }
+        let mut poles = crate::numeric::eigenvalues(a)?;
         poles.sort_by(|a, b| b.re.total_cmp(&a.re).then(b.im.total_cmp(&a.im)));
         Some(poles)
     }

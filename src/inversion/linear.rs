@@ -151,6 +151,7 @@ mod tests {
     use super::super::golden::{feeder_wave, random_plant};
     use super::super::verify::{simulate_with, SimOptions, Verification};
     use super::super::{Feedforward, InversionError, Mode, Settings};
+    use crate::cancel::Cancel;
     use crate::model::{LinearPlant, Plant, VibratoryFeeder};
     use crate::motion::{Law, Moves, Reference, Segment};
 
@@ -240,14 +241,15 @@ mod tests {
 
     /// Both paths of the inversion and of the verification, compared (relative 1e-10).
     fn compare(plant: &LinearPlant, reference: &dyn Reference, settings: &Settings) -> bool {
-        let fast = match solve_with(plant, reference, settings, Path::Auto) {
+        let fast = match solve_with(plant, reference, settings, Path::Auto, &Cancel::never()) {
             Ok(ff) => ff,
             Err(
                 InversionError::GammaANotInvertible { .. } | InversionError::NoStableAlpha { .. },
             ) => return false,
             Err(e) => panic!("{e}"),
         };
-        let generic = solve_with(plant, reference, settings, Path::Generic).unwrap();
+        let generic =
+            solve_with(plant, reference, settings, Path::Generic, &Cancel::never()).unwrap();
         same_feedforward(&fast, &generic, 1e-10);
         for options in [
             SimOptions::default(),
@@ -257,8 +259,24 @@ mod tests {
                 ..SimOptions::default()
             },
         ] {
-            let a = simulate_with(plant, reference, &fast, &options, Path::Auto).unwrap();
-            let b = simulate_with(plant, reference, &fast, &options, Path::Generic).unwrap();
+            let a = simulate_with(
+                plant,
+                reference,
+                &fast,
+                &options,
+                Path::Auto,
+                &Cancel::never(),
+            )
+            .unwrap();
+            let b = simulate_with(
+                plant,
+                reference,
+                &fast,
+                &options,
+                Path::Generic,
+                &Cancel::never(),
+            )
+            .unwrap();
             same_verification(&a, &b, 1e-10);
         }
         true
@@ -304,7 +322,7 @@ mod tests {
         .unwrap();
         let reference = moves(2);
         let mut settings = Settings::new(1e-3, 1e-2);
-        let ff = solve_with(&plant, &reference, &settings, Path::Auto).unwrap();
+        let ff = solve_with(&plant, &reference, &settings, Path::Auto, &Cancel::never()).unwrap();
         assert_eq!(ff.q, DMatrix::identity(4, 4));
         assert!(compare(&plant, &reference, &settings));
         settings.mode = Mode::Benchmark;

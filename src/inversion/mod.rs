@@ -33,7 +33,6 @@
 //!    Linear plants are stepped by the precomputed RK4 of their state `[z; z']`, in blocks.
 //! 8. **Robustness** ([`robustness`]): the Monte Carlo study of Section 6.5.4.
 
-mod dense;
 mod feedforward;
 mod internal;
 mod linear;
@@ -116,7 +115,7 @@ pub enum InversionError {
         /// Time.
         time: f64,
     },
-    /// The deadline passed.
-    #[error("the computation passed its time limit")]
-    Deadline,
+    /// The computation was stopped: its deadline passed or it was cancelled.
+    #[error(transparent)]
+    Stopped(#[from] crate::cancel::Stopped),
 }

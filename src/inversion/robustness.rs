@@ -41,7 +41,7 @@
 //! The first-order lag adds little here (500 Hz: nominal RMS 0.152 -> 0.157 mm), less than the
 //! thesis's Figure 57 suggests. See the golden test `flexible_arm_section_6_5_4_monte_carlo`.
 
-use std::time::Instant;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
@@ -50,6 +50,7 @@ use rayon::prelude::*;
 
 use super::verify::{simulate, SimOptions};
 use super::{Feedforward, InversionError};
+use crate::cancel::Cancel;
 use crate::model::{linearize, Plant};
 use crate::motion::Reference;
 
@@ -70,13 +71,11 @@ pub struct StudySettings {
     /// Names of the parameters to perturb (see [`Plant::uncertain_parameters`]); `None`: those
     /// the plant perturbs by default. Ignored for plants whose parameters are not named.
     pub perturbed_parameters: Option<Vec<String>>,
-    /// Deadline.
-    pub deadline: Option<Instant>,
 }
 
 impl StudySettings {
     /// The thesis's study (Section 6.5.4): `runs` runs, `sigma` = 5 %, bandwidth 500-5000 Hz,
-    /// automatic simulation step, the plant's default parameters, no deadline.
+    /// automatic simulation step, the plant's default parameters.
     pub fn thesis(runs: usize, seed: u64) -> Self {
         StudySettings {
             runs,
@@ -85,7 +84,6 @@ impl StudySettings {
             seed,
             refinement: None,
             perturbed_parameters: None,
-            deadline: None,
         }
     }
 }
@@ -143,11 +141,10 @@ pub fn verification_refinement(plant: &dyn Plant, step: f64) -> usize {
         .copy_from(&(-&inv * &lin.stiffness));
     a.view_mut((n, n), (n, n))
         .copy_from(&(-&inv * &lin.damping));
-    let fastest = a
-        .complex_eigenvalues()
-        .iter()
-        .map(|l| l.norm())
-        .fold(0.0f64, f64::max);
+    let Some(poles) = crate::numeric::eigenvalues(a) else {
+        return 2;
+    };
+    let fastest = poles.iter().map(|l| l.norm()).fold(0.0f64, f64::max);
     if !fastest.is_finite() {
         return 2;
     }
@@ -163,13 +160,16 @@ pub fn unknown_parameter(plant: &dyn Plant, names: &[String]) -> Option<usize> {
         .position(|n| !known.iter().any(|p| p.name == n))
 }
 
-/// Run the study of `ff` (computed for `plant` and `reference`).
+/// Run the study of `ff` (computed for `plant` and `reference`). `cancel` is checked inside every
+/// run's simulation and told the fraction of the runs done.
 pub fn monte_carlo(
     plant: &dyn Plant,
     reference: &dyn Reference,
     ff: &Feedforward,
     settings: &StudySettings,
+    cancel: &Cancel,
 ) -> Result<Study, InversionError> {
+    let slices = (settings.runs + 1) as f64;
     let refinement = settings
         .refinement
         .unwrap_or_else(|| verification_refinement(plant, ff.step))
@@ -188,10 +188,14 @@ pub fn monte_carlo(
         ff,
         &SimOptions {
             refinement,
-            deadline: settings.deadline,
             ..SimOptions::default()
         },
+        &cancel.stage(0.0, 1.0 / slices),
     )?;
+    // The runs go in parallel: each checks `cancel` but reports nothing itself (a zero-width
+    // stage); the count of finished runs is the progress.
+    let quiet = cancel.stage(0.0, 0.0);
+    let done = AtomicUsize::new(0);
     let m = plant.inputs();
     let len = nominal.t.len();
     struct Acc {
@@ -236,9 +240,11 @@ pub fn monte_carlo(
                 refinement,
                 actuator_bandwidth: bandwidth,
                 own_equilibrium: true,
-                deadline: settings.deadline,
             };
-            simulate(perturbed.as_ref(), reference, ff, &options).map(|v| (run, v))
+            let result = simulate(perturbed.as_ref(), reference, ff, &options, &quiet);
+            let finished = done.fetch_add(1, Ordering::Relaxed) + 2;
+            cancel.report(finished as f64 / slices);
+            result.map(|v| (run, v))
         })
         .try_fold(empty, |mut acc, result| {
             let (run, v) = result?;
@@ -314,7 +320,13 @@ mod tests {
         let arm = FlexibleArm::default();
         let reach = 0.325 * 30f64.to_radians().sin();
         let reference = Moves::out_and_back(reach, 1.2, 1.0, Law::Poly5).unwrap();
-        let ff = solve(&arm, &reference, &Settings::new(1e-3, 1e-2)).unwrap();
+        let ff = solve(
+            &arm,
+            &reference,
+            &Settings::new(1e-3, 1e-2),
+            &Cancel::never(),
+        )
+        .unwrap();
         (arm, reference, ff)
     }
 
@@ -329,7 +341,7 @@ mod tests {
     #[test]
     fn zero_perturbation_and_no_lag_reproduce_the_nominal_rms_exactly() {
         let (arm, reference, ff) = arm_case();
-        let s = monte_carlo(&arm, &reference, &ff, &quiet(4)).unwrap();
+        let s = monte_carlo(&arm, &reference, &ff, &quiet(4), &Cancel::never()).unwrap();
         assert!(s.nominal_rms > 0.0);
         for r in &s.rms {
             assert_eq!(*r, s.nominal_rms);
@@ -345,6 +357,7 @@ mod tests {
                 refinement: s.refinement,
                 ..SimOptions::default()
             },
+            &Cancel::never(),
         )
         .unwrap();
         assert_eq!(v.rms_total, s.nominal_rms);
@@ -355,8 +368,8 @@ mod tests {
     fn seeded_runs_repeat_and_perturbations_hurt() {
         let (arm, reference, ff) = arm_case();
         let noisy = StudySettings::thesis(16, 7);
-        let a = monte_carlo(&arm, &reference, &ff, &noisy).unwrap();
-        let b = monte_carlo(&arm, &reference, &ff, &noisy).unwrap();
+        let a = monte_carlo(&arm, &reference, &ff, &noisy, &Cancel::never()).unwrap();
+        let b = monte_carlo(&arm, &reference, &ff, &noisy, &Cancel::never()).unwrap();
         assert_eq!(a.rms, b.rms, "seeded runs must repeat");
         assert!(
             a.mean_rms > a.nominal_rms,
@@ -374,6 +387,7 @@ mod tests {
                 seed: 8,
                 ..noisy.clone()
             },
+            &Cancel::never(),
         )
         .unwrap();
         assert_ne!(a.rms, other.rms, "another seed draws other plants");
@@ -388,7 +402,9 @@ mod tests {
                 .num_threads(threads)
                 .build()
                 .unwrap()
-                .install(|| monte_carlo(&arm, &reference, &ff, &settings).unwrap())
+                .install(|| {
+                    monte_carlo(&arm, &reference, &ff, &settings, &Cancel::never()).unwrap()
+                })
         };
         let one = on(1);
         for threads in [2, 3] {
@@ -409,7 +425,7 @@ mod tests {
             actuator_bandwidth: None,
             ..StudySettings::thesis(12, 5)
         };
-        let a = monte_carlo(&arm, &reference, &ff, &thesis).unwrap();
+        let a = monte_carlo(&arm, &reference, &ff, &thesis, &Cancel::never()).unwrap();
         assert!(!a.perturbed_parameters.contains(&"joint_mass"));
         assert_eq!(a.perturbed_parameters.len(), 8);
         let only = |names: &[&str]| {
@@ -417,7 +433,7 @@ mod tests {
                 perturbed_parameters: Some(names.iter().map(|n| n.to_string()).collect()),
                 ..thesis.clone()
             };
-            monte_carlo(&arm, &reference, &ff, &s).unwrap()
+            monte_carlo(&arm, &reference, &ff, &s, &Cancel::never()).unwrap()
         };
         // Listing the defaults explicitly is the same study (the draws do not depend on the list).
         let listed = only(&a.perturbed_parameters.clone());
@@ -452,9 +468,17 @@ mod tests {
                 refinement: Some(4),
                 ..StudySettings::thesis(8, 2)
             },
+            &Cancel::never(),
         )
         .unwrap();
-        let auto = monte_carlo(&arm, &reference, &ff, &StudySettings::thesis(8, 2)).unwrap();
+        let auto = monte_carlo(
+            &arm,
+            &reference,
+            &ff,
+            &StudySettings::thesis(8, 2),
+            &Cancel::never(),
+        )
+        .unwrap();
         assert_eq!(auto.refinement, 1);
         for (a, f) in auto.rms.iter().zip(&fine.rms) {
             assert!((a - f).abs() < 1e-3 * f, "h = 1 ms {a} vs 0.25 ms {f}");
@@ -469,7 +493,9 @@ mod tests {
                 actuator_bandwidth: Some((f, f)),
                 ..quiet(1)
             };
-            monte_carlo(&arm, &reference, &ff, &s).unwrap().mean_rms
+            monte_carlo(&arm, &reference, &ff, &s, &Cancel::never())
+                .unwrap()
+                .mean_rms
         };
         let (slow, fast) = (study(20.0), study(5000.0));
         assert!(slow > fast, "20 Hz {slow} vs 5 kHz {fast}");

@@ -2,16 +2,15 @@
 //! by RK4 with a step finer than the inversion's, from the same initial state; the measured output
 //! is compared with the reference.
 
-use std::time::Instant;
-
 use nalgebra::{DMatrix, DVector};
 
-use super::dense::{solve_in_place, Rk4};
 use super::feedforward::{equilibrium, Path};
 use super::{Feedforward, InversionError, Partition, PartitionedPlant};
+use crate::cancel::Cancel;
 use crate::model::{LinearPlant, Plant};
 use crate::motion::{Kinematics, Reference};
 use crate::numeric::lti::matvec;
+use crate::numeric::{solve_in_place, Rk4};
 use crate::numeric::{LtiRk4, LtiRk4Block};
 
 /// Options of the open-loop simulation.
@@ -24,8 +23,6 @@ pub struct SimOptions {
     /// Start from the simulated plant's own equilibrium at `y_des(0)` (for perturbed plants) instead
     /// of the feedforward's initial state.
     pub own_equilibrium: bool,
-    /// Deadline.
-    pub deadline: Option<Instant>,
 }
 
 impl Default for SimOptions {
@@ -34,7 +31,6 @@ impl Default for SimOptions {
             refinement: 2,
             actuator_bandwidth: None,
             own_equilibrium: false,
-            deadline: None,
         }
     }
 }
@@ -77,13 +73,15 @@ pub struct Verification {
 /// its state `[z; z']`, in blocks of [`LtiRk4Block`] (the force, piecewise linear or through the
 /// actuator lag, is a known function of time: the input of the LTI system), the same method as
 /// the generic RK4 to round-off; other plants by the generic RK4 of their nonlinear model.
+/// `cancel` is checked (and told the progress) every few thousand steps.
 pub fn simulate(
     plant: &dyn Plant,
     reference: &dyn Reference,
     ff: &Feedforward,
     options: &SimOptions,
+    cancel: &Cancel,
 ) -> Result<Verification, InversionError> {
-    simulate_with(plant, reference, ff, options, Path::Auto)
+    simulate_with(plant, reference, ff, options, Path::Auto, cancel)
 }
 
 /// [`simulate`] along the given path ([`Path::Generic`]: the generic RK4 for every plant).
@@ -93,6 +91,7 @@ pub(crate) fn simulate_with(
     ff: &Feedforward,
     options: &SimOptions,
     path: Path,
+    cancel: &Cancel,
 ) -> Result<Verification, InversionError> {
     let n = plant.dofs();
     let m = plant.inputs();
@@ -161,8 +160,9 @@ pub(crate) fn simulate_with(
                 let k = i + j + 1;
                 stats.observe(k, k as f64 * h, &ys[j * m..(j + 1) * m])?;
             }
-            if (i / LTI_BLOCK) % 2048 == 0 && options.deadline.is_some_and(|d| Instant::now() > d) {
-                return Err(InversionError::Deadline);
+            if (i / LTI_BLOCK) % 2048 == 0 {
+                cancel.check_now()?;
+                cancel.report(i as f64 / steps as f64);
             }
             i += LTI_BLOCK;
         }
@@ -192,8 +192,9 @@ pub(crate) fn simulate_with(
                 if !rk.step(&mut |t, x, o| sim.rhs(t, x, o), t, &mut x, h) {
                     return Err(InversionError::Diverged { time: t });
                 }
-                if i % 8192 == 0 && options.deadline.is_some_and(|d| Instant::now() > d) {
-                    return Err(InversionError::Deadline);
+                if i % 8192 == 0 {
+                    cancel.check_now()?;
+                    cancel.report(i as f64 / steps as f64);
                 }
             }
         }

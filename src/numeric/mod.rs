@@ -1,9 +1,15 @@
-//! Numerical building blocks shared by the solvers: fixed-step integration and interpolation.
+//! Numerical building blocks shared by the solvers, each in one place: eigenvalues
+//! ([`eigen`]: balanced Hessenberg QR), RK4 in all its variants ([`rk4`], [`lti`]), dense solves
+//! ([`dense`]) and interpolation ([`spline`]).
 
+pub mod dense;
+pub mod eigen;
 pub mod lti;
 pub mod rk4;
 pub mod spline;
 
+pub use dense::solve_in_place;
+pub use eigen::eigenvalues;
 pub use lti::{LtiRk4, LtiRk4Block};
-pub use rk4::rk4_step;
+pub use rk4::{rk4_amplification, rk4_step, Rk4};
 pub use spline::CubicSpline;

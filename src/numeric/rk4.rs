@@ -1,6 +1,16 @@
-//! The classical fourth-order Runge-Kutta step, for any state that is a vector space.
+//! The classical fourth-order Runge-Kutta method: every RK4 of tiptrack.
+//!
+//! - [`rk4_step`]: one step for any state that is a vector space (static or dynamic vectors).
+//! - [`Rk4`]: the same step in place, with preallocated stage buffers, for the inner loops of the
+//!   inversion and its verification.
+//! - [`rk4_amplification`]: the stability polynomial, to check that a linear mode is integrated
+//!   without growth.
+//! - [`crate::numeric::lti`]: RK4 of a linear time-invariant system precomputed as matrices
+//!   ([`crate::numeric::LtiRk4`]); the same method to round-off.
 
 use std::ops::{Add, Mul};
+
+use nalgebra::DVector;
 
 /// One RK4 step of `x' = f(t, x)` from `(t, x)` with step `h`.
 ///
@@ -24,6 +34,72 @@ pub fn rk4_amplification(h: f64, re: f64, im: f64) -> f64 {
     let z = Complex::new(h * re, h * im);
     let r = Complex::new(1.0, 0.0) + z + z * z / 2.0 + z * z * z / 6.0 + z * z * z * z / 24.0;
     r.norm()
+}
+
+/// Buffers of an RK4 step for a state of fixed size.
+pub struct Rk4 {
+    k1: DVector<f64>,
+    k2: DVector<f64>,
+    k3: DVector<f64>,
+    k4: DVector<f64>,
+    tmp: DVector<f64>,
+}
+
+impl Rk4 {
+    /// Buffers for states of size `n`.
+    pub fn new(n: usize) -> Self {
+        Rk4 {
+            k1: DVector::zeros(n),
+            k2: DVector::zeros(n),
+            k3: DVector::zeros(n),
+            k4: DVector::zeros(n),
+            tmp: DVector::zeros(n),
+        }
+    }
+
+    /// The slope buffer of the first stage: fill it with `f(t, x)` and call [`Rk4::step_with_k1`]
+    /// to reuse a derivative that the caller needed anyway.
+    pub fn k1_mut(&mut self) -> &mut DVector<f64> {
+        &mut self.k1
+    }
+
+    /// One step of `x' = f(t, x)` from `(t, x)`, in place; `f(t, x, out)` writes the derivative.
+    pub fn step<F>(&mut self, f: &mut F, t: f64, x: &mut DVector<f64>, h: f64) -> bool
+    where
+        F: FnMut(f64, &DVector<f64>, &mut DVector<f64>) -> bool,
+    {
+        if !f(t, x, &mut self.k1) {
+            return false;
+        }
+        self.step_with_k1(f, t, x, h)
+    }
+
+    /// As [`Rk4::step`], with `k1` already holding `f(t, x)`.
+    pub fn step_with_k1<F>(&mut self, f: &mut F, t: f64, x: &mut DVector<f64>, h: f64) -> bool
+    where
+        F: FnMut(f64, &DVector<f64>, &mut DVector<f64>) -> bool,
+    {
+        self.tmp.copy_from(x);
+        self.tmp.axpy(0.5 * h, &self.k1, 1.0);
+        if !f(t + 0.5 * h, &self.tmp, &mut self.k2) {
+            return false;
+        }
+        self.tmp.copy_from(x);
+        self.tmp.axpy(0.5 * h, &self.k2, 1.0);
+        if !f(t + 0.5 * h, &self.tmp, &mut self.k3) {
+            return false;
+        }
+        self.tmp.copy_from(x);
+        self.tmp.axpy(h, &self.k3, 1.0);
+        if !f(t + h, &self.tmp, &mut self.k4) {
+            return false;
+        }
+        x.axpy(h / 6.0, &self.k1, 1.0);
+        x.axpy(h / 3.0, &self.k2, 1.0);
+        x.axpy(h / 3.0, &self.k3, 1.0);
+        x.axpy(h / 6.0, &self.k4, 1.0);
+        true
+    }
 }
 
 #[cfg(test)]
@@ -56,5 +132,29 @@ mod tests {
         // On the real axis RK4 is stable for h*lambda in [-2.785, 0].
         assert!(rk4_amplification(1.0, -2.78, 0.0) <= 1.0);
         assert!(rk4_amplification(1.0, -2.80, 0.0) > 1.0);
+    }
+
+    #[test]
+    fn rk4_matches_the_generic_step() {
+        fn f(_t: f64, x: &DVector<f64>, out: &mut DVector<f64>) -> bool {
+            out[0] = x[1];
+            out[1] = -x[0] - 0.1 * x[1];
+            true
+        }
+        let mut g = |t: f64, x: &DVector<f64>| {
+            let mut o = DVector::zeros(2);
+            f(t, x, &mut o);
+            o
+        };
+        let mut f = f;
+        let mut x = DVector::from_vec(vec![1.0, 0.0]);
+        let mut y = x.clone();
+        let mut rk = Rk4::new(2);
+        for i in 0..100 {
+            let t = i as f64 * 0.01;
+            rk.step(&mut f, t, &mut x, 0.01);
+            y = rk4_step(&mut g, t, &y, 0.01);
+        }
+        assert!((x - y).norm() < 1e-14);
     }
 }

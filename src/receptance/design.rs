@@ -8,6 +8,7 @@ use super::search::{robust_search, SearchOutcome, SearchSettings};
 use super::simulate::{impulse_response, ImpulseResponse, ImpulseSettings};
 use super::spectrum::{CharacteristicRoot, DelayEquation, SpectrumSettings};
 use super::{Delays, Gains, ReceptanceError, C64};
+use crate::cancel::Cancel;
 
 /// Default number of Nyquist samples.
 pub const DEFAULT_FREQUENCY_POINTS: usize = 2000;
@@ -142,12 +143,13 @@ fn default_grid(plant: &Plant, extra: &[C64]) -> FrequencyGrid {
     }
 }
 
-/// Analyse the closed loop of `plant` under `gains`.
+/// Analyse the closed loop of `plant` under `gains`; `cancel` stops the impulse response.
 pub fn analyze(
     plant: &Plant,
     gains: &Gains,
     delays: Delays,
     settings: &AnalysisSettings,
+    cancel: &Cancel,
 ) -> Result<Analysis, ReceptanceError> {
     let n = plant.coordinates();
     for (which, v) in [
@@ -171,7 +173,7 @@ pub fn analyze(
     }
     let grid = settings.grid.unwrap_or_else(|| default_grid(plant, &[]));
     grid.validate()?;
-    Ok(analyze_on(plant, gains, delays, grid, settings))
+    analyze_on(plant, gains, delays, grid, settings, cancel)
 }
 
 fn analyze_on(
@@ -180,7 +182,8 @@ fn analyze_on(
     delays: Delays,
     grid: FrequencyGrid,
     settings: &AnalysisSettings,
-) -> Analysis {
+    cancel: &Cancel,
+) -> Result<Analysis, ReceptanceError> {
     let lg = LoopGain::new(plant, delays, grid.frequencies());
     let values = lg.eval(&gains.stacked());
     let nyquist = NyquistCurve {
@@ -193,10 +196,11 @@ fn analyze_on(
     let roots =
         DelayEquation::closed_loop(plant, gains, delays).rightmost_roots(&settings.spectrum);
     let stable = roots.first().is_some_and(|r| r.value.re < 0.0);
-    let impulse = settings
-        .impulse
-        .map(|s| impulse_response(plant, gains, delays, &s));
-    Analysis {
+    let impulse = match settings.impulse {
+        Some(s) => Some(impulse_response(plant, gains, delays, &s, cancel)?),
+        None => None,
+    };
+    Ok(Analysis {
         gains: gains.clone(),
         roots,
         stable,
@@ -209,19 +213,19 @@ fn analyze_on(
         nyquist_unstable_roots: p as i64 + n_enc,
         nyquist_tail_frequency: tail,
         impulse,
-    }
+    })
 }
 
 /// Design robust gains that assign `poles` (each standing for its conjugate pair).
 ///
-/// `stop` is polled during the search; when it returns `true` the design ends with
-/// [`ReceptanceError::Deadline`].
+/// `cancel` is checked during the search (the design ends with [`ReceptanceError::Stopped`] once
+/// it says stop) and told the search's progress.
 pub fn design(
     plant: &Plant,
     poles: &[C64],
     delays: Delays,
     settings: &DesignSettings,
-    stop: &dyn Fn() -> bool,
+    cancel: &Cancel,
 ) -> Result<Design, ReceptanceError> {
     if !(settings.max_sensitivity.is_finite() && settings.max_sensitivity > 1.0) {
         return Err(ReceptanceError::InvalidMaxSensitivity {
@@ -247,7 +251,8 @@ pub fn design(
         delays,
         grid,
         &analysis_settings,
-    );
+        cancel,
+    )?;
 
     // Search grid: the Ms grid merged with a log grid out to where |L| is small for k0, times 4,
     // which decides the encirclement count.
@@ -279,10 +284,10 @@ pub fn design(
             inv,
             plant.unstable_open_loop_poles(),
             &settings.search,
-            stop,
+            cancel,
         )?;
         let gains = Gains::from_stacked(&search.k);
-        let analysis = analyze_on(plant, &gains, delays, grid, &analysis_settings);
+        let analysis = analyze_on(plant, &gains, delays, grid, &analysis_settings, cancel)?;
         let ms_ok = analysis.max_sensitivity <= target * (1.0 + 1e-12);
         // The grid missed a sharper dip: demand more and search again.
         if search.feasible && analysis.stable && !ms_ok && attempt < 4 {

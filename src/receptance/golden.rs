@@ -28,8 +28,8 @@ fn gains(f: [f64; 2], g: [f64; 2]) -> Gains {
     }
 }
 
-fn never() -> bool {
-    false
+fn never() -> crate::cancel::Cancel {
+    crate::cancel::Cancel::never()
 }
 
 /// The root of `roots` nearest to `re + im j`, and its distance.
@@ -43,7 +43,14 @@ fn nearest(roots: &[spectrum::CharacteristicRoot], re: f64, im: f64) -> (C64, f6
 }
 
 fn analyze_default(plant: &Plant, g: &Gains) -> Analysis {
-    analyze(plant, g, thesis_delays(), &AnalysisSettings::default()).unwrap()
+    analyze(
+        plant,
+        g,
+        thesis_delays(),
+        &AnalysisSettings::default(),
+        &never(),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -169,7 +176,7 @@ fn check_design(poles: C64, ms: f64) -> Design {
         &[poles],
         thesis_delays(),
         &DesignSettings::new(ms),
-        &never,
+        &never(),
     )
     .unwrap();
     assert_eq!(
@@ -225,7 +232,7 @@ fn designs_are_reproducible_from_the_seed() {
         &[C64::new(-5.0, 38.177)],
         thesis_delays(),
         &s,
-        &never,
+        &never(),
     )
     .unwrap();
     let b = design(
@@ -233,7 +240,7 @@ fn designs_are_reproducible_from_the_seed() {
         &[C64::new(-5.0, 38.177)],
         thesis_delays(),
         &s,
-        &never,
+        &never(),
     )
     .unwrap();
     assert_eq!(a.gains, b.gains);
@@ -247,7 +254,7 @@ fn an_unreachable_ms_is_not_met_with_the_best_found() {
         &[C64::new(-5.0, 38.177)],
         thesis_delays(),
         &DesignSettings::new(1.01),
-        &never,
+        &never(),
     )
     .unwrap();
     assert_eq!(d.status, DesignStatus::NotMet);
@@ -265,7 +272,7 @@ fn table_1_as_printed_is_designed_too() {
         &[C64::new(-5.0, 39.434)],
         thesis_delays(),
         &DesignSettings::new(1.75),
-        &never,
+        &never(),
     )
     .unwrap();
     assert_eq!(d.status, DesignStatus::Met, "{:?}", d.reason);
@@ -274,7 +281,7 @@ fn table_1_as_printed_is_designed_too() {
 #[test]
 fn modal_and_matrix_descriptions_give_the_same_design() {
     let sys = errata_arm();
-    let modal = Plant::modal(ModalSystem::from_second_order(&sys)).unwrap();
+    let modal = Plant::modal(ModalSystem::from_second_order(&sys).unwrap()).unwrap();
     let a = ReceptancePlacement::new(&arm(), &[C64::new(-5.0, 38.177)], thesis_delays()).unwrap();
     let b = ReceptancePlacement::new(&modal, &[C64::new(-5.0, 38.177)], thesis_delays()).unwrap();
     assert!((&a.k0 - &b.k0).norm() < 1e-5 * a.k0.norm());
@@ -296,7 +303,9 @@ fn impulse_response_grows_at_the_rate_of_the_rightmost_root() {
         step: 1e-3,
         magnitude: 1e-3,
     };
-    let r = simulate::impulse_response(&plant, &pl.k0_gains(), thesis_delays(), &settings);
+    let r =
+        simulate::impulse_response(&plant, &pl.k0_gains(), thesis_delays(), &settings, &never())
+            .unwrap();
     let peak = |t0: f64, t1: f64| {
         r.t.iter()
             .zip(&r.displacement[1])
@@ -368,7 +377,7 @@ proptest! {
         let pl = ReceptancePlacement::new(&plant, &[C64::new(re, im)], delays).unwrap();
         let scale = pl.k0.norm().max(1.0);
         let k = pl.gains(&(DVector::from_vec(kr) * scale));
-        let a = analyze(&plant, &Gains::from_stacked(&k), delays, &AnalysisSettings::default()).unwrap();
+        let a = analyze(&plant, &Gains::from_stacked(&k), delays, &AnalysisSettings::default(), &never()).unwrap();
         // Skip the measure-zero cases of a root on the imaginary axis.
         prop_assume!(a.roots[0].value.re.abs() > 1e-3);
         // Count right-half-plane roots in the spectrum (conjugates counted) against Z = P + N.
@@ -436,7 +445,7 @@ proptest! {
                                           im in 1.0..30.0f64, tf in 0.0..0.05f64, tg in 0.0..0.05f64, ms in 1.5..2.5f64) {
         let plant = Plant::second_order(random_system(&seed)).unwrap();
         let delays = Delays::new(tf, tg).unwrap();
-        let d = design(&plant, &[C64::new(re, im)], delays, &DesignSettings::new(ms), &never).unwrap();
+        let d = design(&plant, &[C64::new(re, im)], delays, &DesignSettings::new(ms), &never()).unwrap();
         if d.status == DesignStatus::Met {
             let g = &d.analysis.grid;
             // 40 000 linearly spaced samples (the design grid is logarithmic).

@@ -273,9 +273,12 @@ pub enum ReceptanceError {
         /// What is wrong.
         message: String,
     },
-    /// The computation was stopped by the caller's deadline.
-    #[error("stopped at the deadline")]
-    Deadline,
+    /// The QR iteration for the open-loop poles did not converge (a matrix too ill-conditioned).
+    #[error("the eigenvalues of the plant's first-order form could not be computed (the QR iteration did not converge)")]
+    EigenvaluesFailed,
+    /// The computation was stopped: its deadline passed or it was cancelled.
+    #[error(transparent)]
+    Stopped(#[from] crate::cancel::Stopped),
 }
 
 #[cfg(test)]

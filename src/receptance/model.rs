@@ -165,6 +165,16 @@ pub struct ModalSystem {
 }
 
 impl ModalSystem {
+    /// The poles, one per conjugate pair (`im >= 0`).
+    pub fn poles(&self) -> &[C64] {
+        &self.poles
+    }
+
+    /// The residue vector of each pole.
+    pub fn residues(&self) -> &[DVector<C64>] {
+        &self.residues
+    }
+
     /// A pole with a negative imaginary part is replaced by its conjugate (and its residue by the
     /// conjugate residue). Residues of real poles must be real; all residues must sum to zero
     /// (relative tolerance `1e-6`).
@@ -235,23 +245,26 @@ impl ModalSystem {
 
     /// The modal model of a second-order system (for tests and cross-checks): eigen-decomposition
     /// of its first-order form.
-    pub fn from_second_order(sys: &SecondOrderSystem) -> Self {
+    pub fn from_second_order(sys: &SecondOrderSystem) -> Result<Self, ReceptanceError> {
         let ss = sys.state_space();
-        let poles = open_loop_poles_of(&ss.a);
+        let poles = open_loop_poles_of(&ss.a)?;
         let mut p_out = Vec::new();
         let mut r_out = Vec::new();
         for p in poles.into_iter().filter(|p| p.im >= 0.0) {
             // Residue of Cq (sI - A)^-1 b at a simple pole: limit (s - p) r(s), by a tiny offset.
             let eps = 1e-7 * p.norm().max(1.0);
             let s = p + C64::new(eps, 0.0);
-            let r = sys.receptance(s).expect("near, not at, a pole") * C64::new(eps, 0.0);
+            let r = sys
+                .receptance(s)
+                .ok_or(ReceptanceError::EigenvaluesFailed)?
+                * C64::new(eps, 0.0);
             p_out.push(p);
             r_out.push(r);
         }
-        ModalSystem {
+        Ok(ModalSystem {
             poles: p_out,
             residues: r_out,
-        }
+        })
     }
 
     fn coordinates(&self) -> usize {
@@ -340,7 +353,7 @@ impl Plant {
     /// A plant from its matrices. Fails if an open-loop pole lies on the imaginary axis.
     pub fn second_order(sys: SecondOrderSystem) -> Result<Self, ReceptanceError> {
         let state_space = sys.state_space();
-        let poles = open_loop_poles_of(&state_space.a);
+        let poles = open_loop_poles_of(&state_space.a)?;
         Self::finish(PlantKind::SecondOrder(sys), poles, state_space)
     }
 
@@ -418,9 +431,9 @@ impl Plant {
     }
 }
 
-fn open_loop_poles_of(a: &DMatrix<f64>) -> Vec<C64> {
-    let mut poles = super::spectrum::eigenvalues(a.clone())
-        .expect("the QR iteration converges on a small companion-like matrix");
+fn open_loop_poles_of(a: &DMatrix<f64>) -> Result<Vec<C64>, ReceptanceError> {
+    let mut poles =
+        crate::numeric::eigen::eigenvalues(a.clone()).ok_or(ReceptanceError::EigenvaluesFailed)?;
     // Eigenvalues of a real matrix come in exact conjugate pairs; clean up the rounding.
     for p in poles.iter_mut() {
         if p.im.abs() <= 1e-13 * p.norm() {
@@ -428,7 +441,7 @@ fn open_loop_poles_of(a: &DMatrix<f64>) -> Vec<C64> {
         }
     }
     sort_rightmost_first(&mut poles);
-    poles
+    Ok(poles)
 }
 
 /// Sort by decreasing real part, then by decreasing imaginary part (a pair's upper root first).
@@ -530,7 +543,7 @@ pub(crate) mod tests {
     fn modal_model_reproduces_the_receptance_and_realisation() {
         let sys = errata_arm();
         let direct = Plant::second_order(sys.clone()).unwrap();
-        let modal = ModalSystem::from_second_order(&sys);
+        let modal = ModalSystem::from_second_order(&sys).unwrap();
         let modal = ModalSystem::new(modal.poles.clone(), modal.residues.clone()).unwrap();
         let plant = Plant::modal(modal).unwrap();
         for s in [C64::new(0.0, 3.0), C64::new(-2.0, 40.0), C64::new(1.0, 0.0)] {

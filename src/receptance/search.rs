@@ -32,6 +32,7 @@ use rand::{Rng, SeedableRng};
 use super::nyquist::{LoopGain, WindingCounter};
 use super::placement::ReceptancePlacement;
 use super::{ReceptanceError, C64};
+use crate::cancel::Cancel;
 
 /// What the robust search minimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -374,8 +375,9 @@ impl Problem {
 /// frequency range that decides encirclements, from 0 to where `|L|` is small); `in_range` marks
 /// the samples on which Ms is required.
 ///
-/// `inv_ms_target` is `1 / Ms` (already sharpened by any margin the caller wants); `stop` is
-/// polled once per generation and ends the search with [`ReceptanceError::Deadline`].
+/// `inv_ms_target` is `1 / Ms` (already sharpened by any margin the caller wants); `cancel` is
+/// checked once per generation (the search ends with [`ReceptanceError::Stopped`]) and told the
+/// fraction of the generations done.
 pub fn robust_search(
     placement: &ReceptancePlacement,
     lg: &LoopGain,
@@ -383,7 +385,7 @@ pub fn robust_search(
     inv_ms_target: f64,
     open_loop_unstable: usize,
     settings: &SearchSettings,
-    stop: &dyn Fn() -> bool,
+    cancel: &Cancel,
 ) -> Result<SearchOutcome, ReceptanceError> {
     let m = placement.freedom();
     let v_c = placement.null_space.map(|v| C64::new(v, 0.0));
@@ -438,9 +440,8 @@ pub fn robust_search(
     let mut termination = Termination::MaxGenerations;
     let mut trial = vec![0.0; m];
     for _ in 0..settings.generations {
-        if stop() {
-            return Err(ReceptanceError::Deadline);
-        }
+        cancel.check_now()?;
+        cancel.report(generations as f64 / settings.generations as f64);
         generations += 1;
         for i in 0..np {
             let (a, b, c) = distinct3(&mut rng, np, i);

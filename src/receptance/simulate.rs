@@ -14,6 +14,7 @@ use nalgebra::DMatrix;
 use super::model::Plant;
 use super::spectrum::DelayEquation;
 use super::{Delays, Gains, ReceptanceError};
+use crate::cancel::Cancel;
 
 /// Settings of the impulse response.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,13 +89,15 @@ pub struct ImpulseResponse {
     pub step: f64,
 }
 
-/// Simulate the impulse response of the closed loop.
+/// Simulate the impulse response of the closed loop. `cancel` is checked (and told the progress)
+/// every few thousand steps.
 pub fn impulse_response(
     plant: &Plant,
     gains: &Gains,
     delays: Delays,
     settings: &ImpulseSettings,
-) -> ImpulseResponse {
+    cancel: &Cancel,
+) -> Result<ImpulseResponse, ReceptanceError> {
     let eq = DelayEquation::closed_loop(plant, gains, delays);
     let ss = plant.state_space();
     let d = eq.dim();
@@ -144,6 +147,10 @@ pub fn impulse_response(
         if i == n_steps {
             break;
         }
+        if i % 4096 == 0 {
+            cancel.check_now()?;
+            cancel.report(i as f64 / n_steps as f64);
+        }
         for (s, (zi, k0)) in stage.iter_mut().zip(z.iter().zip(&k[0])) {
             *s = zi + 0.5 * h * k0;
         }
@@ -191,12 +198,12 @@ pub fn impulse_response(
         derivative(&eq, &hist, t + h, Side::Left, &z, &mut stage, &mut scratch);
         hist.fl.extend_from_slice(&stage);
     }
-    ImpulseResponse {
+    Ok(ImpulseResponse {
         t: t_out,
         displacement: q_out,
         control: u_out,
         step: h,
-    }
+    })
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -308,7 +315,7 @@ mod tests {
             step: 1e-3,
             magnitude: 1e-3,
         };
-        let r = impulse_response(&plant, &gains, delays, &settings);
+        let r = impulse_response(&plant, &gains, delays, &settings, &Cancel::never()).unwrap();
         let eq = DelayEquation::closed_loop(&plant, &gains, delays);
         let z0 = &plant.state_space().b * settings.magnitude;
         for &i in &[100usize, 500, 1000] {
@@ -340,7 +347,9 @@ mod tests {
                     step: h,
                     magnitude: 1.0,
                 },
+                &Cancel::never(),
             )
+            .unwrap()
         };
         // Steps that divide both delays, so the breakpoints t = tau lie on the grid.
         let (a, b, c) = (run(2e-3), run(1e-3), run(5e-4));

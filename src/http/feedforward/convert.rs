@@ -1,0 +1,623 @@
+//! Wire -> validated domain types for the feedforward family (every violation collected with
+//! [`Check`]), and the inversion's errors -> JSON pointers.
+
+use super::wire::*;
+use crate::api::{ApiError, Check, Violation};
+use crate::http::crane::{reference_from_wire as planar_reference, LawWire};
+use crate::inversion::robustness::{unknown_parameter, StudySettings};
+use crate::inversion::{InversionError, Mode, Settings};
+use crate::model::{CranePlant, FlexibleArm, LinearPlant, ModelError, Plant};
+use crate::motion::{Moves, PeriodicWave, Reference, SampledReference, SampledSignal, Segment};
+
+/// Most samples a response may hold (at `output_step`), per series.
+pub const MAX_OUTPUT_SAMPLES: f64 = 200_000.0;
+/// Most degrees of freedom of a linear plant.
+pub const MAX_DOFS: usize = 200;
+/// Most Monte Carlo runs of one request.
+pub const MAX_RUNS: usize = 20_000;
+
+pub(crate) fn matrix(
+    c: &mut Check,
+    ptr: &str,
+    rows: &[Vec<f64>],
+    nrows: usize,
+    ncols: usize,
+) -> Option<nalgebra::DMatrix<f64>> {
+    c.matrix(ptr, rows, nrows, ncols)
+        .then(|| nalgebra::DMatrix::from_fn(nrows, ncols, |i, j| rows[i][j]))
+}
+
+pub(crate) fn model_pointer(e: &ModelError) -> String {
+    match e {
+        ModelError::Shape { name, .. } => format!("/plant/{name}"),
+        ModelError::NotSymmetric { name, .. } | ModelError::NotPositiveDefinite { name } => {
+            format!("/plant/{name}")
+        }
+        ModelError::RankDeficientInput { .. } | ModelError::NotUnderactuated { .. } => {
+            "/plant/input".into()
+        }
+        ModelError::Parameter { name, .. } => format!("/plant/{name}"),
+    }
+}
+
+/// Validate the plant at `/plant`.
+pub(crate) fn plant_from_wire(w: &PlantWire, c: &mut Check) -> Option<Box<dyn Plant>> {
+    match w {
+        PlantWire::Linear {
+            mass,
+            damping,
+            stiffness,
+            input,
+            output,
+        } => {
+            let n = mass.len();
+            if !c.require(
+                (2..=MAX_DOFS).contains(&n),
+                "/plant/mass",
+                format!("must have between 2 and {MAX_DOFS} rows"),
+            ) {
+                return None;
+            }
+            let m = input.first().map_or(0, |r| r.len());
+            let ok = c.require(
+                m >= 1 && m < n,
+                "/plant/input",
+                format!(
+                    "must have between 1 and {} columns (fewer inputs than degrees of freedom)",
+                    n - 1
+                ),
+            );
+            let mm = matrix(c, "/plant/mass", mass, n, n);
+            let cc = matrix(c, "/plant/damping", damping, n, n);
+            let kk = matrix(c, "/plant/stiffness", stiffness, n, n);
+            if !ok {
+                return None;
+            }
+            let bb = matrix(c, "/plant/input", input, n, m);
+            if !c.require(
+                output.len() == m,
+                "/plant/output",
+                format!("must have one row per input ({m}), has {}", output.len()),
+            ) {
+                return None;
+            }
+            let hh = matrix(c, "/plant/output", output, m, n);
+            let (mm, cc, kk, bb, hh) = (mm?, cc?, kk?, bb?, hh?);
+            match LinearPlant::new(mm, cc, kk, bb, hh) {
+                Ok(p) => Some(Box::new(p)),
+                Err(e) => {
+                    c.fail(model_pointer(&e), e.to_string());
+                    None
+                }
+            }
+        }
+        PlantWire::Crane {
+            cable_length,
+            load_mass,
+            platform_mass,
+            platform_damping,
+            swing_damping,
+            gravity,
+        } => {
+            let d = CranePlant::default();
+            let p = CranePlant {
+                cable_length: cable_length.unwrap_or(d.cable_length),
+                load_mass: load_mass.unwrap_or(d.load_mass),
+                platform_mass: platform_mass.unwrap_or(d.platform_mass),
+                platform_damping: platform_damping.unwrap_or(d.platform_damping),
+                swing_damping: swing_damping.unwrap_or(d.swing_damping),
+                gravity: gravity.unwrap_or(d.gravity),
+            };
+            match p.validate() {
+                Ok(()) => Some(Box::new(p)),
+                Err(e) => {
+                    c.fail(model_pointer(&e), e.to_string());
+                    None
+                }
+            }
+        }
+        PlantWire::FlexibleArm(a) => {
+            let d = FlexibleArm::default();
+            let p = FlexibleArm {
+                link1_length: a.link1_length.unwrap_or(d.link1_length),
+                link2_length: a.link2_length.unwrap_or(d.link2_length),
+                link1_mass: a.link1_mass.unwrap_or(d.link1_mass),
+                link2_mass: a.link2_mass.unwrap_or(d.link2_mass),
+                link1_inertia: a.link1_inertia.unwrap_or(d.link1_inertia),
+                link2_inertia: a.link2_inertia.unwrap_or(d.link2_inertia),
+                motor_inertia: a.motor_inertia.unwrap_or(d.motor_inertia),
+                coupling_inertia: a.coupling_inertia.unwrap_or(d.coupling_inertia),
+                joint_mass: a.joint_mass.unwrap_or(d.joint_mass),
+                joint_stiffness: a.joint_stiffness.unwrap_or(d.joint_stiffness),
+                motor_damping: a.motor_damping.unwrap_or(d.motor_damping),
+                joint_damping: a.joint_damping.unwrap_or(d.joint_damping),
+                gravity: a.gravity.unwrap_or(d.gravity),
+                coulomb_friction: a.coulomb_friction.unwrap_or(d.coulomb_friction),
+                coulomb_velocity: a.coulomb_velocity.unwrap_or(d.coulomb_velocity),
+            };
+            match p.validate() {
+                Ok(()) => Some(Box::new(p)),
+                Err(e) => {
+                    c.fail(model_pointer(&e), e.to_string());
+                    None
+                }
+            }
+        }
+    }
+}
+
+/// Validate the reference at `/reference`.
+pub(crate) fn reference_from_wire(w: &ReferenceWire, c: &mut Check) -> Option<Box<dyn Reference>> {
+    use crate::motion::MotionError;
+    match w {
+        ReferenceWire::Moves { start, segments } => {
+            let mut ok = c.require(
+                !start.is_empty(),
+                "/reference/start",
+                "needs one value per output",
+            ) & c.all_finite("/reference/start", start)
+                & c.require(
+                    !segments.is_empty(),
+                    "/reference/segments",
+                    "needs at least one segment",
+                );
+            let mut segs = Vec::with_capacity(segments.len());
+            for (i, s) in segments.iter().enumerate() {
+                let ptr = format!("/reference/segments/{i}");
+                match s {
+                    SegmentWire::Move(m) => {
+                        ok &= c.require(
+                            m.duration.is_finite() && m.duration > 0.0,
+                            format!("{ptr}/duration"),
+                            "must be positive: a move in zero time is a jump, and the reference must be twice differentiable",
+                        );
+                        ok &= c.require(
+                            m.to.len() == start.len(),
+                            format!("{ptr}/to"),
+                            format!("must have one value per output ({})", start.len()),
+                        );
+                        ok &= c.all_finite(&format!("{ptr}/to"), &m.to);
+                        segs.push(Segment::Move {
+                            to: m.to.clone(),
+                            duration: m.duration,
+                            law: m.law.unwrap_or(LawWire::Poly5).into(),
+                        });
+                    }
+                    SegmentWire::Dwell(d) => {
+                        ok &= c.non_negative(&format!("{ptr}/dwell"), d.dwell);
+                        segs.push(Segment::Dwell(d.dwell));
+                    }
+                }
+            }
+            if !ok {
+                return None;
+            }
+            match Moves::new(start.clone(), &segs) {
+                Ok(r) => Some(Box::new(r)),
+                Err(e) => {
+                    c.fail("/reference", e.to_string());
+                    None
+                }
+            }
+        }
+        ReferenceWire::Wave {
+            base,
+            amplitude,
+            phase,
+            levels,
+            durations,
+            law,
+            cycles,
+            hold,
+        } => {
+            let dim = base.len();
+            let phase = phase.clone().unwrap_or_else(|| vec![0.0; dim]);
+            let ok = c.require(dim >= 1, "/reference/base", "needs one value per output")
+                & c.require(
+                    amplitude.len() == dim,
+                    "/reference/amplitude",
+                    format!("must have one value per output ({dim})"),
+                )
+                & c.require(
+                    phase.len() == dim,
+                    "/reference/phase",
+                    format!("must have one value per output ({dim})"),
+                )
+                & c.require(
+                    !levels.is_empty() && levels.len() == durations.len(),
+                    "/reference/durations",
+                    "needs one duration per level",
+                )
+                & c.require(
+                    *cycles >= 1 && *cycles <= 100_000,
+                    "/reference/cycles",
+                    "must be between 1 and 100000",
+                )
+                & c.non_negative("/reference/hold", *hold);
+            if !ok {
+                return None;
+            }
+            let law = law.unwrap_or(LawWire::Poly5).into();
+            match PeriodicWave::new(
+                base.clone(),
+                amplitude.clone(),
+                phase,
+                levels,
+                durations,
+                law,
+                *cycles as usize,
+                *hold,
+            ) {
+                Ok(r) => Some(Box::new(r)),
+                Err(e) => {
+                    let ptr = match &e {
+                        MotionError::MoveDuration { index, .. } => {
+                            format!("/reference/durations/{index}")
+                        }
+                        MotionError::Value { what, .. } => format!("/reference/{what}"),
+                        _ => "/reference".to_string(),
+                    };
+                    c.fail(ptr, e.to_string());
+                    None
+                }
+            }
+        }
+        ReferenceWire::Samples { step, values, hold } => {
+            let mut ok = c.positive("/reference/step", *step)
+                & c.non_negative("/reference/hold", *hold)
+                & c.require(
+                    !values.is_empty(),
+                    "/reference/values",
+                    "needs one array per output",
+                );
+            let len = values.first().map_or(0, |v| v.len());
+            ok &= c.require(
+                len >= 4,
+                "/reference/values",
+                "needs at least 4 samples per output",
+            );
+            for (i, v) in values.iter().enumerate() {
+                ok &= c.require(
+                    v.len() == len,
+                    format!("/reference/values/{i}"),
+                    format!("must have {len} samples like the first"),
+                );
+                ok &= c.all_finite(&format!("/reference/values/{i}"), v);
+            }
+            ok.then(|| -> Box<dyn Reference> {
+                let signals = values
+                    .iter()
+                    .map(|v| SampledSignal {
+                        p: v.clone(),
+                        v: None,
+                        a: None,
+                    })
+                    .collect();
+                Box::new(SampledReference::new(0.0, *step, *hold, signals, 0.0))
+            })
+        }
+        ReferenceWire::Path { path, timing } => {
+            // The crane module validates paths with pointers at /path and /timing: re-root them.
+            let mut inner = Check::new();
+            let r = planar_reference(path, timing, &mut inner);
+            if let Err(ApiError::Invalid(violations)) = inner.finish() {
+                for v in violations {
+                    c.fail(format!("/reference{}", v.pointer), v.message);
+                }
+            }
+            r
+        }
+    }
+}
+
+fn steps_from_wire(
+    step: f64,
+    output_step: Option<f64>,
+    substeps: Option<u32>,
+    alpha: Option<f64>,
+    margin: Option<f64>,
+    reference: Option<&dyn Reference>,
+    c: &mut Check,
+) -> Option<(f64, f64, usize)> {
+    let mut ok = c.require(
+        step.is_finite() && step > 0.0 && step <= 1.0,
+        "/step",
+        "must lie in (0, 1] s",
+    );
+    let output_step = output_step.unwrap_or(step);
+    ok &= c.positive("/output_step", output_step);
+    if ok {
+        let ratio = output_step / step;
+        ok &= c.require(
+            (ratio - ratio.round()).abs() <= 1e-6 * ratio.max(1.0) && ratio.round() >= 1.0,
+            "/output_step",
+            format!("must be a whole multiple of step ({step} s)"),
+        );
+    }
+    let substeps = substeps.unwrap_or(2);
+    ok &= c.require(
+        (1..=16).contains(&substeps),
+        "/verification_substeps",
+        "must be between 1 and 16",
+    );
+    if let Some(a) = alpha {
+        ok &= c.require(
+            a.is_finite() && a > 0.0 && a <= 1.0,
+            "/alpha",
+            "must lie in (0, 1]",
+        );
+    }
+    if let Some(m) = margin {
+        ok &= c.require(
+            m.is_finite() && (0.0..0.5).contains(&m),
+            "/alpha_margin",
+            "must lie in [0, 0.5)",
+        );
+    }
+    if let (true, Some(r)) = (ok, reference) {
+        let samples = r.end_time() / output_step;
+        ok &= c.require(
+            samples <= MAX_OUTPUT_SAMPLES,
+            "/output_step",
+            format!("the response would hold {samples:.0} samples per series; the limit is {MAX_OUTPUT_SAMPLES:.0}"),
+        );
+    }
+    ok.then_some((step, output_step, substeps as usize))
+}
+
+/// Map a solver error to a 422 (or 503) pointing at the field a client can change.
+pub(super) fn inversion_error(e: InversionError) -> ApiError {
+    let poles = |p: &[nalgebra::Complex<f64>]| {
+        let list: Vec<String> = p
+            .iter()
+            .take(12)
+            .map(|x| format!("{:.4}{:+.4}i", x.re, x.im))
+            .collect();
+        let more = if p.len() > 12 {
+            format!(" and {} more", p.len() - 12)
+        } else {
+            String::new()
+        };
+        format!("{}{more}", list.join(", "))
+    };
+    let (ptr, message) = match &e {
+        InversionError::Model(m) => (model_pointer(m), e.to_string()),
+        InversionError::OutputCount { .. } => ("/reference".into(), e.to_string()),
+        InversionError::RankDeficientInput => ("/plant/input".into(), e.to_string()),
+        InversionError::GammaANotInvertible { .. } => ("/plant/output".into(), e.to_string()),
+        InversionError::Unstable { alpha, poles: p } if p.is_empty() => {
+            ("/alpha".into(), format!("alpha = {alpha} makes the internal dynamics singular (M_ID not invertible: poles at infinity)"))
+        }
+        InversionError::Unstable { alpha, poles: p } => {
+            ("/alpha".into(), format!("alpha = {alpha} leaves the internal dynamics unstable; unstable poles: {}", poles(p)))
+        }
+        InversionError::StepTooLarge { step, alpha, poles: p } => (
+            "/step".into(),
+            format!("RK4 at step {step} s cannot integrate the internal dynamics at alpha = {alpha}; poles out of its stability region: {}", poles(p)),
+        ),
+        InversionError::NoStableAlpha { .. } => ("/step".into(), e.to_string()),
+        InversionError::NoEquilibrium => ("/reference".into(), e.to_string()),
+        InversionError::InverseOutput { .. } => ("/reference".into(), e.to_string()),
+        InversionError::Diverged { .. } => ("/step".into(), e.to_string()),
+        InversionError::Stopped(s) => return ApiError::from(*s),
+    };
+    ApiError::Invalid(vec![Violation::new(ptr, message)])
+}
+
+pub(super) struct Validated {
+    pub plant: Box<dyn Plant>,
+    pub reference: Box<dyn Reference>,
+    pub settings: Settings,
+    pub substeps: usize,
+}
+
+#[allow(clippy::too_many_arguments)]
+pub(super) fn validate(
+    plant: &PlantWire,
+    reference: &ReferenceWire,
+    alpha: Option<f64>,
+    alpha_margin: Option<f64>,
+    step: f64,
+    output_step: Option<f64>,
+    mode: FeedforwardMode,
+    substeps: Option<u32>,
+    c: &mut Check,
+) -> Option<Validated> {
+    let plant = plant_from_wire(plant, c);
+    let reference = reference_from_wire(reference, c);
+    let grid = steps_from_wire(
+        step,
+        output_step,
+        substeps,
+        alpha,
+        alpha_margin,
+        reference.as_deref(),
+        c,
+    );
+    if let (Some(p), Some(r)) = (&plant, &reference) {
+        if p.inputs() != r.dim() {
+            c.fail("/reference", format!("has {} outputs; the plant has {} inputs, and there must be one output per input", r.dim(), p.inputs()));
+            return None;
+        }
+    }
+    let (step, output_step, substeps) = grid?;
+    let mut settings = Settings::new(step, output_step);
+    settings.alpha = alpha;
+    settings.alpha_margin = alpha_margin.unwrap_or(0.01);
+    settings.mode = match mode {
+        FeedforwardMode::Exact => Mode::Exact,
+        FeedforwardMode::Benchmark => Mode::Benchmark,
+    };
+    Some(Validated {
+        plant: plant?,
+        reference: reference?,
+        settings,
+        substeps,
+    })
+}
+
+/// Validate the study at `/study` (for the plant of `v`, whose parameter names it may list) and
+/// build the solver's settings; `refinement` is the verification's substeps.
+pub(super) fn study_from_wire(
+    s: &StudyWire,
+    v: Option<&Validated>,
+    c: &mut Check,
+) -> StudySettings {
+    c.require(
+        s.runs >= 1 && s.runs as usize <= MAX_RUNS,
+        "/study/runs",
+        format!("must be between 1 and {MAX_RUNS}"),
+    );
+    c.require(
+        s.relative_std.is_finite() && (0.0..=0.5).contains(&s.relative_std),
+        "/study/relative_std",
+        "must lie in [0, 0.5]",
+    );
+    if let Some([lo, hi]) = s.actuator_bandwidth {
+        c.require(
+            lo.is_finite() && lo > 0.0 && hi.is_finite() && hi >= lo,
+            "/study/actuator_bandwidth",
+            "must be [low, high] with 0 < low <= high (Hz)",
+        );
+    }
+    if let (Some(names), Some(v)) = (&s.perturbed_parameters, v) {
+        let known = v.plant.uncertain_parameters();
+        if known.is_empty() {
+            c.fail(
+                "/study/perturbed_parameters",
+                "this plant's uncertain parameters are not named: omit the field",
+            );
+        } else if let Some(i) = unknown_parameter(v.plant.as_ref(), names) {
+            let list: Vec<&str> = known.iter().map(|p| p.name).collect();
+            c.fail(
+                format!("/study/perturbed_parameters/{i}"),
+                format!("unknown parameter; one of {}", list.join(", ")),
+            );
+        }
+    }
+    StudySettings {
+        runs: s.runs as usize,
+        relative_std: s.relative_std,
+        actuator_bandwidth: s.actuator_bandwidth.map(|[lo, hi]| (lo, hi)),
+        seed: s.seed,
+        refinement: None,
+        perturbed_parameters: s.perturbed_parameters.clone(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cancel::Stopped;
+
+    fn linear(mass: Vec<Vec<f64>>, input: Vec<Vec<f64>>) -> PlantWire {
+        PlantWire::Linear {
+            mass,
+            damping: vec![vec![0.1, 0.0], vec![0.0, 0.1]],
+            stiffness: vec![vec![2.0, -1.0], vec![-1.0, 1.0]],
+            input,
+            output: vec![vec![0.0, 1.0]],
+        }
+    }
+
+    fn pointers(c: Check) -> Vec<String> {
+        match c.finish() {
+            Err(ApiError::Invalid(v)) => v.into_iter().map(|v| v.pointer).collect(),
+            other => panic!("expected violations, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_valid_linear_plant_converts() {
+        let mut c = Check::new();
+        let w = linear(
+            vec![vec![1.0, 0.0], vec![0.0, 1.0]],
+            vec![vec![1.0], vec![0.0]],
+        );
+        let p = plant_from_wire(&w, &mut c).expect("valid");
+        assert!(c.finish().is_ok());
+        assert_eq!((p.dofs(), p.inputs()), (2, 1));
+    }
+
+    #[test]
+    fn every_bad_matrix_is_reported_at_its_field() {
+        let mut c = Check::new();
+        let w = linear(
+            vec![vec![1.0, 0.0], vec![0.0, -1.0]],
+            vec![vec![1.0], vec![0.0]],
+        );
+        assert!(plant_from_wire(&w, &mut c).is_none());
+        assert_eq!(pointers(c), ["/plant/mass"]);
+        // Too many inputs for two degrees of freedom.
+        let mut c = Check::new();
+        let w = linear(
+            vec![vec![1.0, 0.0], vec![0.0, 1.0]],
+            vec![vec![1.0, 0.0], vec![0.0, 1.0]],
+        );
+        assert!(plant_from_wire(&w, &mut c).is_none());
+        assert_eq!(pointers(c), ["/plant/input"]);
+    }
+
+    #[test]
+    fn steps_must_divide_the_output_step() {
+        let mut c = Check::new();
+        assert_eq!(
+            steps_from_wire(1e-3, Some(1e-2), None, None, None, None, &mut c),
+            Some((1e-3, 1e-2, 2))
+        );
+        let mut c = Check::new();
+        assert!(
+            steps_from_wire(1e-3, Some(1.5e-3), Some(0), Some(2.0), None, None, &mut c).is_none()
+        );
+        assert_eq!(
+            pointers(c),
+            ["/output_step", "/verification_substeps", "/alpha"]
+        );
+    }
+
+    #[test]
+    fn solver_errors_point_at_what_the_client_can_change() {
+        let e = inversion_error(InversionError::StepTooLarge {
+            step: 0.1,
+            alpha: 0.5,
+            poles: vec![nalgebra::Complex::new(-100.0, 0.0)],
+        });
+        match e {
+            ApiError::Invalid(v) => {
+                assert_eq!(v[0].pointer, "/step");
+                assert!(v[0].message.contains("-100.0000"), "{}", v[0].message);
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            inversion_error(InversionError::Stopped(Stopped::Deadline { limit_seconds: 2.0 })),
+            ApiError::Deadline { limit_seconds } if limit_seconds == 2.0
+        ));
+        assert!(matches!(
+            inversion_error(InversionError::Stopped(Stopped::Cancelled)),
+            ApiError::Cancelled
+        ));
+    }
+
+    #[test]
+    fn the_study_is_checked_field_by_field() {
+        let mut c = Check::new();
+        let s = StudyWire {
+            runs: 0,
+            relative_std: 0.7,
+            actuator_bandwidth: Some([10.0, 1.0]),
+            seed: 3,
+            perturbed_parameters: None,
+        };
+        let settings = study_from_wire(&s, None, &mut c);
+        assert_eq!(settings.seed, 3);
+        assert_eq!(
+            pointers(c),
+            [
+                "/study/runs",
+                "/study/relative_std",
+                "/study/actuator_bandwidth"
+            ]
+        );
+    }
+}

@@ -1,0 +1,466 @@
+//! Request and response wire types of the feedforward family (serde + OpenAPI schemas).
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use crate::http::crane::{ComplexWire, LawWire, PathWire, TimingWire};
+
+/// The plant: `linear` (any size), or the thesis's built-in `crane` and `flexible_arm`.
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PlantWire {
+    /// `mass z'' + damping z' + stiffness z = input u`, `y = output z` (thesis Eq. 118).
+    Linear {
+        /// Mass matrix M (n x n, symmetric positive definite) [kg, kg m^2].
+        mass: Vec<Vec<f64>>,
+        /// Damping matrix C (n x n) [N s/m, ...].
+        damping: Vec<Vec<f64>>,
+        /// Stiffness matrix K (n x n) [N/m, ...].
+        stiffness: Vec<Vec<f64>>,
+        /// Input matrix B (n x m, full column rank, 1 <= m < n).
+        input: Vec<Vec<f64>>,
+        /// Output matrix H (m x n): y = H z.
+        output: Vec<Vec<f64>>,
+    },
+    /// The overhead crane of thesis Eq. 126 (Table 8 defaults); output: the load position (Eq. 127).
+    Crane {
+        /// Cable length h [m]; default 1.
+        #[serde(default)]
+        cable_length: Option<f64>,
+        /// Load mass m [kg]; default 0.7.
+        #[serde(default)]
+        load_mass: Option<f64>,
+        /// Platform masses M_X, M_Y [kg]; default 30, 30.
+        #[serde(default)]
+        platform_mass: Option<[f64; 2]>,
+        /// Platform viscous friction c_X, c_Y [N s/m]; default 0.5, 0.5.
+        #[serde(default)]
+        platform_damping: Option<[f64; 2]>,
+        /// Swing viscous friction c_theta [N m s/rad]; default 0.25.
+        #[serde(default)]
+        swing_damping: Option<f64>,
+        /// Gravity [m/s^2]; default 9.81.
+        #[serde(default)]
+        gravity: Option<f64>,
+    },
+    /// The two-link arm with a flexible passive joint of thesis Eq. 131 (Table 9 defaults);
+    /// output: the tip's horizontal displacement [m] (Eq. 134).
+    FlexibleArm(ArmWire),
+}
+
+/// Parameters of the flexible arm; each defaults to Table 9 (damping: ERRATA 8).
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ArmWire {
+    /// l1 [m]; default 0.17.
+    #[serde(default)]
+    pub link1_length: Option<f64>,
+    /// l2 [m]; default 0.155.
+    #[serde(default)]
+    pub link2_length: Option<f64>,
+    /// m1 [kg]; default 0.05.
+    #[serde(default)]
+    pub link1_mass: Option<f64>,
+    /// m2 [kg]; default 0.021.
+    #[serde(default)]
+    pub link2_mass: Option<f64>,
+    /// J1 about joint A [kg m^2]; default 4.82e-4.
+    #[serde(default)]
+    pub link1_inertia: Option<f64>,
+    /// J2 about joint B [kg m^2]; default 1.68e-4.
+    #[serde(default)]
+    pub link2_inertia: Option<f64>,
+    /// J_m [kg m^2]; default 2.7e-5.
+    #[serde(default)]
+    pub motor_inertia: Option<f64>,
+    /// J_d [kg m^2]; default 2.3e-5.
+    #[serde(default)]
+    pub coupling_inertia: Option<f64>,
+    /// m_B [kg]; default 0.178.
+    #[serde(default)]
+    pub joint_mass: Option<f64>,
+    /// k_s [N m/rad]; default 0.177.
+    #[serde(default)]
+    pub joint_stiffness: Option<f64>,
+    /// c_m [N m s/rad]; not in Table 9, default 6.3e-3.
+    #[serde(default)]
+    pub motor_damping: Option<f64>,
+    /// c_s [N m s/rad]; not in Table 9, default 3e-4.
+    #[serde(default)]
+    pub joint_damping: Option<f64>,
+    /// Gravity [m/s^2]; default 9.81.
+    #[serde(default)]
+    pub gravity: Option<f64>,
+    /// Coulomb friction at joint A [N m] (Section 6.5.5 uses 0.01); default 0.
+    #[serde(default)]
+    pub coulomb_friction: Option<f64>,
+    /// Velocity scale of the smoothed sign, tanh(w / v) [rad/s]; default 1e-3.
+    #[serde(default)]
+    pub coulomb_velocity: Option<f64>,
+}
+
+/// One segment of a `moves` reference: a rest-to-rest move of every output, or a dwell.
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
+#[serde(untagged)]
+pub enum SegmentWire {
+    /// Move every output to `to` in `duration` seconds.
+    Move(MoveWire),
+    /// Rest for `dwell` seconds.
+    Dwell(DwellWire),
+}
+
+/// A rest-to-rest move.
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MoveWire {
+    /// Target of every output [m or rad, as the output].
+    pub to: Vec<f64>,
+    /// Duration [s], positive.
+    pub duration: f64,
+    /// Motion law; default `poly5`.
+    #[serde(default)]
+    pub law: Option<LawWire>,
+}
+
+/// A dwell.
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DwellWire {
+    /// Duration [s].
+    pub dwell: f64,
+}
+
+/// The desired output trajectory (twice differentiable).
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ReferenceWire {
+    /// Rest-to-rest moves and dwells from `start`, shared by all outputs.
+    Moves {
+        /// Initial output (one value per output).
+        start: Vec<f64>,
+        /// Segments in order.
+        segments: Vec<SegmentWire>,
+    },
+    /// A periodic wave per output: `base + amplitude * w(t - phase / (2 pi) * period)`, where `w`
+    /// visits `levels` cyclically by rest-to-rest moves lasting `durations`, each period starting
+    /// at the last level; if that is not 0, a lead-in and a lead-out move (each as long as the
+    /// longest duration) join the wave to rest (the feeder's zero-mean wave of Section 6.3.1 is
+    /// `levels` [1, -1], `durations` [0.025, 0.005]).
+    Wave {
+        /// Rest value of each output.
+        base: Vec<f64>,
+        /// Amplitude of each output.
+        amplitude: Vec<f64>,
+        /// Phase delay of each output [rad of the period]; default all 0.
+        #[serde(default)]
+        phase: Option<Vec<f64>>,
+        /// Normalised levels reached in turn.
+        levels: Vec<f64>,
+        /// Duration of each move [s].
+        durations: Vec<f64>,
+        /// Motion law; default `poly5`.
+        #[serde(default)]
+        law: Option<LawWire>,
+        /// Number of periods.
+        cycles: u32,
+        /// Rest after the last period [s]; default 0.
+        #[serde(default)]
+        hold: f64,
+    },
+    /// Samples of each output at a fixed step (clamped cubic spline, zero end slopes).
+    Samples {
+        /// Sample step [s].
+        step: f64,
+        /// One array of samples per output, all of the same length (at least 4).
+        values: Vec<Vec<f64>>,
+        /// Rest after the last sample [s]; default 0.
+        #[serde(default)]
+        hold: f64,
+    },
+    /// A planar path for the crane's load, as in `/v1/crane/plan`.
+    Path {
+        /// The path.
+        path: PathWire,
+        /// Its timing.
+        timing: TimingWire,
+    },
+}
+
+/// How the actuated references are computed.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FeedforwardMode {
+    /// The true output map (thesis Eqs. 113-116).
+    #[default]
+    Exact,
+    /// The redefined linear combination also in the algebraic part ("benchmark I").
+    Benchmark,
+}
+
+/// A feedforward request (the fixed contract of issue 4).
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "plant": {"kind": "linear", "mass": [[1.0, 0.0], [0.0, 1.0]], "damping": [[0.1, 0.0], [0.0, 0.1]],
+              "stiffness": [[2.0, -1.0], [-1.0, 1.0]], "input": [[1.0], [0.0]], "output": [[0.0, 1.0]]},
+    "reference": {"kind": "moves", "start": [0.0],
+                  "segments": [{"to": [0.01], "duration": 1.0, "law": "poly5"}, {"dwell": 0.5}]},
+    "alpha": 0.99, "step": 0.0001, "output_step": 0.001
+}))]
+pub struct FeedforwardRequest {
+    /// The plant.
+    pub plant: PlantWire,
+    /// The desired outputs.
+    pub reference: ReferenceWire,
+    /// Output redefinition Gamma_U~ = alpha Gamma_U (Eq. 111), in (0, 1]; default: chosen as the
+    /// smaller of (1 - alpha_margin) times the largest alpha that keeps the internal dynamics stable
+    /// and the largest alpha whose poles satisfy `step |lambda| <= 0.5` (accurate RK4).
+    #[serde(default)]
+    pub alpha: Option<f64>,
+    /// Relative margin of the automatic alpha below its limit; default 0.01.
+    #[serde(default)]
+    pub alpha_margin: Option<f64>,
+    /// RK4 step of the internal dynamics [s].
+    pub step: f64,
+    /// Step of the returned series [s], a whole multiple of `step`; default `step`.
+    #[serde(default)]
+    pub output_step: Option<f64>,
+    /// `exact` (default) or `benchmark`.
+    #[serde(default)]
+    pub mode: FeedforwardMode,
+    /// RK4 substeps per `step` of the verification simulation; default 2.
+    #[serde(default)]
+    pub verification_substeps: Option<u32>,
+}
+
+/// The Monte Carlo study of Section 6.5.4.
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"runs": 200, "relative_std": 0.05, "actuator_bandwidth": [500.0, 5000.0], "seed": 1}))]
+pub struct StudyWire {
+    /// Number of runs (the thesis uses 2000).
+    pub runs: u32,
+    /// Relative standard deviation of the Gaussian parameter perturbations (the thesis uses 0.05).
+    pub relative_std: f64,
+    /// Range of the actuator's first-order bandwidth [Hz], drawn uniformly (the thesis uses
+    /// 500-5000 Hz); default: ideal actuator.
+    #[serde(default)]
+    pub actuator_bandwidth: Option<[f64; 2]>,
+    /// Seed; default 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// Names of the plant parameters to perturb (wire field names of the plant, e.g.
+    /// `link1_length`). Default: the plant's own list; for `flexible_arm` the thesis's
+    /// (link masses and lengths, `motor_inertia`, `joint_stiffness`, `motor_damping`,
+    /// `joint_damping`; not `joint_mass` nor `coupling_inertia`, which it may also name). Only for
+    /// `flexible_arm`; other plants perturb all their physical parameters.
+    #[serde(default)]
+    #[schema(example = json!(["link1_length", "link2_length"]))]
+    pub perturbed_parameters: Option<Vec<String>>,
+}
+
+/// A robustness request: a feedforward request plus the study.
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RobustnessRequest {
+    /// The plant (nominal model).
+    pub plant: PlantWire,
+    /// The desired outputs.
+    pub reference: ReferenceWire,
+    /// As in `/v1/feedforward`.
+    #[serde(default)]
+    pub alpha: Option<f64>,
+    /// As in `/v1/feedforward`.
+    #[serde(default)]
+    pub alpha_margin: Option<f64>,
+    /// RK4 step [s].
+    pub step: f64,
+    /// Output step of the band [s]; default `step`.
+    #[serde(default)]
+    pub output_step: Option<f64>,
+    /// `exact` (default) or `benchmark`.
+    #[serde(default)]
+    pub mode: FeedforwardMode,
+    /// Simulation substeps per `step` (1 to 16) of the nominal and the perturbed runs. Default:
+    /// the smallest number with `(step / substeps) |lambda_max| <= 0.1` for the fastest pole of
+    /// the linearised nominal plant (1 for the arm at `step` = 1 ms).
+    #[serde(default)]
+    pub verification_substeps: Option<u32>,
+    /// The study.
+    pub study: StudyWire,
+}
+
+// ---------------------------------------------------------------- wire types: response
+
+/// Settings actually used.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct FeedforwardSettings {
+    /// alpha used.
+    pub alpha: f64,
+    /// `given` or `automatic`.
+    pub alpha_rule: String,
+    /// Margin of the automatic alpha.
+    pub alpha_margin: f64,
+    /// Largest alpha in [0, 1] below which the internal dynamics is stable (null: stable up to 1).
+    pub alpha_stability_limit: Option<f64>,
+    /// Largest alpha below which RK4 at `step` also integrates it without growth.
+    pub alpha_integrator_limit: Option<f64>,
+    /// `exact` or `benchmark`.
+    pub mode: FeedforwardMode,
+    /// RK4 step [s].
+    pub step: f64,
+    /// Output step [s].
+    pub output_step: f64,
+    /// Step of the verification simulation [s].
+    pub verification_step: f64,
+}
+
+/// Coordinate partitioning (Eqs. 102-108).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct PartitionWire {
+    /// Q of Eq. 102 (z = Q q), rows.
+    pub q: Vec<Vec<f64>>,
+    /// Gamma_A of Eq. 108.
+    pub gamma_a: Vec<Vec<f64>>,
+    /// Gamma_U of Eq. 108 (before the redefinition).
+    pub gamma_u: Vec<Vec<f64>>,
+}
+
+/// What the open-loop simulation of the plant under `forces` measured, per output.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct FeedforwardMetrics {
+    /// Max |y - y_des| per output [m or rad].
+    pub max_tracking_error: Vec<f64>,
+    /// RMS of y - y_des per output over the whole trajectory.
+    pub rms_tracking_error: Vec<f64>,
+    /// Max |y - y_des| per output after the motion.
+    pub residual: Vec<f64>,
+    /// Max distance to the reference path (two outputs only) [m].
+    pub max_contour_error: Option<f64>,
+    /// RMS distance to the reference path (two outputs only) [m].
+    pub rms_contour_error: Option<f64>,
+}
+
+/// Outputs: desired and simulated, one array per output.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct OutputSeries {
+    /// y_des.
+    pub reference: Vec<Vec<f64>>,
+    /// y of the simulated plant.
+    pub simulated: Vec<Vec<f64>>,
+}
+
+/// A feedforward (every series sampled at `output_step`, one array per signal).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct FeedforwardResponse {
+    /// Times [s].
+    pub t: Vec<f64>,
+    /// u_FFW, one array per input [N or N m].
+    pub forces: Vec<Vec<f64>>,
+    /// Actuated coordinates q_A (references for a feedback loop).
+    pub actuated: Vec<Vec<f64>>,
+    /// Unactuated coordinates q_U.
+    pub unactuated: Vec<Vec<f64>>,
+    /// For linear plants, the trajectories in the original coordinates z = Q q; null otherwise.
+    pub original: Option<Vec<Vec<f64>>>,
+    /// Desired and simulated outputs.
+    pub outputs: OutputSeries,
+    /// Settings used.
+    pub settings: FeedforwardSettings,
+    /// Partitioning.
+    pub partition: PartitionWire,
+    /// Poles of the linearised stabilised internal dynamics at the alpha used.
+    pub internal_dynamics_poles: Vec<ComplexWire>,
+    /// Verification.
+    pub metrics: FeedforwardMetrics,
+}
+
+/// The summary of a Monte Carlo study.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct StudyResult {
+    /// Runs.
+    pub runs: u32,
+    /// RMS tracking error of the nominal plant (norm over the outputs) [m or rad].
+    pub nominal_rms_error: f64,
+    /// Mean of the runs' RMS errors.
+    pub mean_rms_error: f64,
+    /// Largest RMS error.
+    pub max_rms_error: f64,
+    /// 50th, 90th, 95th and 99th percentiles of the RMS error.
+    pub percentiles: Vec<PercentileWire>,
+    /// RMS error of each run, in run order.
+    pub rms_errors: Vec<f64>,
+    /// The parameters perturbed (empty for plants whose parameters are not named).
+    pub perturbed_parameters: Vec<String>,
+}
+
+/// One percentile.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct PercentileWire {
+    /// Percent.
+    pub percent: f64,
+    /// Value.
+    pub value: f64,
+}
+
+/// The band of the outputs over all runs.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct BandWire {
+    /// Lowest output per sample, one array per output.
+    pub lower: Vec<Vec<f64>>,
+    /// Highest output per sample.
+    pub upper: Vec<Vec<f64>>,
+}
+
+/// A robustness study.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RobustnessResponse {
+    /// Times of the band [s].
+    pub t: Vec<f64>,
+    /// The desired outputs.
+    pub reference: Vec<Vec<f64>>,
+    /// The band of the simulated outputs.
+    pub band: BandWire,
+    /// The nominal feedforward's forces.
+    pub forces: Vec<Vec<f64>>,
+    /// The study's numbers.
+    pub study: StudyResult,
+    /// Settings of the nominal feedforward.
+    pub settings: FeedforwardSettings,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn requests_take_their_defaults_and_refuse_unknown_fields() {
+        let body = serde_json::json!({
+            "plant": {"kind": "crane"},
+            "reference": {"kind": "moves", "start": [0.0, 0.0],
+                          "segments": [{"to": [0.1, 0.0], "duration": 1.0}, {"dwell": 0.5}]},
+            "step": 0.001
+        });
+        let r: FeedforwardRequest = serde_json::from_value(body.clone()).unwrap();
+        assert_eq!(r.mode, FeedforwardMode::Exact);
+        assert!(r.alpha.is_none() && r.output_step.is_none());
+        assert!(matches!(
+            r.plant,
+            PlantWire::Crane {
+                cable_length: None,
+                ..
+            }
+        ));
+        let mut bad = body;
+        bad["alpah"] = serde_json::json!(0.9);
+        assert!(serde_json::from_value::<FeedforwardRequest>(bad).is_err());
+    }
+
+    #[test]
+    fn the_mode_is_snake_case_on_the_wire() {
+        assert_eq!(
+            serde_json::to_string(&FeedforwardMode::Benchmark).unwrap(),
+            "\"benchmark\""
+        );
+    }
+}
