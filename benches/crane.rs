@@ -3,7 +3,7 @@
 //! request end to end through the router.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use tiptrack::api::{Budget, Endpoint, Format};
+use tiptrack::contract::{Budget, Endpoint, Format};
 use tiptrack::http::crane::wire::PlanRequest;
 use tiptrack::http::crane::PlanEndpoint;
 use tiptrack::model::Crane;
@@ -61,8 +61,12 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("crane/plan test1: JSON in, JSON out (CLI path)", |b| {
         b.iter(|| {
-            tiptrack::api::run::<PlanEndpoint>(body.as_bytes(), Format::Json, &Budget::unlimited())
-                .unwrap()
+            tiptrack::contract::run::<PlanEndpoint>(
+                body.as_bytes(),
+                Format::Json,
+                &Budget::unlimited(),
+            )
+            .unwrap()
         })
     });
     let rt = tokio::runtime::Builder::new_multi_thread()

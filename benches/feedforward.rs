@@ -3,8 +3,8 @@
 //! its example request (JSON in, inversion, verification, JSON out).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use tiptrack::api::{Budget, Format};
 use tiptrack::cancel::Cancel;
+use tiptrack::contract::{Budget, Format};
 use tiptrack::http::feedforward::FeedforwardEndpoint;
 use tiptrack::inversion::robustness::{monte_carlo, StudySettings};
 use tiptrack::inversion::verify::{simulate, SimOptions};
@@ -44,7 +44,7 @@ fn feeder(c: &mut Criterion) {
         "feeder 13 DOF: example request, JSON in, JSON out (CLI path)",
         |b| {
             b.iter(|| {
-                tiptrack::api::run::<FeedforwardEndpoint>(
+                tiptrack::contract::run::<FeedforwardEndpoint>(
                     body.as_bytes(),
                     Format::Json,
                     &Budget::unlimited(),

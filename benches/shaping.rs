@@ -2,7 +2,7 @@
 //! full `crane/compare` request on the thesis's test 1 (plan, ZV, unshaped).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use tiptrack::api::{Budget, Endpoint};
+use tiptrack::contract::{Budget, Endpoint};
 use tiptrack::http::crane::wire::CompareRequest;
 use tiptrack::http::crane::CompareEndpoint;
 use tiptrack::shaping::{sensitivity_curve, Mode, Shaper, ShaperKind};

@@ -6,7 +6,7 @@
 //! Module map (layering: `http` -> solver modules -> `model`, `motion`, `numeric`, `sim`; solver
 //! modules never import axum or utoipa):
 //!
-//! - [`api`]: the transport-free endpoint trait, request validation and the compute budget.
+//! - [`contract`]: the transport-free endpoint trait, request validation and the compute budget.
 //! - [`cancel`]: the one deadline, cancellation and progress handle of every long computation.
 //! - [`motion`]: motion laws and references.
 //! - [`model`]: plant models behind one trait: linear, the overhead crane of Eq. 126, the flexible arm of Eq. 131.
@@ -20,8 +20,8 @@
 //! - [`plot`]: a small SVG chart writer.
 #![warn(missing_docs)]
 
-pub mod api;
 pub mod cancel;
+pub mod contract;
 pub mod http;
 pub mod inversion;
 pub mod model;

@@ -4,7 +4,7 @@ use std::io::{Read, Write};
 use std::net::SocketAddr;
 use std::process::ExitCode;
 
-use tiptrack::api::{Budget, Format};
+use tiptrack::contract::{Budget, Format};
 use tiptrack::http;
 
 const USAGE: &str = "\

@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 
 use serde_json::Value;
-use tiptrack::api::{Budget, Format};
+use tiptrack::contract::{Budget, Format};
 
 /// Largest accepted relative change of a metric.
 const TOLERANCE: f64 = 1e-9;

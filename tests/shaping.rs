@@ -5,7 +5,7 @@ use std::f64::consts::PI;
 
 use axum::http::StatusCode;
 use serde_json::{json, Value};
-use tiptrack::api::{Budget, Endpoint};
+use tiptrack::contract::{Budget, Endpoint};
 use tiptrack::http::crane::wire::{CompareRequest, CompareResponse};
 use tiptrack::http::crane::CompareEndpoint;
 

@@ -1,6 +1,6 @@
 //! The HTTP service: router, OpenAPI document, and the generic handler every endpoint shares.
 //!
-//! Each endpoint is an [`crate::api::Endpoint`]; its handler here only names it for the OpenAPI
+//! Each endpoint is an [`crate::contract::Endpoint`]; its handler here only names it for the OpenAPI
 //! document and calls [`compute`], which reads the body (413 past the limit), picks the output
 //! format, and runs the computation on the blocking pool under a concurrency limit (503 when all
 //! slots are busy) and the request's [`Budget`].
@@ -70,7 +70,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 use utoipa_swagger_ui::SwaggerUi;
 
-use crate::api::{self, ApiError, Budget, Endpoint, Format};
+use crate::contract::{self, ApiError, Budget, Endpoint, Format};
 pub use problem::{FieldError, Problem};
 
 /// Run an endpoint on a raw JSON body: what the CLI calls for `tiptrack run NAME`.
@@ -79,14 +79,14 @@ pub type RunFn = fn(&[u8], Format, &Budget) -> Result<(String, &'static str), Ap
 /// Every endpoint by name, for the CLI (`tiptrack run crane/plan REQUEST.json`).
 #[rustfmt::skip]
 pub const ENDPOINTS: &[(&str, RunFn)] = &[
-    (crane::PlanEndpoint::NAME, api::run::<crane::PlanEndpoint>),
-    (shapers::ShapersEndpoint::NAME, api::run::<shapers::ShapersEndpoint>),
-    (crane::ShapeEndpoint::NAME, api::run::<crane::ShapeEndpoint>),
-    (crane::CompareEndpoint::NAME, api::run::<crane::CompareEndpoint>),
-    (feedforward::FeedforwardEndpoint::NAME, api::run::<feedforward::FeedforwardEndpoint>),
-    (feedforward::RobustnessEndpoint::NAME, api::run::<feedforward::RobustnessEndpoint>),
-    (receptance::DesignEndpoint::NAME, api::run::<receptance::DesignEndpoint>),
-    (receptance::AnalyzeEndpoint::NAME, api::run::<receptance::AnalyzeEndpoint>),
+    (crane::PlanEndpoint::NAME, contract::run::<crane::PlanEndpoint>),
+    (shapers::ShapersEndpoint::NAME, contract::run::<shapers::ShapersEndpoint>),
+    (crane::ShapeEndpoint::NAME, contract::run::<crane::ShapeEndpoint>),
+    (crane::CompareEndpoint::NAME, contract::run::<crane::CompareEndpoint>),
+    (feedforward::FeedforwardEndpoint::NAME, contract::run::<feedforward::FeedforwardEndpoint>),
+    (feedforward::RobustnessEndpoint::NAME, contract::run::<feedforward::RobustnessEndpoint>),
+    (receptance::DesignEndpoint::NAME, contract::run::<receptance::DesignEndpoint>),
+    (receptance::AnalyzeEndpoint::NAME, contract::run::<receptance::AnalyzeEndpoint>),
 ];
 
 /// Service limits.
@@ -106,8 +106,8 @@ impl Default for Config {
     fn default() -> Self {
         Config {
             body_limit: 8 * 1024 * 1024,
-            max_steps: api::DEFAULT_MAX_STEPS,
-            time_limit: api::DEFAULT_TIME_LIMIT,
+            max_steps: contract::DEFAULT_MAX_STEPS,
+            time_limit: contract::DEFAULT_TIME_LIMIT,
             max_concurrent: 2 * std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(2),
@@ -281,7 +281,7 @@ pub async fn compute<E: Endpoint>(
     let budget = Budget::new(state.config.max_steps, state.config.time_limit);
     let result = tokio::task::spawn_blocking(move || {
         let _permit = permit;
-        api::run::<E>(&body, format, &budget)
+        contract::run::<E>(&body, format, &budget)
     })
     .await;
     match result {

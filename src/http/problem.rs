@@ -5,7 +5,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use crate::api::ApiError;
+use crate::contract::ApiError;
 
 /// One problem with one field of the request.
 #[derive(Debug, Clone, Serialize, ToSchema)]
@@ -57,7 +57,7 @@ impl Problem {
 
     /// The problem for an [`ApiError`].
     pub fn from_error(err: &ApiError) -> Self {
-        let fields = |v: &[crate::api::Violation]| {
+        let fields = |v: &[crate::contract::Violation]| {
             v.iter()
                 .map(|v| FieldError {
                     pointer: v.pointer.clone(),

@@ -4,7 +4,7 @@
 use std::f64::consts::PI;
 
 use super::wire::{CraneWire, LawWire, LimitsWire, PathWire, ShaperSpecWire, TimingWire};
-use crate::api::{ApiError, Check};
+use crate::contract::{ApiError, Check};
 use crate::http::shapers::{frequency_ok, shaping_violation};
 use crate::model::{Crane, Platform};
 use crate::motion::{

@@ -16,7 +16,7 @@ pub(crate) use convert::reference_from_wire;
 use std::f64::consts::PI;
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::api::{ApiError, Budget, Endpoint};
+use crate::contract::{ApiError, Budget, Endpoint};
 use crate::http::shapers::impulses_wire;
 use crate::http::shapers::wire::ShaperKindWire;
 use crate::planning::{self, BetaRule};
@@ -247,7 +247,7 @@ impl Endpoint for CompareEndpoint {
             specs.push(spec_of(ShaperKindWire::Unshaped));
         }
         // Validate every shaper before computing anything, so a client sees all its mistakes at once.
-        let mut c = crate::api::Check::new();
+        let mut c = crate::contract::Check::new();
         if let Some(crane) = convert::crane_from_wire(&req.crane, "/crane", &mut c) {
             for (i, s) in specs.iter().enumerate().take(explicit) {
                 convert::crane_shaper(s, &crane, &format!("/shapers/{i}"), &mut c);
@@ -257,7 +257,7 @@ impl Endpoint for CompareEndpoint {
         // Admit the whole comparison: a plan is worth at most a dozen trajectory passes, each
         // shaped command three (sample, verify twice); checked again per method below.
         let probe = {
-            let mut c = crate::api::Check::new();
+            let mut c = crate::contract::Check::new();
             let r = reference_from_wire(&req.path, &req.timing, &mut c);
             c.finish()?;
             r.map(|r| r.end_time()).unwrap_or(0.0)

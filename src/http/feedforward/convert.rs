@@ -2,7 +2,7 @@
 //! [`Check`]), and the inversion's errors -> JSON pointers.
 
 use super::wire::*;
-use crate::api::{ApiError, Check, Violation};
+use crate::contract::{ApiError, Check, Violation};
 use crate::http::crane::reference_from_wire as planar_reference;
 use crate::http::crane::wire::LawWire;
 use crate::inversion::robustness::{unknown_parameter, StudySettings};

@@ -16,7 +16,7 @@ pub use wire::*;
 use convert::{inversion_error, study_from_wire, validate, Validated};
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::api::{ApiError, Budget, Check, Endpoint};
+use crate::contract::{ApiError, Budget, Check, Endpoint};
 use crate::http::common::ComplexWire;
 use crate::inversion::robustness::{monte_carlo, verification_refinement, Study};
 use crate::inversion::verify::{simulate, SimOptions, Verification};

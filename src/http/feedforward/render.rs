@@ -164,7 +164,7 @@ pub(super) fn robustness_svg(r: &RobustnessResponse) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::api::{Budget, Endpoint};
+    use crate::contract::{Budget, Endpoint};
     use crate::http::feedforward::{FeedforwardEndpoint, FeedforwardRequest};
 
     fn response() -> FeedforwardResponse {

@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::wire::*;
-use crate::api::{ApiError, Check};
+use crate::contract::{ApiError, Check};
 use crate::receptance::{
     self, Delays, FrequencyGrid, Gains, ImpulseSettings, ModalSystem, Objective, Plant,
     ReceptanceError, SearchSettings, SecondOrderSystem, SpectrumSettings, C64,

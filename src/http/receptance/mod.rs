@@ -18,7 +18,7 @@ use convert::{
 };
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::api::{ApiError, Budget, Endpoint};
+use crate::contract::{ApiError, Budget, Endpoint};
 use crate::receptance::{
     self, Analysis, AnalysisSettings, DesignSettings, DesignStatus, Gains, NotMetReason, Plant,
     Termination,

@@ -3,7 +3,7 @@
 use std::f64::consts::PI;
 
 use super::wire::{SensitivityWire, ShaperImpulse, ShapersRequest};
-use crate::api::{ApiError, Check, Violation};
+use crate::contract::{ApiError, Check, Violation};
 use crate::shaping::{Mode, Shaper, ShaperKind, ShapingError, DEFAULT_TOLERANCE, MAX_MODES};
 
 /// Most points of a sensitivity curve.

@@ -11,7 +11,7 @@ pub(crate) use convert::{frequency_ok, impulses_wire, shaping_violation};
 use std::f64::consts::PI;
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::api::{ApiError, Budget, Endpoint};
+use crate::contract::{ApiError, Budget, Endpoint};
 use crate::shaping::{residual_vibration, sensitivity_curve};
 use wire::{DesignedMode, SensitivityCurveWire, ShapersRequest, ShapersResponse};
 

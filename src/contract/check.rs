@@ -3,7 +3,7 @@ use super::{ApiError, Violation};
 /// Collects every violation of a request before any math runs, so a client sees all its mistakes at once.
 ///
 /// ```
-/// use tiptrack::api::Check;
+/// use tiptrack::contract::Check;
 /// let mut c = Check::new();
 /// c.positive("/crane/cable_length", -1.0);
 /// assert!(c.finish().is_err());
