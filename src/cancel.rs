@@ -120,7 +120,11 @@ impl Cancel {
         if s.expired.load(Ordering::Relaxed) {
             return Err(self.deadline_error(limit));
         }
-        if s.calls.fetch_add(1, Ordering::Relaxed) % CLOCK_EVERY != 0 {
+        if !s
+            .calls
+            .fetch_add(1, Ordering::Relaxed)
+            .is_multiple_of(CLOCK_EVERY)
+        {
             return Ok(());
         }
         self.check_now()
