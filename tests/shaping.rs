@@ -376,7 +376,7 @@ fn compare(name: &str, shapers: Value) -> CompareResponse {
 
 /// Thesis Tables 11-14 (Chapter 7, four test cases): the stable-inversion plan tracks the load far
 /// better than ZV, and ZV far better than the unshaped command. The thesis's values are
-/// experimental (ERRATA item 12); the computed ones are recorded in docs/readme-shaping.md.
+/// experimental (ERRATA item 12); the computed ones are recorded in docs/validation/chapter7-shaping.md.
 #[test]
 fn chapter7_tables_11_to_14_ordering_plan_zv_unshaped() {
     for name in [

@@ -71,7 +71,8 @@ fn feeder_section_6_3_alpha_0_99_tracks_within_about_one_percent() {
     );
     // NOT THE THESIS'S NUMBER: the thesis reports 5.2e-2 mm = 1.0 % of the amplitude; this model
     // and wave give about 28 % (1.4 mm). The test below shows why (the reaction masses travel
-    // about 130 mm); README, "The vibratory feeder". This bound only guards against regressions.
+    // about 130 mm); docs/validation/chapter6-feedforward.md, "The vibratory feeder". This bound
+    // only guards against regressions.
     assert!(max < 0.35 * amplitude, "max error {max}");
     assert!(
         max > 1e-4 * amplitude,
@@ -435,10 +436,10 @@ fn nonlinear_newton_path_matches_closed_form() {
     }
 }
 
-/// Why the feeder misses the thesis's 1 % (README, "The vibratory feeder"): in benchmark mode the
-/// plan of a linear plant is dynamically consistent, so the verified error is exactly the
-/// redefinition error `(1 - alpha) Gamma_U q_U` (Eqs. 108, 111), here `(1 - alpha) (eta_i +
-/// eta_ai) / 2` at each actuator node; it is large because the reaction masses must travel far
+/// Why the feeder misses the thesis's 1 % (docs/validation/chapter6-feedforward.md, "The vibratory
+/// feeder"): in benchmark mode the plan of a linear plant is dynamically consistent, so the
+/// verified error is exactly the redefinition error `(1 - alpha) Gamma_U q_U` (Eqs. 108, 111),
+/// here `(1 - alpha) (eta_i + eta_ai) / 2` at each actuator node; it is large because the reaction masses must travel far
 /// more than the beam to bend it through the phase-shifted wave. The exact inversion (the thesis's
 /// method) tracks the output in the plan but makes it dynamically inconsistent, and the open-loop
 /// plant's lightly damped modes roughly double the error.

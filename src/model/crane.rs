@@ -14,7 +14,7 @@ use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 /// Platform (trolley) parameters, needed only for the actuator forces (Eq. 153) and the full model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Platform {
-    /// Translational masses `M_X, M_Y` [kg].
+    /// Translational masses `M_X, M_Y` (kg).
     pub mass: [f64; 2],
     /// Viscous friction `c_X, c_Y` [N s/m].
     pub damping: [f64; 2],
@@ -23,9 +23,9 @@ pub struct Platform {
 /// Overhead crane parameters (thesis Table 8, Table 10).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Crane {
-    /// Cable (pendulum) length `h` [m].
+    /// Cable (pendulum) length `h` (m).
     pub cable_length: f64,
-    /// Load mass `m` [kg].
+    /// Load mass `m` (kg).
     pub load_mass: f64,
     /// Swing viscous friction `c_theta` [N m s/rad].
     pub swing_damping: f64,

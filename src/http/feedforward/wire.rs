@@ -25,13 +25,13 @@ pub enum PlantWire {
     },
     /// The overhead crane of thesis Eq. 126 (Table 8 defaults); output: the load position (Eq. 127).
     Crane {
-        /// Cable length h [m]; default 1.
+        /// Cable length h (m); default 1.
         #[serde(default)]
         cable_length: Option<f64>,
-        /// Load mass m [kg]; default 0.7.
+        /// Load mass m (kg); default 0.7.
         #[serde(default)]
         load_mass: Option<f64>,
-        /// Platform masses M_X, M_Y [kg]; default 30, 30.
+        /// Platform masses M_X, M_Y (kg); default 30, 30.
         #[serde(default)]
         platform_mass: Option<[f64; 2]>,
         /// Platform viscous friction c_X, c_Y [N s/m]; default 0.5, 0.5.
@@ -45,7 +45,7 @@ pub enum PlantWire {
         gravity: Option<f64>,
     },
     /// The two-link arm with a flexible passive joint of thesis Eq. 131 (Table 9 defaults);
-    /// output: the tip's horizontal displacement [m] (Eq. 134).
+    /// output: the tip's horizontal displacement (m) (Eq. 134).
     FlexibleArm(ArmWire),
 }
 
@@ -53,16 +53,16 @@ pub enum PlantWire {
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema, Default)]
 #[serde(deny_unknown_fields)]
 pub struct ArmWire {
-    /// l1 [m]; default 0.17.
+    /// l1 (m); default 0.17.
     #[serde(default)]
     pub link1_length: Option<f64>,
-    /// l2 [m]; default 0.155.
+    /// l2 (m); default 0.155.
     #[serde(default)]
     pub link2_length: Option<f64>,
-    /// m1 [kg]; default 0.05.
+    /// m1 (kg); default 0.05.
     #[serde(default)]
     pub link1_mass: Option<f64>,
-    /// m2 [kg]; default 0.021.
+    /// m2 (kg); default 0.021.
     #[serde(default)]
     pub link2_mass: Option<f64>,
     /// J1 about joint A [kg m^2]; default 4.82e-4.
@@ -77,7 +77,7 @@ pub struct ArmWire {
     /// J_d [kg m^2]; default 2.3e-5.
     #[serde(default)]
     pub coupling_inertia: Option<f64>,
-    /// m_B [kg]; default 0.178.
+    /// m_B (kg); default 0.178.
     #[serde(default)]
     pub joint_mass: Option<f64>,
     /// k_s [N m/rad]; default 0.177.
@@ -116,7 +116,7 @@ pub enum SegmentWire {
 pub struct MoveWire {
     /// Target of every output [m or rad, as the output].
     pub to: Vec<f64>,
-    /// Duration [s], positive.
+    /// Duration (s), positive.
     pub duration: f64,
     /// Motion law; default `poly5`.
     #[serde(default)]
@@ -127,7 +127,7 @@ pub struct MoveWire {
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DwellWire {
-    /// Duration [s].
+    /// Duration (s).
     pub dwell: f64,
 }
 
@@ -157,24 +157,24 @@ pub enum ReferenceWire {
         phase: Option<Vec<f64>>,
         /// Normalised levels reached in turn.
         levels: Vec<f64>,
-        /// Duration of each move [s].
+        /// Duration of each move (s).
         durations: Vec<f64>,
         /// Motion law; default `poly5`.
         #[serde(default)]
         law: Option<LawWire>,
         /// Number of periods.
         cycles: u32,
-        /// Rest after the last period [s]; default 0.
+        /// Rest after the last period (s); default 0.
         #[serde(default)]
         hold: f64,
     },
     /// Samples of each output at a fixed step (clamped cubic spline, zero end slopes).
     Samples {
-        /// Sample step [s].
+        /// Sample step (s).
         step: f64,
         /// One array of samples per output, all of the same length (at least 4).
         values: Vec<Vec<f64>>,
-        /// Rest after the last sample [s]; default 0.
+        /// Rest after the last sample (s); default 0.
         #[serde(default)]
         hold: f64,
     },
@@ -221,9 +221,9 @@ pub struct FeedforwardRequest {
     /// Relative margin of the automatic alpha below its limit; default 0.01.
     #[serde(default)]
     pub alpha_margin: Option<f64>,
-    /// RK4 step of the internal dynamics [s].
+    /// RK4 step of the internal dynamics (s).
     pub step: f64,
-    /// Step of the returned series [s], a whole multiple of `step`; default `step`.
+    /// Step of the returned series (s), a whole multiple of `step`; default `step`.
     #[serde(default)]
     pub output_step: Option<f64>,
     /// `exact` (default) or `benchmark`.
@@ -243,7 +243,7 @@ pub struct StudyWire {
     pub runs: u32,
     /// Relative standard deviation of the Gaussian parameter perturbations (the thesis uses 0.05).
     pub relative_std: f64,
-    /// Range of the actuator's first-order bandwidth [Hz], drawn uniformly (the thesis uses
+    /// Range of the actuator's first-order bandwidth (Hz), drawn uniformly (the thesis uses
     /// 500-5000 Hz); default: ideal actuator.
     #[serde(default)]
     pub actuator_bandwidth: Option<[f64; 2]>,
@@ -274,9 +274,9 @@ pub struct RobustnessRequest {
     /// As in `/v1/feedforward`.
     #[serde(default)]
     pub alpha_margin: Option<f64>,
-    /// RK4 step [s].
+    /// RK4 step (s).
     pub step: f64,
-    /// Output step of the band [s]; default `step`.
+    /// Output step of the band (s); default `step`.
     #[serde(default)]
     pub output_step: Option<f64>,
     /// `exact` (default) or `benchmark`.
@@ -308,11 +308,11 @@ pub struct FeedforwardSettings {
     pub alpha_integrator_limit: Option<f64>,
     /// `exact` or `benchmark`.
     pub mode: FeedforwardMode,
-    /// RK4 step [s].
+    /// RK4 step (s).
     pub step: f64,
-    /// Output step [s].
+    /// Output step (s).
     pub output_step: f64,
-    /// Step of the verification simulation [s].
+    /// Step of the verification simulation (s).
     pub verification_step: f64,
 }
 
@@ -336,9 +336,9 @@ pub struct FeedforwardMetrics {
     pub rms_tracking_error: Vec<f64>,
     /// Max |y - y_des| per output after the motion.
     pub residual: Vec<f64>,
-    /// Max distance to the reference path (two outputs only) [m].
+    /// Max distance to the reference path (two outputs only) (m).
     pub max_contour_error: Option<f64>,
-    /// RMS distance to the reference path (two outputs only) [m].
+    /// RMS distance to the reference path (two outputs only) (m).
     pub rms_contour_error: Option<f64>,
 }
 
@@ -354,7 +354,7 @@ pub struct OutputSeries {
 /// A feedforward (every series sampled at `output_step`, one array per signal).
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct FeedforwardResponse {
-    /// Times [s].
+    /// Times (s).
     pub t: Vec<f64>,
     /// u_FFW, one array per input [N or N m].
     pub forces: Vec<Vec<f64>>,
@@ -416,7 +416,7 @@ pub struct BandWire {
 /// A robustness study.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct RobustnessResponse {
-    /// Times of the band [s].
+    /// Times of the band (s).
     pub t: Vec<f64>,
     /// The desired outputs.
     pub reference: Vec<Vec<f64>>,

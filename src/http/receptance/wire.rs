@@ -63,15 +63,15 @@ pub struct SystemWire {
     pub residues: Option<Vec<Vec<ComplexNumber>>>,
 }
 
-/// Delays of the measurements (Eq. 51) [s].
+/// Delays of the measurements (Eq. 51) (s).
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, Default)]
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"velocity": 0.04, "displacement": 0.05}))]
 pub struct DelaysWire {
-    /// `tau_f`: delay of the velocity measurement [s], >= 0.
+    /// `tau_f`: delay of the velocity measurement (s), >= 0.
     #[serde(default)]
     pub velocity: f64,
-    /// `tau_g`: delay of the displacement measurement [s], >= 0.
+    /// `tau_g`: delay of the displacement measurement (s), >= 0.
     #[serde(default)]
     pub displacement: f64,
 }
@@ -206,10 +206,10 @@ fn default_seed() -> u64 {
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, Default)]
 #[serde(deny_unknown_fields)]
 pub struct ImpulseResponseRequest {
-    /// Simulated time [s]; default 3.
+    /// Simulated time (s); default 3.
     #[serde(default)]
     pub duration: Option<f64>,
-    /// Largest RK4 step [s], reduced to the shortest delay; default 0.001.
+    /// Largest RK4 step (s), reduced to the shortest delay; default 0.001.
     #[serde(default)]
     pub step: Option<f64>,
     /// Size of the input impulse [N m s for a torque]; default 0.001.
@@ -260,7 +260,7 @@ pub struct RootWire {
     pub residual: f64,
     /// `|s|` [rad/s].
     pub natural_frequency: f64,
-    /// `|s| / 2 pi` [Hz].
+    /// `|s| / 2 pi` (Hz).
     pub natural_frequency_hz: f64,
     /// `-Re(s) / |s|`.
     pub damping_ratio: f64,
@@ -349,7 +349,7 @@ pub struct ReceptanceSettingsWire {
     /// Generations of the search (design only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub generations: Option<usize>,
-    /// Impulse step [s] (analysis only).
+    /// Impulse step (s) (analysis only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub impulse_step: Option<f64>,
 }
@@ -394,7 +394,7 @@ pub struct DesignResponse {
 /// The simulated impulse response (columnar).
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct ImpulseResponseWire {
-    /// Time [s].
+    /// Time (s).
     pub t: Vec<f64>,
     /// Displacements, one series per coordinate [m or rad].
     pub displacement: Vec<Vec<f64>>,
