@@ -145,17 +145,33 @@ fn crane_section_6_4_circle() {
     }
     let max = v.max_tracking_error.iter().cloned().fold(0.0, f64::max);
     let contour = v.contour.unwrap();
+    // The window search this crate used before the exact contour index, for the record.
+    let windowed = |v: &Verification| {
+        let mut kin = [Kinematics::default(); 2];
+        let refs: Vec<Vec<f64>> = (0..2)
+            .map(|j| {
+                v.t.iter()
+                    .map(|&t| {
+                        circle.eval(t, &mut kin);
+                        kin[j].p
+                    })
+                    .collect()
+            })
+            .collect();
+        super::verify::tests::windowed(&v.outputs, &refs)
+    };
     eprintln!(
-        "crane exact: max tracking {max:e} m, max contour {:e} m, rms contour {:e} m; thesis 1.1e-4, 1.2e-4, 4e-5",
-        contour.max, contour.rms
+        "crane exact: max tracking {max:e} m, max contour {:e} m (window search: {:e} m), rms contour {:e} m; thesis 1.1e-4, 1.2e-4, 4e-5",
+        contour.max, windowed(&v), contour.rms
     );
     settings.mode = Mode::Benchmark;
     let (_, vb) = run(&crane, &circle, &settings);
     let max_b = vb.max_tracking_error.iter().cloned().fold(0.0, f64::max);
     let contour_b = vb.contour.unwrap();
     eprintln!(
-        "crane benchmark: max tracking {max_b:e} m, max contour {:e} m; thesis 3.5e-4, 3.5e-4",
-        contour_b.max
+        "crane benchmark: max tracking {max_b:e} m, max contour {:e} m (window search: {:e} m); thesis 3.5e-4, 3.5e-4",
+        contour_b.max,
+        windowed(&vb)
     );
     // Thesis: 0.11 mm tracking and 0.12 mm contour; the benchmark [3] 0.35 mm for both.
     assert!(max < 0.15e-3, "max tracking error {max}");

@@ -12,6 +12,7 @@ use crate::motion::{Kinematics, Reference};
 use crate::numeric::lti::matvec;
 use crate::numeric::{solve_in_place, Rk4};
 use crate::numeric::{LtiRk4, LtiRk4Block};
+use crate::sim::crane::reference_path;
 
 /// Options of the open-loop simulation.
 #[derive(Debug, Clone)]
@@ -207,11 +208,10 @@ pub(crate) fn simulate_with(
         total_sq,
         t_rec,
         outputs,
-        refs,
         motion_end,
         ..
     } = stats;
-    let contour = (m == 2).then(|| contour(&t_rec, &outputs, &refs, motion_end));
+    let contour = (m == 2).then(|| contour(reference, h, &t_rec, &outputs, motion_end));
     Ok(Verification {
         t: t_rec,
         outputs,
@@ -240,7 +240,6 @@ struct Stats<'a> {
     total_sq: f64,
     t_rec: Vec<f64>,
     outputs: Vec<Vec<f64>>,
-    refs: Vec<Vec<f64>>,
 }
 
 impl<'a> Stats<'a> {
@@ -257,7 +256,6 @@ impl<'a> Stats<'a> {
             total_sq: 0.0,
             t_rec: Vec::with_capacity(records),
             outputs: (0..m).map(|_| Vec::with_capacity(records)).collect(),
-            refs: (0..m).map(|_| Vec::with_capacity(records)).collect(),
         }
     }
 
@@ -280,58 +278,41 @@ impl<'a> Stats<'a> {
         self.total_sq += e2;
         if i % self.record_every == 0 {
             self.t_rec.push(t);
-            for (j, kin) in self.kin.iter().enumerate() {
-                self.outputs[j].push(y[j]);
-                self.refs[j].push(kin.p);
+            for (j, o) in self.outputs.iter_mut().enumerate() {
+                o.push(y[j]);
             }
         }
         Ok(())
     }
 }
 
-/// Distance of each output point to the reference polyline, searched in a window of samples around
-/// the same time (the output is near the reference at nearby times when the error is small).
-fn contour(t: &[f64], out: &[Vec<f64>], reference: &[Vec<f64>], motion_end: f64) -> Contour {
-    const WINDOW: usize = 200;
+/// Distance of each recorded output point to the reference path: the path is the reference
+/// sampled at the simulation step `h`, indexed by [`crate::sim::ContourIndex`], the same exact nearest-segment
+/// search the crane planner reports (not a window of samples around the same time).
+fn contour(
+    reference: &dyn Reference,
+    h: f64,
+    t: &[f64],
+    out: &[Vec<f64>],
+    motion_end: f64,
+) -> Contour {
+    let path = reference_path(reference, h);
     let len = t.len();
     let (mut max, mut sum, mut residual) = (0.0f64, 0.0, 0.0f64);
+    let mut hint = 0;
     for i in 0..len {
-        let p = (out[0][i], out[1][i]);
-        let lo = i.saturating_sub(WINDOW);
-        let hi = (i + WINDOW).min(len - 1);
-        let mut best = f64::INFINITY;
-        for j in lo..hi.max(lo + 1).min(len) {
-            let a = (reference[0][j], reference[1][j]);
-            let b = if j + 1 < len {
-                (reference[0][j + 1], reference[1][j + 1])
-            } else {
-                a
-            };
-            best = best.min(point_segment(p, a, b));
-        }
-        max = max.max(best);
-        sum += best * best;
+        let d = path.distance_from([out[0][i], out[1][i]], &mut hint);
+        max = max.max(d);
+        sum += d * d;
         if t[i] >= motion_end - 1e-12 {
-            residual = residual.max(best);
+            residual = residual.max(d);
         }
     }
     Contour {
         max,
-        rms: (sum / len as f64).sqrt(),
+        rms: (sum / len.max(1) as f64).sqrt(),
         residual,
     }
-}
-
-fn point_segment(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
-    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-    let l2 = dx * dx + dy * dy;
-    let s = if l2 > 0.0 {
-        (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let (cx, cy) = (a.0 + s * dx, a.1 + s * dy);
-    ((p.0 - cx).powi(2) + (p.1 - cy).powi(2)).sqrt()
 }
 
 /// The force of a first-order actuator `a' = w (u - a)` driven by the piecewise-linear command,
@@ -523,5 +504,140 @@ impl<'a> Sim<'a> {
             out.rows_mut(n, n).copy_from(&self.rhs);
         }
         out.iter().all(|v| v.is_finite())
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::inversion::{solve, Mode, Settings};
+    use crate::model::CranePlant;
+    use crate::motion::{Law, PlanarTrajectory, Timing};
+
+    fn segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l2 = dx * dx + dy * dy;
+        let s = if l2 > 0.0 {
+            (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        ((p[0] - a[0] - s * dx).powi(2) + (p[1] - a[1] - s * dy).powi(2)).sqrt()
+    }
+
+    /// The window search this module used before the contour index: the reference polyline at
+    /// the output samples, searched 200 samples either side of the same time.
+    pub(crate) fn windowed(out: &[Vec<f64>], refs: &[Vec<f64>]) -> f64 {
+        let len = out[0].len();
+        (0..len)
+            .map(|i| {
+                let p = [out[0][i], out[1][i]];
+                let (lo, hi) = (i.saturating_sub(200), (i + 200).min(len - 1));
+                (lo..hi.max(lo + 1).min(len))
+                    .map(|j| {
+                        let a = [refs[0][j], refs[1][j]];
+                        let b = if j + 1 < len {
+                            [refs[0][j + 1], refs[1][j + 1]]
+                        } else {
+                            a
+                        };
+                        segment(p, a, b)
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn the_contour_error_is_the_exact_distance_to_the_reference_path() {
+        // A crane load on a circle of 0.2 m (the planner's path type), exact and benchmark I.
+        let plant = CranePlant::default();
+        let path = crate::motion::Path::Circle {
+            center: [0.0, 0.0],
+            radius: 0.2,
+            start_angle: 0.0,
+            turns: 1.0,
+            clockwise: false,
+        };
+        let timing = Timing {
+            law: Law::Poly7,
+            start: 1.0,
+            duration: 6.0,
+            hold: 2.0,
+        };
+        let reference = PlanarTrajectory::new(&path, timing);
+        for mode in [Mode::Exact, Mode::Benchmark] {
+            let mut settings = Settings::new(1e-3, 1e-2);
+            settings.mode = mode;
+            let ff = solve(&plant, &reference, &settings, &Cancel::never()).unwrap();
+            let v = simulate(
+                &plant,
+                &reference,
+                &ff,
+                &SimOptions::default(),
+                &Cancel::never(),
+            )
+            .unwrap();
+            let c = v.contour.unwrap();
+            // Brute force over every segment of the same polyline (the reference at the
+            // simulation step); the index simplifies it by at most 10 nm per metre.
+            let n = (reference.end_time() / v.step).ceil() as usize;
+            let mut kin = [Kinematics::default(); 2];
+            let pts: Vec<[f64; 2]> = (0..=n)
+                .map(|k| {
+                    reference.eval(k as f64 * v.step, &mut kin);
+                    [kin[0].p, kin[1].p]
+                })
+                .collect();
+            let brute = (0..v.t.len())
+                .map(|i| {
+                    let p = [v.outputs[0][i], v.outputs[1][i]];
+                    pts.windows(2)
+                        .map(|w| segment(p, w[0], w[1]))
+                        .fold(f64::INFINITY, f64::min)
+                })
+                .fold(0.0, f64::max);
+            assert!(
+                (c.max - brute).abs() <= 1e-8,
+                "{} vs brute force {brute}",
+                c.max
+            );
+            // The old window search on the output samples' polyline differs from the exact
+            // distance by at most the (Hausdorff) distance between the two polylines: the chords
+            // of the coarser one.
+            let refs: Vec<Vec<f64>> = (0..2)
+                .map(|j| {
+                    v.t.iter()
+                        .map(|&t| {
+                            reference.eval(t, &mut kin);
+                            kin[j].p
+                        })
+                        .collect()
+                })
+                .collect();
+            let old = windowed(&v.outputs, &refs);
+            let coarse: Vec<[f64; 2]> = (0..v.t.len()).map(|i| [refs[0][i], refs[1][i]]).collect();
+            let one_sided = |a: &[[f64; 2]], b: &[[f64; 2]]| {
+                a.iter()
+                    .map(|p| {
+                        b.windows(2)
+                            .map(|w| segment(*p, w[0], w[1]))
+                            .fold(f64::INFINITY, f64::min)
+                    })
+                    .fold(0.0, f64::max)
+            };
+            let hausdorff = one_sided(&pts, &coarse).max(one_sided(&coarse, &pts));
+            eprintln!(
+                "{mode:?}: max contour {:e} m (exact index) vs {old:e} m (window search; chords {hausdorff:e} m), max tracking {:e} m",
+                c.max,
+                v.max_tracking_error.iter().cloned().fold(0.0, f64::max)
+            );
+            assert!(
+                (c.max - old).abs() <= hausdorff + 1e-9,
+                "{} vs {old}, chords {hausdorff}",
+                c.max
+            );
+            assert!(c.rms <= c.max && c.residual <= c.max);
+        }
     }
 }
