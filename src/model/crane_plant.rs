@@ -18,44 +18,57 @@ fn swing(z: &DVector<f64>) -> Vector2<f64> {
     Vector2::new(z[2], z[3])
 }
 
-/// Parameters of the crane (SI units). [`Default`] is Table 8 with `g = 9.81`.
+/// The crane (SI units): its [`Crane`] parameters and its [`Platform`], kept as the planner's
+/// model uses them (no per-call rebuilding). [`Default`] is Table 8 with `g = 9.81`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CranePlant {
-    /// `h`, cable length (m).
-    pub cable_length: f64,
-    /// `m`, load mass (kg).
-    pub load_mass: f64,
-    /// `M_X, M_Y`, platform masses moved along X and Y (kg).
-    pub platform_mass: [f64; 2],
-    /// `c_X, c_Y`, platform viscous friction (N s/m).
-    pub platform_damping: [f64; 2],
-    /// `c_theta`, swing viscous friction (N m s/rad).
-    pub swing_damping: f64,
-    /// `g` (m/s^2).
-    pub gravity: f64,
+    crane: Crane,
+    platform: Platform,
 }
 
 impl Default for CranePlant {
     fn default() -> Self {
-        CranePlant {
-            cable_length: 1.0,
-            load_mass: 0.7,
-            platform_mass: [30.0, 30.0],
-            platform_damping: [0.5, 0.5],
-            swing_damping: 0.25,
-            gravity: 9.81,
-        }
+        let crane = Crane::table8();
+        let platform = crane.platform.unwrap_or(Platform {
+            mass: [30.0, 30.0],
+            damping: [0.5, 0.5],
+        });
+        CranePlant { crane, platform }
     }
 }
 
 impl CranePlant {
-    /// Checks the parameters: length and masses positive, damping and gravity non-negative.
-    pub fn validate(&self) -> Result<(), ModelError> {
+    /// A crane with its platform, checked: length and masses positive, damping and gravity
+    /// non-negative (`crane.platform` is replaced by `platform`).
+    pub fn new(crane: Crane, platform: Platform) -> Result<Self, ModelError> {
+        let p = CranePlant {
+            crane: Crane {
+                platform: Some(platform),
+                ..crane
+            },
+            platform,
+        };
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// The pendulum's parameters (with `platform` set).
+    pub fn crane(&self) -> &Crane {
+        &self.crane
+    }
+
+    /// The platform's masses and damping.
+    pub fn platform(&self) -> &Platform {
+        &self.platform
+    }
+
+    fn validate(&self) -> Result<(), ModelError> {
+        let (c, p) = (&self.crane, &self.platform);
         for (name, value) in [
-            ("cable_length", self.cable_length),
-            ("load_mass", self.load_mass),
-            ("platform_mass", self.platform_mass[0]),
-            ("platform_mass", self.platform_mass[1]),
+            ("cable_length", c.cable_length),
+            ("load_mass", c.load_mass),
+            ("platform_mass", p.mass[0]),
+            ("platform_mass", p.mass[1]),
         ] {
             if !(value.is_finite() && value > 0.0) {
                 return Err(ModelError::Parameter {
@@ -66,10 +79,10 @@ impl CranePlant {
             }
         }
         for (name, value) in [
-            ("platform_damping", self.platform_damping[0]),
-            ("platform_damping", self.platform_damping[1]),
-            ("swing_damping", self.swing_damping),
-            ("gravity", self.gravity),
+            ("platform_damping", p.damping[0]),
+            ("platform_damping", p.damping[1]),
+            ("swing_damping", c.swing_damping),
+            ("gravity", c.gravity),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(ModelError::Parameter {
@@ -82,29 +95,16 @@ impl CranePlant {
         Ok(())
     }
 
-    /// The same crane as a [`Crane`] with its [`Platform`]: the one implementation of Eq. 126
-    /// that every method of this plant evaluates (the planner and its simulation use it too).
-    pub fn model(&self) -> (Crane, Platform) {
-        let platform = Platform {
-            mass: self.platform_mass,
-            damping: self.platform_damping,
-        };
-        let crane = Crane {
-            cable_length: self.cable_length,
-            load_mass: self.load_mass,
-            swing_damping: self.swing_damping,
-            gravity: self.gravity,
-            platform: Some(platform),
-        };
-        (crane, platform)
-    }
-
     /// Kinetic plus potential energy (for tests of the model's consistency).
     pub fn energy(&self, z: &DVector<f64>, zd: &DVector<f64>) -> f64 {
         let mut m = DMatrix::zeros(4, 4);
         self.mass(z, &mut m);
         0.5 * zd.dot(&(&m * zd))
-            - self.load_mass * self.gravity * self.cable_length * z[2].cos() * z[3].cos()
+            - self.crane.load_mass
+                * self.crane.gravity
+                * self.crane.cable_length
+                * z[2].cos()
+                * z[3].cos()
     }
 }
 
@@ -116,25 +116,24 @@ impl Plant for CranePlant {
         2
     }
     fn mass(&self, z: &DVector<f64>, out: &mut DMatrix<f64>) {
-        let (crane, platform) = self.model();
-        out.copy_from(&crane.mass_matrix(&swing(z), &platform));
+        out.copy_from(&self.crane.mass_matrix(&swing(z), &self.platform));
     }
     fn bias(&self, z: &DVector<f64>, zd: &DVector<f64>, out: &mut DVector<f64>) {
-        let (crane, platform) = self.model();
+        let (crane, platform) = (&self.crane, &self.platform);
         let q_u = swing(z);
         // Eq. 126 with the gravity forces moved to the left-hand side.
         let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
-        out.copy_from(&(crane.bias(&q_u, &qd, &platform) - crane.gravity_forces(&q_u)));
+        out.copy_from(&(crane.bias(&q_u, &qd, platform) - crane.gravity_forces(&q_u)));
     }
     /// Eq. 126 solved for the accelerations with fixed-size matrices (the mass matrix is positive
     /// definite: Cholesky), for the verification's hot path.
     fn acceleration(&self, z: &[f64], zd: &[f64], u: &[f64], zdd: &mut [f64]) -> bool {
-        let (crane, platform) = self.model();
+        let (crane, platform) = (&self.crane, &self.platform);
         let q_u = Vector2::new(z[2], z[3]);
         let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
-        let rhs = Vector4::new(u[0], u[1], 0.0, 0.0) - crane.bias(&q_u, &qd, &platform)
+        let rhs = Vector4::new(u[0], u[1], 0.0, 0.0) - crane.bias(&q_u, &qd, platform)
             + crane.gravity_forces(&q_u);
-        match crane.mass_matrix(&q_u, &platform).cholesky() {
+        match crane.mass_matrix(&q_u, platform).cholesky() {
             Some(m) => zdd.copy_from_slice(m.solve(&rhs).as_slice()),
             None => zdd.fill(f64::NAN),
         }
@@ -147,8 +146,7 @@ impl Plant for CranePlant {
     }
     fn output(&self, z: &DVector<f64>, out: &mut DVector<f64>) {
         let load = self
-            .model()
-            .0
+            .crane
             .load_position(&Vector2::new(z[0], z[1]), &swing(z));
         out.copy_from(&load);
     }
@@ -158,32 +156,35 @@ impl Plant for CranePlant {
         out[(0, 0)] = 1.0;
         out[(1, 1)] = 1.0;
         out.view_mut((0, 2), (2, 2))
-            .copy_from(&self.model().0.output_jacobian(&swing(z)));
+            .copy_from(&self.crane.output_jacobian(&swing(z)));
     }
     fn output_jacobian_rate(&self, z: &DVector<f64>, zd: &DVector<f64>, out: &mut DVector<f64>) {
         let gamma = self
-            .model()
-            .0
+            .crane
             .output_centripetal(&swing(z), &Vector2::new(zd[2], zd[3]));
         out.copy_from(&gamma);
     }
     fn inverse_output(&self, y: &DVector<f64>, z: &mut DVector<f64>) -> bool {
-        let offset = self.model().0.output_offset(&swing(z));
+        let offset = self.crane.output_offset(&swing(z));
         z[0] = y[0] - offset[0];
         z[1] = y[1] - offset[1];
         true
     }
     /// Load mass, cable length, platform masses and all damping coefficients.
     fn perturbed(&self, factor: &mut dyn FnMut() -> f64) -> Box<dyn Plant> {
-        let mut p = self.clone();
-        p.load_mass *= factor();
-        p.cable_length *= factor();
-        p.platform_mass[0] *= factor();
-        p.platform_mass[1] *= factor();
-        p.platform_damping[0] *= factor();
-        p.platform_damping[1] *= factor();
-        p.swing_damping *= factor();
-        Box::new(p)
+        let (mut c, mut p) = (self.crane, self.platform);
+        c.load_mass *= factor();
+        c.cable_length *= factor();
+        p.mass[0] *= factor();
+        p.mass[1] *= factor();
+        p.damping[0] *= factor();
+        p.damping[1] *= factor();
+        c.swing_damping *= factor();
+        c.platform = Some(p);
+        Box::new(CranePlant {
+            crane: c,
+            platform: p,
+        })
     }
 }
 
@@ -225,11 +226,18 @@ mod tests {
 
     #[test]
     fn conserves_energy_without_damping() {
-        let crane = CranePlant {
-            platform_damping: [0.0, 0.0],
-            swing_damping: 0.0,
-            ..CranePlant::default()
-        };
+        let d = CranePlant::default();
+        let crane = CranePlant::new(
+            Crane {
+                swing_damping: 0.0,
+                ..*d.crane()
+            },
+            Platform {
+                damping: [0.0, 0.0],
+                ..*d.platform()
+            },
+        )
+        .unwrap();
         let mut x = DVector::from_vec(vec![0.0, 0.0, 0.5, -0.3, 0.2, -0.1, 0.0, 1.0]);
         let energy = |x: &DVector<f64>| crane.energy(&x.rows(0, 4).into(), &x.rows(4, 4).into());
         let e0 = energy(&x);

@@ -2,22 +2,20 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{check_symmetric, ModelError, Plant};
+use super::{ModelError, Plant, SecondOrder};
 
-/// A linear plant of any size with constant matrices (the thesis's vibratory feeder is one).
+/// A linear plant of any size with constant matrices (the thesis's vibratory feeder is one): a
+/// [`SecondOrder`] system with an output map `y = H z`.
 #[derive(Debug, Clone)]
 pub struct LinearPlant {
-    mass: DMatrix<f64>,
-    damping: DMatrix<f64>,
-    stiffness: DMatrix<f64>,
-    input: DMatrix<f64>,
+    system: SecondOrder,
     output: DMatrix<f64>,
 }
 
 impl LinearPlant {
-    /// Validates the matrices: `M` symmetric positive definite, `C` and `K` square (symmetry is not
-    /// required of them: gyroscopic or circulatory terms are allowed), `B` `n x m` with full column
-    /// rank and `1 <= m < n`, `H` `m x n`.
+    /// Validates the matrices: those of [`SecondOrder::new`] (`M` symmetric positive definite,
+    /// `C` and `K` square, everything finite), `B` `n x m` with full column rank and
+    /// `1 <= m < n`, `H` `m x n`.
     pub fn new(
         mass: DMatrix<f64>,
         damping: DMatrix<f64>,
@@ -25,32 +23,16 @@ impl LinearPlant {
         input: DMatrix<f64>,
         output: DMatrix<f64>,
     ) -> Result<Self, ModelError> {
-        let n = mass.nrows();
-        check_symmetric("mass", &mass, n, true)?;
-        for (name, a) in [("damping", &damping), ("stiffness", &stiffness)] {
-            if a.nrows() != n || a.ncols() != n {
-                return Err(ModelError::Shape {
-                    name,
-                    rows: n,
-                    cols: n,
-                    got_rows: a.nrows(),
-                    got_cols: a.ncols(),
-                });
-            }
-        }
-        if input.nrows() != n {
-            return Err(ModelError::Shape {
-                name: "input",
-                rows: n,
-                cols: input.ncols(),
-                got_rows: input.nrows(),
-                got_cols: input.ncols(),
-            });
-        }
-        let m = input.ncols();
+        LinearPlant::from_system(SecondOrder::new(mass, damping, stiffness, input)?, output)
+    }
+
+    /// A plant from a validated system and its output matrix.
+    pub fn from_system(system: SecondOrder, output: DMatrix<f64>) -> Result<Self, ModelError> {
+        let (n, m) = (system.dofs(), system.inputs());
         if m == 0 || m >= n {
             return Err(ModelError::NotUnderactuated { inputs: m, dofs: n });
         }
+        let input = system.input();
         let rank = input.rank(1e-10 * input.amax().max(f64::MIN_POSITIVE));
         if rank < m {
             return Err(ModelError::RankDeficientInput { rank, inputs: m });
@@ -64,30 +46,31 @@ impl LinearPlant {
                 got_cols: output.ncols(),
             });
         }
-        Ok(LinearPlant {
-            mass,
-            damping,
-            stiffness,
-            input,
-            output,
-        })
+        if output.iter().any(|v| !v.is_finite()) {
+            return Err(ModelError::NonFinite { name: "output" });
+        }
+        Ok(LinearPlant { system, output })
     }
 
+    /// The second-order system `M z'' + C z' + K z = B u`.
+    pub fn system(&self) -> &SecondOrder {
+        &self.system
+    }
     /// `M`.
     pub fn mass(&self) -> &DMatrix<f64> {
-        &self.mass
+        self.system.mass()
     }
     /// `C`.
     pub fn damping(&self) -> &DMatrix<f64> {
-        &self.damping
+        self.system.damping()
     }
     /// `K`.
     pub fn stiffness(&self) -> &DMatrix<f64> {
-        &self.stiffness
+        self.system.stiffness()
     }
     /// `B`.
     pub fn input(&self) -> &DMatrix<f64> {
-        &self.input
+        self.system.input()
     }
     /// `H` of `y = H z`.
     pub fn output_matrix(&self) -> &DMatrix<f64> {
@@ -97,20 +80,20 @@ impl LinearPlant {
 
 impl Plant for LinearPlant {
     fn dofs(&self) -> usize {
-        self.mass.nrows()
+        self.system.dofs()
     }
     fn inputs(&self) -> usize {
-        self.input.ncols()
+        self.system.inputs()
     }
     fn mass(&self, _z: &DVector<f64>, out: &mut DMatrix<f64>) {
-        out.copy_from(&self.mass);
+        out.copy_from(self.system.mass());
     }
     fn bias(&self, z: &DVector<f64>, zd: &DVector<f64>, out: &mut DVector<f64>) {
-        out.gemv(1.0, &self.stiffness, z, 0.0);
-        out.gemv(1.0, &self.damping, zd, 1.0);
+        out.gemv(1.0, self.system.stiffness(), z, 0.0);
+        out.gemv(1.0, self.system.damping(), zd, 1.0);
     }
     fn input_matrix(&self, _z: &DVector<f64>, out: &mut DMatrix<f64>) {
-        out.copy_from(&self.input);
+        out.copy_from(self.system.input());
     }
     fn output(&self, z: &DVector<f64>, out: &mut DVector<f64>) {
         out.gemv(1.0, &self.output, z, 0.0);
@@ -128,25 +111,10 @@ impl Plant for LinearPlant {
     /// `(j, i)`), and keeps `B` and `H` (they describe where actuators and sensors are, not physics).
     /// If the perturbed mass matrix is not positive definite, the nominal one is kept.
     fn perturbed(&self, factor: &mut dyn FnMut() -> f64) -> Box<dyn Plant> {
-        let mut p = self.clone();
-        for a in [&mut p.mass, &mut p.damping, &mut p.stiffness] {
-            let n = a.nrows();
-            for i in 0..n {
-                for j in i..n {
-                    if a[(i, j)] != 0.0 || a[(j, i)] != 0.0 {
-                        let f = factor();
-                        a[(i, j)] *= f;
-                        if j != i {
-                            a[(j, i)] *= f;
-                        }
-                    }
-                }
-            }
-        }
-        if p.mass.clone().cholesky().is_none() {
-            p.mass = self.mass.clone();
-        }
-        Box::new(p)
+        Box::new(LinearPlant {
+            system: self.system.perturbed(factor),
+            output: self.output.clone(),
+        })
     }
 }
 

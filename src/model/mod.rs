@@ -21,12 +21,14 @@ mod crane_plant;
 mod feeder;
 mod flexible_arm;
 mod linear;
+mod second_order;
 
 pub use crane::{Crane, Platform};
 pub use crane_plant::CranePlant;
 pub use feeder::VibratoryFeeder;
 pub use flexible_arm::FlexibleArm;
 pub use linear::LinearPlant;
+pub use second_order::SecondOrder;
 
 use nalgebra::{DMatrix, DVector};
 
@@ -60,6 +62,12 @@ pub enum ModelError {
         col: usize,
         /// Its size.
         asymmetry: f64,
+    },
+    /// A matrix holds a NaN or an infinite entry.
+    #[error("{name} must hold finite numbers only")]
+    NonFinite {
+        /// Which matrix.
+        name: &'static str,
     },
     /// The mass matrix is not positive definite (Cholesky failed).
     #[error("{name} is not positive definite")]

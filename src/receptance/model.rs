@@ -14,6 +14,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::{ReceptanceError, C64};
+use crate::model::{ModelError, SecondOrder};
 
 /// Relative distance below which a pole counts as lying on the imaginary axis.
 const AXIS_TOL: f64 = 1e-9;
@@ -31,13 +32,11 @@ pub struct StateSpace {
     pub cv: DMatrix<f64>,
 }
 
-/// `M q'' + D q' + K q = B u` with symmetric positive-definite `M` (Eq. 50).
+/// `M q'' + D q' + K q = B u` with symmetric positive-definite `M` (Eq. 50): a
+/// [`SecondOrder`] system with one input column.
 #[derive(Debug, Clone)]
 pub struct SecondOrderSystem {
-    mass: DMatrix<f64>,
-    damping: DMatrix<f64>,
-    stiffness: DMatrix<f64>,
-    input: DVector<f64>,
+    system: SecondOrder,
 }
 
 impl SecondOrderSystem {
@@ -78,63 +77,50 @@ impl SecondOrderSystem {
         if input.iter().all(|v| *v == 0.0) {
             return Err(ReceptanceError::ZeroInput);
         }
-        let scale = mass.amax();
-        let mut worst = (0, 0, 0.0);
-        for i in 0..n {
-            for j in 0..i {
-                let d = (mass[(i, j)] - mass[(j, i)]).abs();
-                if d > worst.2 {
-                    worst = (i, j, d);
-                }
-            }
-        }
-        if worst.2 > 1e-9 * scale {
-            return Err(ReceptanceError::MassNotSymmetric {
-                row: worst.0,
-                col: worst.1,
-                difference: worst.2,
-            });
-        }
-        if scale == 0.0 || mass.clone().cholesky().is_none() {
-            return Err(ReceptanceError::MassNotPositiveDefinite);
-        }
-        Ok(SecondOrderSystem {
-            mass,
-            damping,
-            stiffness,
-            input,
-        })
+        let input = DMatrix::from_column_slice(n, 1, input.as_slice());
+        let system = SecondOrder::new(mass, damping, stiffness, input).map_err(|e| match e {
+            // The same pair, reported from below the diagonal as this module always did.
+            ModelError::NotSymmetric {
+                row,
+                col,
+                asymmetry,
+                ..
+            } => ReceptanceError::MassNotSymmetric {
+                row: col,
+                col: row,
+                difference: asymmetry,
+            },
+            ModelError::NonFinite { name } => ReceptanceError::NonFinite { what: name },
+            _ => ReceptanceError::MassNotPositiveDefinite,
+        })?;
+        Ok(SecondOrderSystem { system })
     }
 
+    /// The validated system (shared with [`crate::model::LinearPlant`]).
+    pub fn system(&self) -> &SecondOrder {
+        &self.system
+    }
     /// The mass matrix.
     pub fn mass(&self) -> &DMatrix<f64> {
-        &self.mass
+        self.system.mass()
     }
     /// The damping matrix.
     pub fn damping(&self) -> &DMatrix<f64> {
-        &self.damping
+        self.system.damping()
     }
     /// The stiffness matrix.
     pub fn stiffness(&self) -> &DMatrix<f64> {
-        &self.stiffness
+        self.system.stiffness()
     }
     /// The input column B.
-    pub fn input(&self) -> &DVector<f64> {
-        &self.input
+    pub fn input(&self) -> DVector<f64> {
+        self.system.input().column(0).into_owned()
     }
 
     fn state_space(&self) -> StateSpace {
-        let n = self.input.len();
-        let chol = self.mass.clone().cholesky().expect("checked in new");
-        let minv_k = chol.solve(&self.stiffness);
-        let minv_d = chol.solve(&self.damping);
-        let minv_b = chol.solve(&self.input);
-        let mut a = DMatrix::zeros(2 * n, 2 * n);
-        a.view_mut((0, n), (n, n)).fill_with_identity();
-        a.view_mut((n, 0), (n, n)).copy_from(&(-minv_k));
-        a.view_mut((n, n), (n, n)).copy_from(&(-minv_d));
-        let mut b = DVector::zeros(2 * n);
-        b.rows_mut(n, n).copy_from(&minv_b);
+        let n = self.system.dofs();
+        let (a, e) = self.system.first_order();
+        let b = e.column(0).into_owned();
         let mut cq = DMatrix::zeros(n, 2 * n);
         cq.view_mut((0, 0), (n, n)).fill_with_identity();
         let mut cv = DMatrix::zeros(n, 2 * n);
@@ -143,16 +129,7 @@ impl SecondOrderSystem {
     }
 
     fn receptance(&self, s: C64) -> Option<DVector<C64>> {
-        let n = self.input.len();
-        let z = DMatrix::from_fn(n, n, |i, j| {
-            s * s * self.mass[(i, j)]
-                + s * self.damping[(i, j)]
-                + C64::new(self.stiffness[(i, j)], 0.0)
-        });
-        let b = self.input.map(|v| C64::new(v, 0.0));
-        z.lu()
-            .solve(&b)
-            .filter(|r| r.iter().all(|v| v.re.is_finite() && v.im.is_finite()))
+        self.system.receptance(s, 0)
     }
 }
 
@@ -523,7 +500,7 @@ pub(crate) mod tests {
         let s = C64::new(-0.3, 12.0);
         let r = plant.receptance(s).unwrap();
         let z = DMatrix::from_fn(2, 2, |i, j| {
-            s * s * sys.mass[(i, j)] + s * sys.damping[(i, j)] + sys.stiffness[(i, j)]
+            s * s * sys.mass()[(i, j)] + s * sys.damping()[(i, j)] + sys.stiffness()[(i, j)]
         });
         let back = z * &r;
         assert!((back[0] - 1.0).norm() < 1e-12 && back[1].norm() < 1e-12);

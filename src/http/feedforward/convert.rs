@@ -6,7 +6,7 @@ use crate::api::{ApiError, Check, Violation};
 use crate::http::crane::{reference_from_wire as planar_reference, LawWire};
 use crate::inversion::robustness::{unknown_parameter, StudySettings};
 use crate::inversion::{InversionError, Mode, Settings};
-use crate::model::{CranePlant, FlexibleArm, LinearPlant, ModelError, Plant};
+use crate::model::{Crane, CranePlant, FlexibleArm, LinearPlant, ModelError, Plant, Platform};
 use crate::motion::{Moves, PeriodicWave, Reference, SampledReference, SampledSignal, Segment};
 
 /// Most samples a response may hold (at `output_step`), per series.
@@ -30,7 +30,9 @@ pub(crate) fn matrix(
 pub(crate) fn model_pointer(e: &ModelError) -> String {
     match e {
         ModelError::Shape { name, .. } => format!("/plant/{name}"),
-        ModelError::NotSymmetric { name, .. } | ModelError::NotPositiveDefinite { name } => {
+        ModelError::NotSymmetric { name, .. }
+        | ModelError::NotPositiveDefinite { name }
+        | ModelError::NonFinite { name } => {
             format!("/plant/{name}")
         }
         ModelError::RankDeficientInput { .. } | ModelError::NotUnderactuated { .. } => {
@@ -100,16 +102,20 @@ pub(crate) fn plant_from_wire(w: &PlantWire, c: &mut Check) -> Option<Box<dyn Pl
             gravity,
         } => {
             let d = CranePlant::default();
-            let p = CranePlant {
-                cable_length: cable_length.unwrap_or(d.cable_length),
-                load_mass: load_mass.unwrap_or(d.load_mass),
-                platform_mass: platform_mass.unwrap_or(d.platform_mass),
-                platform_damping: platform_damping.unwrap_or(d.platform_damping),
-                swing_damping: swing_damping.unwrap_or(d.swing_damping),
-                gravity: gravity.unwrap_or(d.gravity),
+            let (dc, dp) = (d.crane(), d.platform());
+            let crane = Crane {
+                cable_length: cable_length.unwrap_or(dc.cable_length),
+                load_mass: load_mass.unwrap_or(dc.load_mass),
+                swing_damping: swing_damping.unwrap_or(dc.swing_damping),
+                gravity: gravity.unwrap_or(dc.gravity),
+                platform: None,
             };
-            match p.validate() {
-                Ok(()) => Some(Box::new(p)),
+            let platform = Platform {
+                mass: platform_mass.unwrap_or(dp.mass),
+                damping: platform_damping.unwrap_or(dp.damping),
+            };
+            match CranePlant::new(crane, platform) {
+                Ok(p) => Some(Box::new(p)),
                 Err(e) => {
                     c.fail(model_pointer(&e), e.to_string());
                     None
