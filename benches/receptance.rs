@@ -5,13 +5,13 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{dmatrix, dvector, DVector};
 use tiptrack::receptance::{
-    analyze, design, AnalysisSettings, DelayEquation, Delays, DesignSettings, Gains, Plant,
-    SecondOrderSystem, SpectrumSettings, C64,
+    analyze, design, AnalysisSettings, DelayEquation, Delays, DesignSettings, Gains,
+    ReceptancePlant, SecondOrderSystem, SpectrumSettings, C64,
 };
 
-fn arm() -> Plant {
+fn arm() -> ReceptancePlant {
     // ERRATA item 1: the model that reproduces the chapter's numbers.
-    Plant::second_order(
+    ReceptancePlant::second_order(
         SecondOrderSystem::new(
             dmatrix![4.7364e-3, 2.7733e-4; 2.7733e-4, 1.6855e-4],
             dmatrix![1.1985e-2, 4.0453e-4; 4.0453e-4, 3.0140e-4],

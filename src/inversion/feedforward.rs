@@ -14,7 +14,7 @@ use crate::numeric::{solve_in_place, Rk4};
 
 /// How the actuated references are computed from `y_des` and `q_U` (Eqs. 113-115).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
+pub enum InversionMode {
     /// The true output map, its Jacobian and rate term (the thesis's method).
     Exact,
     /// The redefined linear combination of Eq. 109 also in the algebraic part ("benchmark I").
@@ -37,7 +37,7 @@ pub struct Settings {
     /// Sampling of the returned series (s), a whole multiple of `step`.
     pub output_step: f64,
     /// Exact inversion or benchmark I.
-    pub mode: Mode,
+    pub mode: InversionMode,
 }
 
 impl Settings {
@@ -49,7 +49,7 @@ impl Settings {
             rk4_margin: 0.5,
             step,
             output_step,
-            mode: Mode::Exact,
+            mode: InversionMode::Exact,
         }
     }
 }
@@ -82,7 +82,7 @@ pub struct Feedforward {
     /// The output step.
     pub output_step: f64,
     /// The mode.
-    pub mode: Mode,
+    pub mode: InversionMode,
     /// Initial state `z(0)` (a static equilibrium with output `y_des(0)`; `z'(0) = 0`).
     pub initial_state: DVector<f64>,
     /// `u` at every step (`inputs` values per step), for the verification.
@@ -435,7 +435,7 @@ pub(crate) fn equilibrium(
 struct Work<'a> {
     pp: PartitionedPlant<'a>,
     reference: &'a dyn Reference,
-    mode: Mode,
+    mode: InversionMode,
     m: usize,
     k: usize,
     linear: Option<IdMatrices>,
@@ -471,7 +471,7 @@ impl<'a> Work<'a> {
         reference: &'a dyn Reference,
         internal: &InternalDynamics,
         alpha: f64,
-        mode: Mode,
+        mode: InversionMode,
     ) -> Self {
         let n = plant.dofs();
         let m = plant.inputs();
@@ -588,12 +588,12 @@ impl<'a> Work<'a> {
         self.qd.rows_mut(m, k).copy_from(qud);
         self.qdd.rows_mut(m, k).copy_from(acc);
         match self.mode {
-            Mode::Benchmark => {
+            InversionMode::Benchmark => {
                 Self::combine(&self.ga_inv, &self.g, &self.y, qu, m, &mut self.q);
                 Self::combine(&self.ga_inv, &self.g, &self.yd, qud, m, &mut self.qd);
                 Self::combine(&self.ga_inv, &self.g, &self.ydd, acc, m, &mut self.qdd);
             }
-            Mode::Exact => {
+            InversionMode::Exact => {
                 if !self.started {
                     // Initial guess: the exact linear combination (Eq. 108, alpha = 1).
                     self.tmp_m.copy_from(&self.y);

@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::verify::{simulate, SimOptions, Verification};
-use super::{solve, Feedforward, InversionError, Mode, Settings};
+use super::{solve, Feedforward, InversionError, InversionMode, Settings};
 use crate::cancel::Cancel;
 use crate::model::{CranePlant, FlexibleArm, LinearPlant, Plant, VibratoryFeeder};
 use crate::motion::{Kinematics, Law, Moves, PeriodicWave, Reference, Segment};
@@ -164,7 +164,7 @@ fn crane_section_6_4_circle() {
         "crane exact: max tracking {max:e} m, max contour {:e} m (window search: {:e} m), rms contour {:e} m; thesis 1.1e-4, 1.2e-4, 4e-5",
         contour.max, windowed(&v), contour.rms
     );
-    settings.mode = Mode::Benchmark;
+    settings.mode = InversionMode::Benchmark;
     let (_, vb) = run(&crane, &circle, &settings);
     let max_b = vb.max_tracking_error.iter().cloned().fold(0.0, f64::max);
     let contour_b = vb.contour.unwrap();
@@ -215,7 +215,7 @@ fn flexible_arm_section_6_5_pick_and_place() {
         let expected = (0.99 * found).min(ff.alpha.integrator_limit.unwrap_or(1.0));
         assert!((ff.alpha.alpha - expected).abs() < 1e-6, "{:?}", ff.alpha);
         let mut bench = settings.clone();
-        bench.mode = Mode::Benchmark;
+        bench.mode = InversionMode::Benchmark;
         let (_, vb) = run(&arm, &reference, &bench);
         eprintln!(
             "arm {opening} deg: exact max {:e} rms {:e}; benchmark I max {:e} rms {:e}; thesis {thesis_max:e} / {thesis_rms:e}",
@@ -464,7 +464,7 @@ fn feeder_error_is_the_redefinition_error_and_the_reaction_masses_explain_its_si
     let wave = feeder_wave(6);
     let mut settings = Settings::new(1e-5, 1e-4);
     settings.alpha = Some(0.99);
-    settings.mode = Mode::Benchmark;
+    settings.mode = InversionMode::Benchmark;
     let (ff, v) = run(&plant, &wave, &settings);
     let mut reference = vec![Kinematics::default(); 3];
     let (mut worst, mut predicted_max, mut reaction, mut beam) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
@@ -497,7 +497,7 @@ fn feeder_error_is_the_redefinition_error_and_the_reaction_masses_explain_its_si
     // to stay within about the beam's amplitude.
     assert!(reaction > 20.0 * 5e-3 && beam < 6e-3, "{reaction} {beam}");
     // The exact inversion is worse here.
-    settings.mode = Mode::Exact;
+    settings.mode = InversionMode::Exact;
     let (_, exact) = run(&plant, &wave, &settings);
     let exact_max = exact.max_tracking_error.iter().cloned().fold(0.0, f64::max);
     assert!(exact_max > 1.5 * max, "exact {exact_max}, benchmark {max}");

@@ -13,7 +13,7 @@
 //!   `step` as the generic path, to round-off.
 //! - **Algebraic part** (Eqs. 113-116): the output map is linear, so its exact inverse is
 //!   `q_A = G_y y - G_U q_U` with `G_y = Gamma_A^{-1}`, `G_U = Gamma_A^{-1} Gamma_U` (and likewise
-//!   for the derivatives); [`Mode::Benchmark`] uses the redefined `G_U = alpha Gamma_A^{-1} Gamma_U`.
+//!   for the derivatives); [`InversionMode::Benchmark`] uses the redefined `G_U = alpha Gamma_A^{-1} Gamma_U`.
 //!   With `S = [-G_U, G_y; I, 0]`, `q = S [q_U; y]`, `q' = S [q_U'; y']`, `q'' = S [q_U''; y'']` and
 //!   `q_U'' = a_q q_U + a_v q_U' + e_p y + e_v y' + e_a y''`, Eq. 116
 //!   `u = B_A^{-1} (M_A q'' + C_A q' + K_A q)` (rows `A` of the matrices) is one matrix `U` acting
@@ -22,7 +22,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::internal::IdMatrices;
-use super::{InternalDynamics, Mode};
+use super::{InternalDynamics, InversionMode};
 use crate::model::LinearPlant;
 use crate::numeric::lti::matvec;
 use crate::numeric::LtiRk4;
@@ -49,7 +49,7 @@ impl LinearInversion {
         plant: &LinearPlant,
         internal: &InternalDynamics,
         alpha: f64,
-        mode: Mode,
+        mode: InversionMode,
         step: f64,
     ) -> Option<Self> {
         let n = plant.mass().nrows();
@@ -68,8 +68,8 @@ impl LinearInversion {
 
         let g_y = internal.gamma_a_inv();
         let g_u = match mode {
-            Mode::Exact => internal.g(1.0),
-            Mode::Benchmark => internal.g(alpha),
+            InversionMode::Exact => internal.g(1.0),
+            InversionMode::Benchmark => internal.g(alpha),
         };
         let mut s = DMatrix::zeros(n, k + m);
         s.view_mut((0, 0), (m, k)).copy_from(&(-&g_u));
@@ -150,7 +150,7 @@ mod tests {
     use super::super::feedforward::{solve_with, Path};
     use super::super::golden::{feeder_wave, random_plant};
     use super::super::verify::{simulate_with, SimOptions, Verification};
-    use super::super::{Feedforward, InversionError, Mode, Settings};
+    use super::super::{Feedforward, InversionError, InversionMode, Settings};
     use crate::cancel::Cancel;
     use crate::model::{LinearPlant, Plant, VibratoryFeeder};
     use crate::motion::{Law, Moves, Reference, Segment};
@@ -292,7 +292,7 @@ mod tests {
             let reference = moves(m);
             let mut settings = Settings::new(1e-3, 5e-3);
             if seed % 2 == 1 {
-                settings.mode = Mode::Benchmark;
+                settings.mode = InversionMode::Benchmark;
             }
             if compare(&plant, &reference, &settings) {
                 checked += 1;
@@ -325,7 +325,7 @@ mod tests {
         let ff = solve_with(&plant, &reference, &settings, Path::Auto, &Cancel::never()).unwrap();
         assert_eq!(ff.q, DMatrix::identity(4, 4));
         assert!(compare(&plant, &reference, &settings));
-        settings.mode = Mode::Benchmark;
+        settings.mode = InversionMode::Benchmark;
         assert!(compare(&plant, &reference, &settings));
     }
 

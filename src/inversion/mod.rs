@@ -24,7 +24,7 @@
 //!    and the algebraic part as another), the same numbers to round-off in milliseconds.
 //! 6. **Exact algebraic inversion** (Eqs. 113-116): `q_A` from the true output map (closed form where
 //!    the plant has one, Newton otherwise), `q_A'` and `q_A''` from its Jacobian (Eqs. 114-115), then
-//!    `u = B_A^{-1} (M_AA q_A'' + M_AU q_U'' + b_A)`. [`Mode::Benchmark`] uses the linear
+//!    `u = B_A^{-1} (M_AA q_A'' + M_AU q_U'' + b_A)`. [`InversionMode::Benchmark`] uses the linear
 //!    combination (Eq. 109 with the redefined output) here too: the thesis's "benchmark I", the
 //!    method of its references [2] and [3].
 //! 7. **Verification** ([`verify`]): `u(t)` applied open-loop to the plant (the nonlinear model),
@@ -43,7 +43,7 @@ pub mod verify;
 #[cfg(test)]
 mod golden;
 
-pub use feedforward::{solve, Feedforward, Mode, Settings};
+pub use feedforward::{solve, Feedforward, InversionMode, Settings};
 pub use internal::{AlphaChoice, InternalDynamics};
 pub use partition::{Partition, PartitionedPlant};
 

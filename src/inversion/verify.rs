@@ -510,7 +510,7 @@ impl<'a> Sim<'a> {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::inversion::{solve, Mode, Settings};
+    use crate::inversion::{solve, InversionMode, Settings};
     use crate::model::CranePlant;
     use crate::motion::{Law, PlanarTrajectory, Timing};
 
@@ -566,7 +566,7 @@ pub(crate) mod tests {
             hold: 2.0,
         };
         let reference = PlanarTrajectory::new(&path, timing);
-        for mode in [Mode::Exact, Mode::Benchmark] {
+        for mode in [InversionMode::Exact, InversionMode::Benchmark] {
             let mut settings = Settings::new(1e-3, 1e-2);
             settings.mode = mode;
             let ff = solve(&plant, &reference, &settings, &Cancel::never()).unwrap();

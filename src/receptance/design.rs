@@ -1,7 +1,7 @@
 //! The two computations offered: a robust design (placement, search, verification) and the
 //! analysis of given gains (roots, Ms, Nyquist, impulse response).
 
-use super::model::Plant;
+use super::model::ReceptancePlant;
 use super::nyquist::{encirclements, max_sensitivity, FrequencyGrid, LoopGain, NyquistCurve};
 use super::placement::{characteristic_value, ReceptancePlacement};
 use super::search::{robust_search, SearchOutcome, SearchSettings};
@@ -131,7 +131,7 @@ pub struct Design {
     pub assigned_residuals: Vec<f64>,
 }
 
-fn default_grid(plant: &Plant, extra: &[C64]) -> FrequencyGrid {
+fn default_grid(plant: &ReceptancePlant, extra: &[C64]) -> FrequencyGrid {
     let scale = extra
         .iter()
         .map(|p| p.norm())
@@ -145,7 +145,7 @@ fn default_grid(plant: &Plant, extra: &[C64]) -> FrequencyGrid {
 
 /// Analyse the closed loop of `plant` under `gains`; `cancel` stops the impulse response.
 pub fn analyze(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     gains: &Gains,
     delays: Delays,
     settings: &AnalysisSettings,
@@ -177,7 +177,7 @@ pub fn analyze(
 }
 
 fn analyze_on(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     gains: &Gains,
     delays: Delays,
     grid: FrequencyGrid,
@@ -221,7 +221,7 @@ fn analyze_on(
 /// `cancel` is checked during the search (the design ends with [`ReceptanceError::Stopped`] once
 /// it says stop) and told the search's progress.
 pub fn design(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     poles: &[C64],
     delays: Delays,
     settings: &DesignSettings,

@@ -7,14 +7,14 @@ use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 
 use super::model::tests::{errata_arm, table1_arm};
-use super::model::{ModalSystem, Plant, SecondOrderSystem};
+use super::model::{ModalSystem, ReceptancePlant, SecondOrderSystem};
 use super::nyquist::loop_gain;
 use super::placement::{characteristic_value, ReceptancePlacement};
 use super::spectrum::{DelayEquation, SpectrumSettings};
 use super::*;
 
-fn arm() -> Plant {
-    Plant::second_order(errata_arm()).unwrap()
+fn arm() -> ReceptancePlant {
+    ReceptancePlant::second_order(errata_arm()).unwrap()
 }
 
 fn thesis_delays() -> Delays {
@@ -42,7 +42,7 @@ fn nearest(roots: &[spectrum::CharacteristicRoot], re: f64, im: f64) -> (C64, f6
         .expect("roots")
 }
 
-fn analyze_default(plant: &Plant, g: &Gains) -> Analysis {
+fn analyze_default(plant: &ReceptancePlant, g: &Gains) -> Analysis {
     analyze(
         plant,
         g,
@@ -266,7 +266,7 @@ fn an_unreachable_ms_is_not_met_with_the_best_found() {
 #[test]
 fn table_1_as_printed_is_designed_too() {
     // ERRATA item 1: Table 1 with Eqs. 45-48 is another valid test system.
-    let plant = Plant::second_order(table1_arm()).unwrap();
+    let plant = ReceptancePlant::second_order(table1_arm()).unwrap();
     let d = design(
         &plant,
         &[C64::new(-5.0, 39.434)],
@@ -281,7 +281,7 @@ fn table_1_as_printed_is_designed_too() {
 #[test]
 fn modal_and_matrix_descriptions_give_the_same_design() {
     let sys = errata_arm();
-    let modal = Plant::modal(ModalSystem::from_second_order(&sys).unwrap()).unwrap();
+    let modal = ReceptancePlant::modal(ModalSystem::from_second_order(&sys).unwrap()).unwrap();
     let a = ReceptancePlacement::new(&arm(), &[C64::new(-5.0, 38.177)], thesis_delays()).unwrap();
     let b = ReceptancePlacement::new(&modal, &[C64::new(-5.0, 38.177)], thesis_delays()).unwrap();
     assert!((&a.k0 - &b.k0).norm() < 1e-5 * a.k0.norm());
@@ -351,7 +351,7 @@ proptest! {
     #[test]
     fn assigned_poles_are_roots_of_eq_56(seed in proptest::collection::vec(unit(), 9), re in -8.0..-0.5f64, im in 1.0..30.0f64,
                                           tf in 0.0..0.05f64, tg in 0.0..0.05f64, kr in proptest::collection::vec(-1.0..1.0f64, 2)) {
-        let plant = Plant::second_order(random_system(&seed)).unwrap();
+        let plant = ReceptancePlant::second_order(random_system(&seed)).unwrap();
         let delays = Delays::new(tf, tg).unwrap();
         let p = C64::new(re, im);
         let pl = ReceptancePlacement::new(&plant, &[p], delays).unwrap();
@@ -372,7 +372,7 @@ proptest! {
     #[test]
     fn stability_verdict_agrees_with_the_encirclement_count(seed in proptest::collection::vec(unit(), 9), re in -8.0..-0.5f64,
                                           im in 1.0..30.0f64, tf in 0.0..0.05f64, tg in 0.0..0.05f64, kr in proptest::collection::vec(-3.0..3.0f64, 2)) {
-        let plant = Plant::second_order(random_system(&seed)).unwrap();
+        let plant = ReceptancePlant::second_order(random_system(&seed)).unwrap();
         let delays = Delays::new(tf, tg).unwrap();
         let pl = ReceptancePlacement::new(&plant, &[C64::new(re, im)], delays).unwrap();
         let scale = pl.k0.norm().max(1.0);
@@ -390,7 +390,7 @@ proptest! {
     fn without_delay_full_assignment_is_ackermann(seed in proptest::collection::vec(unit(), 9), re1 in -8.0..-0.5f64, im1 in 1.0..30.0f64,
                                           re2 in -8.0..-0.5f64, im2 in 31.0..60.0f64) {
         let sys = random_system(&seed);
-        let plant = Plant::second_order(sys).unwrap();
+        let plant = ReceptancePlant::second_order(sys).unwrap();
         let poles = [C64::new(re1, im1), C64::new(re2, im2)];
         let pl = ReceptancePlacement::new(&plant, &poles, Delays::default()).unwrap();
         prop_assert_eq!(pl.freedom(), 0);
@@ -443,7 +443,7 @@ proptest! {
     #[test]
     fn a_met_design_meets_ms_on_an_independent_fine_grid(seed in proptest::collection::vec(unit(), 9), re in -8.0..-0.5f64,
                                           im in 1.0..30.0f64, tf in 0.0..0.05f64, tg in 0.0..0.05f64, ms in 1.5..2.5f64) {
-        let plant = Plant::second_order(random_system(&seed)).unwrap();
+        let plant = ReceptancePlant::second_order(random_system(&seed)).unwrap();
         let delays = Delays::new(tf, tg).unwrap();
         let d = design(&plant, &[C64::new(re, im)], delays, &DesignSettings::new(ms), &never()).unwrap();
         if d.status == DesignStatus::Met {

@@ -35,27 +35,26 @@
 //! delay equation with its history ([`simulate`]).
 //!
 //! Only the receptances `H(s) B` enter the design, so the plant may be given as matrices or as a
-//! modal model (poles and residue vectors of `H(s) B`), see [`Plant`].
+//! modal model (poles and residue vectors of `H(s) B`), see [`ReceptancePlant`].
 #![allow(non_snake_case)]
 
-pub mod model;
-pub mod nyquist;
-pub mod placement;
-pub mod search;
-pub mod simulate;
-pub mod spectrum;
-
 mod design;
+mod model;
+mod nyquist;
+mod placement;
+mod search;
+mod simulate;
+mod spectrum;
 
 pub use design::{
     analyze, design, Analysis, AnalysisSettings, Design, DesignSettings, DesignStatus,
     NotMetReason, DEFAULT_FREQUENCY_FACTOR, DEFAULT_FREQUENCY_POINTS,
 };
-pub use model::{ModalSystem, Plant, SecondOrderSystem};
-pub use nyquist::{FrequencyGrid, LoopGain, NyquistCurve};
+pub use model::{ModalSystem, ReceptancePlant, SecondOrderSystem, StateSpace};
+pub use nyquist::{FrequencyGrid, NyquistCurve};
 pub use placement::ReceptancePlacement;
 pub use search::{Objective, SearchOutcome, SearchSettings, Termination};
-pub use simulate::{ImpulseResponse, ImpulseSettings};
+pub use simulate::{impulse_response, ImpulseResponse, ImpulseSettings};
 pub use spectrum::{CharacteristicRoot, DelayEquation, SpectrumSettings};
 
 /// Complex numbers of the receptance method.

@@ -314,7 +314,7 @@ impl ModalSystem {
 
 /// A plant for the receptance method, validated, with its open-loop poles and realisation.
 #[derive(Debug, Clone)]
-pub struct Plant {
+pub struct ReceptancePlant {
     kind: PlantKind,
     poles: Vec<C64>,
     state_space: StateSpace,
@@ -326,7 +326,7 @@ enum PlantKind {
     Modal(ModalSystem),
 }
 
-impl Plant {
+impl ReceptancePlant {
     /// A plant from its matrices. Fails if an open-loop pole lies on the imaginary axis.
     pub fn second_order(sys: SecondOrderSystem) -> Result<Self, ReceptanceError> {
         let state_space = sys.state_space();
@@ -359,7 +359,7 @@ impl Plant {
         {
             return Err(ReceptanceError::OpenLoopPoleOnImaginaryAxis { re: p.re, im: p.im });
         }
-        Ok(Plant {
+        Ok(ReceptancePlant {
             kind,
             poles,
             state_space,
@@ -461,7 +461,7 @@ pub(crate) mod tests {
     #[test]
     fn open_loop_poles_of_the_errata_arm_match_table_3() {
         // Table 3, "Open-Loop Poles": -1.197 +/- 7.122j, -1.037 +/- 38.177j (3 significant digits).
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let p = plant.open_loop_poles();
         let expect = [
             (-1.037, 38.177),
@@ -481,7 +481,7 @@ pub(crate) mod tests {
     #[test]
     fn table_1_as_printed_gives_the_errata_poles() {
         // ERRATA item 1: Table 1 with Eqs. 45-48 gives -0.761 +/- 7.596j and -0.949 +/- 39.434j.
-        let plant = Plant::second_order(table1_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(table1_arm()).unwrap();
         let p = plant.open_loop_poles();
         assert!(
             (p[0].re + 0.761).abs() < 1e-3 && (p[0].im - 7.596).abs() < 1e-3,
@@ -496,7 +496,7 @@ pub(crate) mod tests {
     #[test]
     fn receptance_solves_the_dynamic_stiffness() {
         let sys = errata_arm();
-        let plant = Plant::second_order(sys.clone()).unwrap();
+        let plant = ReceptancePlant::second_order(sys.clone()).unwrap();
         let s = C64::new(-0.3, 12.0);
         let r = plant.receptance(s).unwrap();
         let z = DMatrix::from_fn(2, 2, |i, j| {
@@ -519,10 +519,10 @@ pub(crate) mod tests {
     #[test]
     fn modal_model_reproduces_the_receptance_and_realisation() {
         let sys = errata_arm();
-        let direct = Plant::second_order(sys.clone()).unwrap();
+        let direct = ReceptancePlant::second_order(sys.clone()).unwrap();
         let modal = ModalSystem::from_second_order(&sys).unwrap();
         let modal = ModalSystem::new(modal.poles.clone(), modal.residues.clone()).unwrap();
-        let plant = Plant::modal(modal).unwrap();
+        let plant = ReceptancePlant::modal(modal).unwrap();
         for s in [C64::new(0.0, 3.0), C64::new(-2.0, 40.0), C64::new(1.0, 0.0)] {
             let a = direct.receptance(s).unwrap();
             let b = plant.receptance(s).unwrap();
@@ -583,7 +583,7 @@ pub(crate) mod tests {
         )
         .unwrap();
         assert!(matches!(
-            Plant::second_order(free),
+            ReceptancePlant::second_order(free),
             Err(ReceptanceError::OpenLoopPoleOnImaginaryAxis { .. })
         ));
         let e = ModalSystem::new(

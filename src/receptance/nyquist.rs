@@ -18,7 +18,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::model::Plant;
+use super::model::ReceptancePlant;
 use super::{Delays, Gains, ReceptanceError, C64};
 
 /// The frequencies (rad/s) on which Ms is evaluated.
@@ -75,7 +75,7 @@ impl FrequencyGrid {
 
 /// `L(jw) = c(w) k` precomputed on a set of frequencies.
 #[derive(Debug, Clone)]
-pub struct LoopGain {
+pub(crate) struct LoopGain {
     /// The frequencies (rad/s).
     pub frequencies: Vec<f64>,
     /// `c(w)` per row: `[-jw e^{-jw tau_f} r^T, -e^{-jw tau_g} r^T]`.
@@ -85,7 +85,7 @@ pub struct LoopGain {
 impl LoopGain {
     /// Precompute the receptances on `frequencies` (none may be an open-loop pole: the plant has
     /// none on the imaginary axis).
-    pub fn new(plant: &Plant, delays: Delays, frequencies: Vec<f64>) -> Self {
+    pub fn new(plant: &ReceptancePlant, delays: Delays, frequencies: Vec<f64>) -> Self {
         let n = plant.coordinates();
         let mut coefficients = DMatrix::zeros(frequencies.len(), 2 * n);
         for (i, w) in frequencies.iter().enumerate() {
@@ -105,7 +105,7 @@ impl LoopGain {
     }
 }
 
-fn coefficient_row(plant: &Plant, delays: Delays, w: f64) -> DVector<C64> {
+fn coefficient_row(plant: &ReceptancePlant, delays: Delays, w: f64) -> DVector<C64> {
     let n = plant.coordinates();
     let s = C64::new(0.0, w);
     let r = plant
@@ -122,7 +122,7 @@ fn coefficient_row(plant: &Plant, delays: Delays, w: f64) -> DVector<C64> {
 }
 
 /// `L(jw)` evaluated directly from the receptance (Eq. 61).
-pub fn loop_gain(plant: &Plant, gains: &Gains, delays: Delays, w: f64) -> C64 {
+pub(crate) fn loop_gain(plant: &ReceptancePlant, gains: &Gains, delays: Delays, w: f64) -> C64 {
     let row = coefficient_row(plant, delays, w);
     let k = gains.stacked();
     row.iter().zip(k.iter()).map(|(c, v)| c * *v).sum()
@@ -138,7 +138,7 @@ pub struct NyquistCurve {
 }
 
 /// `min_i |1 + L_i|` and its index.
-pub fn min_distance(values: &[C64]) -> (f64, usize) {
+pub(crate) fn min_distance(values: &[C64]) -> (f64, usize) {
     let mut best = (f64::INFINITY, 0);
     for (i, l) in values.iter().enumerate() {
         let d = (l + 1.0).norm();
@@ -152,7 +152,8 @@ pub fn min_distance(values: &[C64]) -> (f64, usize) {
 /// Phase change of `1 + L` along the samples, in turns (counter-clockwise positive), by summing
 /// the principal phase increments (one `atan2` per step). [`WindingCounter`] gives the same number
 /// without the `atan2`; this form is kept as its reference.
-pub fn winding_turns(values: &[C64]) -> f64 {
+#[cfg(test)]
+pub(crate) fn winding_turns(values: &[C64]) -> f64 {
     let mut total = 0.0;
     for w in values.windows(2) {
         total += ((w[1] + 1.0) / (w[0] + 1.0)).arg();
@@ -162,7 +163,7 @@ pub fn winding_turns(values: &[C64]) -> f64 {
 
 /// A chord between two samples that passes the point `-1` closer than this fraction of its own
 /// length makes the side on which the curve passes `-1` uncertain: [`WindingCounter::ambiguous`].
-pub const CHORD_GUARD: f64 = 0.5;
+pub(crate) const CHORD_GUARD: f64 = 0.5;
 
 /// The phase change of `z = 1 + L` along a polyline of samples, counted by the signed crossings of
 /// the negative real axis (the ray from `-1` to the left in the `L` plane) instead of by summing
@@ -174,12 +175,12 @@ pub const CHORD_GUARD: f64 = 0.5;
 /// negative real axis (`+1` from the upper half-plane to the lower one, counter-clockwise). The
 /// half-plane of a sample is the sign bit of `Im z`, as `atan2` has it, and a chord from `a` to `b`
 /// crosses the axis left of 0 exactly when `Im(conj(a) b)` has the sign of the turn. The result
-/// equals [`winding_turns`] up to rounding, with one `atan2` per curve instead of one per sample.
+/// equals `winding_turns` (the per-sample `atan2` sum the tests compare with) up to rounding, with one `atan2` per curve instead of one per sample.
 ///
 /// The count is only as good as the sampling: a chord that passes 0 closer than [`CHORD_GUARD`]
 /// times its length sets [`WindingCounter::ambiguous`].
 #[derive(Debug, Clone, Copy)]
-pub struct WindingCounter {
+pub(crate) struct WindingCounter {
     first: C64,
     last: C64,
     crossings: i64,
@@ -235,6 +236,7 @@ fn chord_is_ambiguous(a: C64, b: C64) -> bool {
 
 impl WindingCounter {
     /// Appends the next sample `z = 1 + L`.
+    #[cfg(test)]
     pub fn push(&mut self, z: C64) {
         self.push_block(&[z.re], &[z.im]);
     }
@@ -278,7 +280,7 @@ impl WindingCounter {
         self.samples += n;
     }
 
-    /// The phase change so far in half turns (`2 x` [`winding_turns`]).
+    /// The phase change so far in half turns (`2 x` `winding_turns`).
     pub fn half_turns(&self) -> f64 {
         if self.samples < 2 {
             return 0.0;
@@ -294,7 +296,7 @@ impl WindingCounter {
 
 /// `min |1 + L(jw)|` over `[w_lo, w_hi]` near a sampled minimum, by golden-section search.
 fn refine_minimum(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     gains: &Gains,
     delays: Delays,
     mut a: f64,
@@ -331,8 +333,8 @@ fn refine_minimum(
 
 /// The maximum sensitivity over the samples, sharpened at every local minimum of `|1 + L|` that
 /// comes within 20 % of the smallest one: `(Ms, frequency of the peak)`.
-pub fn max_sensitivity(
-    plant: &Plant,
+pub(crate) fn max_sensitivity(
+    plant: &ReceptancePlant,
     gains: &Gains,
     delays: Delays,
     curve: &NyquistCurve,
@@ -361,7 +363,12 @@ pub fn max_sensitivity(
 /// Clockwise encirclements of `-1` by `L(jw)`, `w` over the whole axis, traced adaptively: the
 /// frequency range is extended until `|L| < 1/2` and every step is bisected until the phase of
 /// `1 + L` turns by less than `pi / 8` per step. Returns `(N, tail frequency)`.
-pub fn encirclements(plant: &Plant, gains: &Gains, delays: Delays, start_max: f64) -> (i64, f64) {
+pub(crate) fn encirclements(
+    plant: &ReceptancePlant,
+    gains: &Gains,
+    delays: Delays,
+    start_max: f64,
+) -> (i64, f64) {
     let lg = |w: f64| loop_gain(plant, gains, delays, w);
     let mut w_hi = start_max.max(1e-6);
     for _ in 0..60 {
@@ -411,7 +418,7 @@ mod tests {
 
     #[test]
     fn precomputed_loop_gain_equals_direct_evaluation() {
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let delays = Delays::new(0.04, 0.05).unwrap();
         let gains =
             Gains::from_stacked(&DVector::from_vec(vec![-0.0388, -0.0071, 0.2311, -0.3180]));
@@ -579,7 +586,7 @@ mod tests {
         let jump = [C64::new(-0.5, 0.0), C64::new(-1.5, 0.01)];
         assert!(crossing_half_turns(&jump).1);
         // The thesis's loop with its robust gains, on the default design grid: no doubt.
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let delays = Delays::new(0.04, 0.05).unwrap();
         let gains =
             Gains::from_stacked(&DVector::from_vec(vec![-0.0388, -0.0071, 0.2311, -0.3180]));

@@ -10,7 +10,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::model::Plant;
+use super::model::ReceptancePlant;
 use super::{Delays, Gains, ReceptanceError, C64};
 
 /// Relative tolerance for repeated poles and poles that coincide with open-loop poles.
@@ -36,14 +36,18 @@ pub struct ReceptancePlacement {
 }
 
 /// Number of real equations (poles counting conjugates) of a request.
-pub fn pole_count(poles: &[C64]) -> usize {
+pub(crate) fn pole_count(poles: &[C64]) -> usize {
     poles.iter().map(|p| if p.im == 0.0 { 1 } else { 2 }).sum()
 }
 
 impl ReceptancePlacement {
     /// Validates the requested poles (open left half-plane, distinct, at most 2N counting
     /// conjugates, none an open-loop pole) and solves Eq. 57.
-    pub fn new(plant: &Plant, poles: &[C64], delays: Delays) -> Result<Self, ReceptanceError> {
+    pub fn new(
+        plant: &ReceptancePlant,
+        poles: &[C64],
+        delays: Delays,
+    ) -> Result<Self, ReceptanceError> {
         let n = plant.coordinates();
         if poles.is_empty() {
             return Err(ReceptanceError::NoPoles);
@@ -187,7 +191,12 @@ impl ReceptancePlacement {
 }
 
 /// Eq. 56 at `s`: `1 - (g e^{-s tau_g} + s f e^{-s tau_f})^T H(s) B`; zero at every closed-loop root.
-pub fn characteristic_value(plant: &Plant, gains: &Gains, delays: Delays, s: C64) -> Option<C64> {
+pub(crate) fn characteristic_value(
+    plant: &ReceptancePlant,
+    gains: &Gains,
+    delays: Delays,
+    s: C64,
+) -> Option<C64> {
     let r = plant.receptance(s)?;
     let ef = s * (-s * delays.velocity).exp();
     let eg = (-s * delays.displacement).exp();
@@ -218,7 +227,7 @@ mod tests {
     #[test]
     fn k0_of_test_1_matches_section_3_4_2_1() {
         // Section 3.4.2.1: f0 = [-0.1346, -0.0129], g0 = [0.0060, -0.0422] (3 significant digits).
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let pl =
             ReceptancePlacement::new(&plant, &[C64::new(-5.0, 38.177)], thesis_delays()).unwrap();
         let k0 = pl.k0_gains();
@@ -233,7 +242,7 @@ mod tests {
     #[test]
     fn k0_of_test_2_matches_section_3_4_2_2() {
         // Section 3.4.2.2: f0 = [-0.0883, 0.0114], g0 = [-0.0011, -0.0098].
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let pl =
             ReceptancePlacement::new(&plant, &[C64::new(-10.0, 20.0)], thesis_delays()).unwrap();
         let k0 = pl.k0_gains();
@@ -247,7 +256,7 @@ mod tests {
 
     #[test]
     fn null_space_is_orthonormal_and_keeps_the_poles() {
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let pl =
             ReceptancePlacement::new(&plant, &[C64::new(-5.0, 38.177)], thesis_delays()).unwrap();
         assert_eq!(pl.freedom(), 2);
@@ -271,7 +280,7 @@ mod tests {
 
     #[test]
     fn bad_pole_requests_are_rejected() {
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let d = thesis_delays();
         let e = ReceptancePlacement::new(&plant, &[C64::new(1.0, 3.0)], d).unwrap_err();
         assert!(matches!(e, ReceptanceError::PoleNotStable { index: 0, .. }));

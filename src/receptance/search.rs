@@ -378,7 +378,7 @@ impl Problem {
 /// `inv_ms_target` is `1 / Ms` (already sharpened by any margin the caller wants); `cancel` is
 /// checked once per generation (the search ends with [`ReceptanceError::Stopped`]) and told the
 /// fraction of the generations done.
-pub fn robust_search(
+pub(crate) fn robust_search(
     placement: &ReceptancePlacement,
     lg: &LoopGain,
     in_range: &[bool],
@@ -619,7 +619,7 @@ fn nelder_mead(
 mod tests {
     use super::*;
     use crate::receptance::model::tests::errata_arm;
-    use crate::receptance::model::Plant;
+    use crate::receptance::model::ReceptancePlant;
     use crate::receptance::nyquist::FrequencyGrid;
     use crate::receptance::Delays;
 
@@ -666,7 +666,7 @@ mod tests {
 
     /// Test 1 or 2 of the thesis on a search grid like the design's, and the box radius.
     fn thesis_problem(pole: C64, ms: f64, objective: Objective) -> (Problem, Vec<f64>) {
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let delays = Delays::new(0.04, 0.05).unwrap();
         let placement = ReceptancePlacement::new(&plant, &[pole], delays).unwrap();
         let freqs = FrequencyGrid {

@@ -11,7 +11,7 @@
 
 use nalgebra::DMatrix;
 
-use super::model::Plant;
+use super::model::ReceptancePlant;
 use super::spectrum::DelayEquation;
 use super::{Delays, Gains, ReceptanceError};
 use crate::cancel::Cancel;
@@ -92,7 +92,7 @@ pub struct ImpulseResponse {
 /// Simulate the impulse response of the closed loop. `cancel` is checked (and told the progress)
 /// every few thousand steps.
 pub fn impulse_response(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     gains: &Gains,
     delays: Delays,
     settings: &ImpulseSettings,
@@ -306,7 +306,7 @@ mod tests {
 
     #[test]
     fn without_delay_the_response_is_the_matrix_exponential() {
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let gains =
             Gains::from_stacked(&DVector::from_vec(vec![-0.0388, -0.0071, 0.2311, -0.3180]));
         let delays = Delays::default();
@@ -333,7 +333,7 @@ mod tests {
 
     #[test]
     fn delayed_response_converges_at_fourth_order() {
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let gains =
             Gains::from_stacked(&DVector::from_vec(vec![-0.0388, -0.0071, 0.2311, -0.3180]));
         let delays = Delays::new(0.04, 0.05).unwrap();

@@ -21,7 +21,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::model::{sort_rightmost_first, Plant};
+use super::model::{sort_rightmost_first, ReceptancePlant};
 use super::{Delays, Gains, ReceptanceError, C64};
 
 /// A root of the characteristic equation.
@@ -102,7 +102,7 @@ pub struct DelayEquation {
 
 impl DelayEquation {
     /// The closed loop of `plant` under `u = f^T q'(t - tau_f) + g^T q(t - tau_g)` (Eq. 51).
-    pub fn closed_loop(plant: &Plant, gains: &Gains, delays: Delays) -> Self {
+    pub fn closed_loop(plant: &ReceptancePlant, gains: &Gains, delays: Delays) -> Self {
         let ss = plant.state_space();
         let af = &ss.b * (gains.velocity.transpose() * &ss.cv);
         let ag = &ss.b * (gains.displacement.transpose() * &ss.cq);
@@ -371,9 +371,10 @@ mod tests {
     #[test]
     fn collocation_eigenvalues_match_the_schur_form() {
         // The collocation matrix of the thesis's test 2 loop under its k0 (d (n + 1) = 164).
-        let plant =
-            crate::receptance::Plant::second_order(crate::receptance::model::tests::errata_arm())
-                .unwrap();
+        let plant = crate::receptance::ReceptancePlant::second_order(
+            crate::receptance::model::tests::errata_arm(),
+        )
+        .unwrap();
         let gains =
             Gains::from_stacked(&DVector::from_vec(vec![-0.0883, 0.0114, -0.0011, -0.0098]));
         let eq = DelayEquation::closed_loop(&plant, &gains, Delays::new(0.04, 0.05).unwrap());

@@ -5,7 +5,7 @@ use super::wire::*;
 use crate::api::{ApiError, Check, Violation};
 use crate::http::crane::{reference_from_wire as planar_reference, LawWire};
 use crate::inversion::robustness::{unknown_parameter, StudySettings};
-use crate::inversion::{InversionError, Mode, Settings};
+use crate::inversion::{InversionError, InversionMode, Settings};
 use crate::model::{Crane, CranePlant, FlexibleArm, LinearPlant, ModelError, Plant, Platform};
 use crate::motion::{Moves, PeriodicWave, Reference, SampledReference, SampledSignal, Segment};
 
@@ -451,8 +451,8 @@ pub(super) fn validate(
     settings.alpha = alpha;
     settings.alpha_margin = alpha_margin.unwrap_or(0.01);
     settings.mode = match mode {
-        FeedforwardMode::Exact => Mode::Exact,
-        FeedforwardMode::Benchmark => Mode::Benchmark,
+        FeedforwardMode::Exact => InversionMode::Exact,
+        FeedforwardMode::Benchmark => InversionMode::Benchmark,
     };
     Some(Validated {
         plant: plant?,

@@ -20,7 +20,7 @@ use crate::api::{ApiError, Budget, Check, Endpoint};
 use crate::http::crane::ComplexWire;
 use crate::inversion::robustness::{monte_carlo, verification_refinement, Study};
 use crate::inversion::verify::{simulate, SimOptions, Verification};
-use crate::inversion::{solve, Feedforward, Mode, Settings};
+use crate::inversion::{solve, Feedforward, InversionMode, Settings};
 use crate::model::Plant;
 use crate::motion::Reference;
 
@@ -43,8 +43,8 @@ fn settings_wire(
         alpha_stability_limit: ff.alpha.stability_limit,
         alpha_integrator_limit: ff.alpha.integrator_limit,
         mode: match ff.mode {
-            Mode::Exact => FeedforwardMode::Exact,
-            Mode::Benchmark => FeedforwardMode::Benchmark,
+            InversionMode::Exact => FeedforwardMode::Exact,
+            InversionMode::Benchmark => FeedforwardMode::Benchmark,
         },
         step: ff.step,
         output_step: ff.output_step,

@@ -6,8 +6,8 @@ use nalgebra::{DMatrix, DVector};
 use super::wire::*;
 use crate::api::{ApiError, Check};
 use crate::receptance::{
-    self, Delays, FrequencyGrid, Gains, ImpulseSettings, ModalSystem, Objective, Plant,
-    ReceptanceError, SearchSettings, SecondOrderSystem, SpectrumSettings, C64,
+    self, Delays, FrequencyGrid, Gains, ImpulseSettings, ModalSystem, Objective, ReceptanceError,
+    ReceptancePlant, SearchSettings, SecondOrderSystem, SpectrumSettings, C64,
 };
 
 /// Most coordinates a system may have (the spectrum's matrices grow as `(2N (n + 1))^2`).
@@ -53,7 +53,7 @@ fn matrix(rows: &[Vec<f64>]) -> DMatrix<f64> {
 }
 
 /// Validate the plant at `/system`.
-pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
+pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<ReceptancePlant, ApiError> {
     let mut c = Check::new();
     let matrices =
         w.mass.is_some() || w.damping.is_some() || w.stiffness.is_some() || w.input.is_some();
@@ -120,7 +120,7 @@ pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
                 .collect(),
         )
         .map_err(|e| at("/system", e))?;
-        return Plant::modal(sys).map_err(|e| at("/system", e));
+        return ReceptancePlant::modal(sys).map_err(|e| at("/system", e));
     }
     let Some(input) = &w.input else {
         return Err(ApiError::invalid(
@@ -155,7 +155,7 @@ pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
         DVector::from_column_slice(input),
     )
     .map_err(|e| at("/system", e))?;
-    Plant::second_order(sys).map_err(|e| at("/system", e))
+    ReceptancePlant::second_order(sys).map_err(|e| at("/system", e))
 }
 
 pub(super) fn delays_from_wire(w: &DelaysWire) -> Result<Delays, ApiError> {
@@ -176,7 +176,7 @@ pub(super) fn frequency_grid_from_wire(
 /// Fill in a missing `max_frequency` with the default (10 x the largest pole modulus).
 pub(super) fn complete_grid(
     grid: Option<FrequencyGrid>,
-    plant: &Plant,
+    plant: &ReceptancePlant,
     poles: &[C64],
 ) -> Result<Option<FrequencyGrid>, ApiError> {
     let Some(mut g) = grid else { return Ok(None) };

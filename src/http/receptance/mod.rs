@@ -20,8 +20,8 @@ use convert::{
 use super::{compute, AppState, FormatQuery, Problem};
 use crate::api::{ApiError, Budget, Endpoint};
 use crate::receptance::{
-    self, Analysis, AnalysisSettings, DesignSettings, DesignStatus, Gains, NotMetReason, Plant,
-    Termination,
+    self, Analysis, AnalysisSettings, DesignSettings, DesignStatus, Gains, NotMetReason,
+    ReceptancePlant, Termination,
 };
 
 // ---------------------------------------------------------------- responses
@@ -62,7 +62,7 @@ fn closed_loop_wire(a: &Analysis) -> ClosedLoopWire {
     }
 }
 
-fn poles_wire(plant: &Plant) -> Vec<ComplexNumber> {
+fn poles_wire(plant: &ReceptancePlant) -> Vec<ComplexNumber> {
     plant
         .open_loop_poles()
         .iter()
