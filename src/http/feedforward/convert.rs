@@ -3,7 +3,8 @@
 
 use super::wire::*;
 use crate::api::{ApiError, Check, Violation};
-use crate::http::crane::{reference_from_wire as planar_reference, LawWire};
+use crate::http::crane::reference_from_wire as planar_reference;
+use crate::http::crane::wire::LawWire;
 use crate::inversion::robustness::{unknown_parameter, StudySettings};
 use crate::inversion::{InversionError, InversionMode, Settings};
 use crate::model::{Crane, CranePlant, FlexibleArm, LinearPlant, ModelError, Plant, Platform};

@@ -3,7 +3,8 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::http::crane::{ComplexWire, LawWire, PathWire, TimingWire};
+use crate::http::common::ComplexWire;
+use crate::http::crane::wire::{LawWire, PathWire, TimingWire};
 
 /// The plant: `linear` (any size), or the thesis's built-in `crane` and `flexible_arm`.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
