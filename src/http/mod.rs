@@ -48,6 +48,7 @@ macro_rules! post_endpoint {
 pub mod common;
 pub mod crane;
 pub mod feedforward;
+pub mod mpc;
 pub mod problem;
 pub mod receptance;
 pub mod shapers;
@@ -87,6 +88,8 @@ pub const ENDPOINTS: &[(&str, RunFn)] = &[
     (feedforward::RobustnessEndpoint::NAME, contract::run::<feedforward::RobustnessEndpoint>),
     (receptance::DesignEndpoint::NAME, contract::run::<receptance::DesignEndpoint>),
     (receptance::AnalyzeEndpoint::NAME, contract::run::<receptance::AnalyzeEndpoint>),
+    (mpc::DesignEndpoint::NAME, contract::run::<mpc::DesignEndpoint>),
+    (mpc::SimulateEndpoint::NAME, contract::run::<mpc::SimulateEndpoint>),
 ];
 
 /// Service limits.
@@ -134,6 +137,7 @@ pub struct AppState {
         (name = "shaping", description = "Input shapers (ZV, ZVD, MZV, EI family) and their sensitivity"),
         (name = "feedforward", description = "Stable-inversion feedforward for underactuated plants (thesis Chapter 6)"),
         (name = "receptance", description = "Receptance-designed feedback gains for systems with time delay (thesis Chapter 3)"),
+        (name = "mpc", description = "Model predictive control with embedded reference dynamics (thesis Chapter 2)"),
         (name = "service", description = "Health and documentation")
     ),
     components(schemas(Problem, FieldError))
@@ -151,6 +155,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(feedforward::robustness))
         .routes(routes!(receptance::design))
         .routes(routes!(receptance::analyze))
+        .routes(routes!(mpc::design_handler))
+        .routes(routes!(mpc::simulate_handler))
 }
 
 /// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).

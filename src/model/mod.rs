@@ -22,6 +22,7 @@ mod feeder;
 mod flexible_arm;
 mod linear;
 mod second_order;
+pub mod two_link_arm;
 
 pub use crane::{Crane, Platform};
 pub use crane_plant::CranePlant;

@@ -1,10 +1,11 @@
 //! Numerical building blocks shared by the solvers, each in one place: eigenvalues
 //! ([`eigen`]: balanced Hessenberg QR), RK4 in all its variants ([`rk4`], [`lti`]), dense solves
-//! ([`dense`]) and interpolation ([`spline`]).
+//! ([`dense`]), dense convex QPs ([`qp`]) and interpolation ([`spline`]).
 
 pub mod dense;
 pub mod eigen;
 pub mod lti;
+pub mod qp;
 pub mod rk4;
 pub mod spline;
 
