@@ -23,3 +23,7 @@ mod shaping;
 
 /// The `tiptrack` command: `run`, `endpoints`, `openapi`, and serving with no arguments.
 mod cli;
+
+/// Noncausal stable inversion with pre-actuation and finite preview (issue 16), checked by an
+/// independent FFT-based inversion; the causal start at the internal dynamics' own equilibrium.
+mod noncausal;

@@ -228,8 +228,12 @@ pub(crate) fn solve_with(
     let records = steps / ratio + 1;
     let mut out = Output::new(records, m, k, n);
     let mut samples = Vec::with_capacity((steps + 1) * m);
+    // The internal dynamics starts at its own equilibrium for `y(0)` (not at the plant's: with a
+    // redefined output they differ, and starting at the plant's rings the torque at the poles of
+    // the internal dynamics from the first sample); the true equilibrium `q0` is its first guess.
     let mut x = DVector::zeros(2 * k);
     x.rows_mut(0, k).copy_from(&q0.rows(m, k));
+    internal_equilibrium(&mut work, &mut x)?;
     work.q.rows_mut(0, m).copy_from(&q0.rows(0, m));
     let to_original = |work: &Work, z: &mut DVector<f64>| match &transformed {
         Some(_) => z.gemv(1.0, &partition.q, &work.q, 0.0),
@@ -423,6 +427,59 @@ pub(crate) fn equilibrium(
     residual(pp, &q, &mut r);
     if r.amax() <= 1e-9 * scale {
         Ok(q)
+    } else {
+        Err(InversionError::NoEquilibrium)
+    }
+}
+
+/// The rest state `x = [q_U; 0]` of the stabilised internal dynamics (Eq. 112) at `t = 0`, where
+/// `q_U'' = 0` (Newton with a finite-difference Jacobian from the guess in `x`; one step for a
+/// linear plant).
+fn internal_equilibrium(work: &mut Work, x: &mut DVector<f64>) -> Result<(), InversionError> {
+    let k = work.k;
+    if k == 0 {
+        return Ok(());
+    }
+    x.rows_mut(k, k).fill(0.0);
+    let mut out = DVector::zeros(2 * k);
+    let mut probe = DVector::zeros(2 * k);
+    let mut jac = DMatrix::zeros(k, k);
+    let mut r = DVector::zeros(k);
+    let mut scale = 0.0f64;
+    for iteration in 0..50 {
+        if !work.rhs(0.0, x, &mut out) {
+            return Err(InversionError::NoEquilibrium);
+        }
+        r.copy_from(&out.rows(k, k));
+        if iteration == 0 {
+            // The size of the accelerations the equilibrium removes sets the tolerance.
+            scale = r.amax();
+        }
+        if r.amax() <= 1e-13 * (1.0 + scale) {
+            return Ok(());
+        }
+        for j in 0..k {
+            let eps = 1e-7 * (1.0 + x[j].abs());
+            probe.copy_from(x);
+            probe[j] += eps;
+            if !work.rhs(0.0, &probe, &mut out) {
+                return Err(InversionError::NoEquilibrium);
+            }
+            for i in 0..k {
+                jac[(i, j)] = (out[k + i] - r[i]) / eps;
+            }
+        }
+        if !solve_in_place(&mut jac, &mut r) {
+            return Err(InversionError::NoEquilibrium);
+        }
+        let mut head = x.rows_mut(0, k);
+        head -= &r;
+    }
+    if !work.rhs(0.0, x, &mut out) {
+        return Err(InversionError::NoEquilibrium);
+    }
+    if out.rows(k, k).amax() <= 1e-9 * (1.0 + scale) {
+        Ok(())
     } else {
         Err(InversionError::NoEquilibrium)
     }

@@ -37,6 +37,7 @@ mod dense;
 mod feedforward;
 mod internal;
 mod linear;
+pub mod noncausal;
 mod partition;
 pub mod robustness;
 pub mod verify;

@@ -1,0 +1,920 @@
+//! Noncausal stable inversion (Devasia, Chen and Paden, 1996) of a linear plant: exact tracking of
+//! the true output (`alpha = 1`) with pre- and post-actuation, and its finite-preview variant.
+//!
+//! The causal method of the thesis (Section 6.2) redefines the output (`alpha < 1`) so that the
+//! internal dynamics can be integrated forward. Here the output is the true one, and the internal
+//! dynamics of Eq. 112 at `alpha = 1` (the zero dynamics of the plant, `x = [q_U; q_U']`,
+//! `x' = A x + E w`, `w = [y; y'; y'']`, see `linear.rs`) is split by its spectral projectors into a
+//! stable and an unstable part:
+//!
+//! ```text
+//! S = sign(A)   (Newton's iteration S <- (c S + (c S)^{-1}) / 2, c = |det S|^{-1/n})
+//! P_u = (I + S) / 2,  P_s = (I - S) / 2,  V = [V_s, V_u] (orthonormal bases of their ranges)
+//! V^{-1} A V = diag(A_s, A_u),  V^{-1} E = [E_s; E_u],  x = V_s xi_s + V_u xi_u
+//! ```
+//!
+//! `xi_s` is integrated forward from the rest state of `y(0)`, `xi_u` backward from the rest state
+//! of `y(T)`, both by the same precomputed RK4 as the causal method ([`LtiRk4`]: the backward
+//! integration is RK4 of `d xi_u / d tau = -A_u xi_u - E_u w(T - tau)`). Before the reference starts
+//! `w` is constant, so `xi_s` rests and `xi_u` decays backward with the unstable zeros; after it ends
+//! `xi_u` rests and `xi_s` decays forward. The **pre-actuation** (the span before `t = 0`) and the
+//! **post-actuation** (after the end of the reference) are the shortest whole numbers of output
+//! steps after which the neglected tail is below `tail_tolerance`, relative: both
+//! `max |du| / range(u)` and `max |dx| / range(x)`, where `du` is the input the remaining deviation
+//! `dx` of the internal state from its rest state would still command and `range` is the
+//! peak-to-peak value over the reference's own span. The actuated coordinates and the input come from
+//! the same equations as the causal method (Eqs. 113-116 with the true output map: `LinearInversion`
+//! at `alpha = 1`, exact mode). The plant starts at rest, in the static equilibrium of `y(0)`, at the
+//! first sample.
+//!
+//! **Finite preview** (`preview`, s): at time `t` only `w` on `[t, t + T_p]` is known. The unstable
+//! part is then integrated backward over the window only, from the *quasi-static* value
+//! `xi_u = -A_u^{-1} E_u w(t + T_p)` at its end (the correction: the truncation of Zou and Devasia
+//! without correction starts from zero; the frozen-time rest state is exact for a slowly varying
+//! reference and removes the offset of a held position). By linearity this is the full solution plus
+//! `P^N (b(t + T_p) - xi_u(t + T_p))`, with `P` the backward RK4 step and `N = T_p / step`, and the
+//! pre-actuation is at most `T_p`. The tracking error the preview costs is predicted from the linear
+//! model: the plant driven by the input difference, from the difference of the initial states.
+
+use nalgebra::{Complex, DMatrix, DVector};
+
+use super::linear::LinearInversion;
+use super::{AlphaChoice, Feedforward, InternalDynamics, InversionError, Mode, Partition};
+use crate::cancel::{Cancel, Stopped};
+use crate::model::{LinearPlant, ModelError, Plant};
+use crate::motion::{Kinematics, Reference};
+use crate::numeric::rk4::rk4_amplification;
+use crate::numeric::LtiRk4;
+
+/// Settings of one noncausal inversion.
+#[derive(Debug, Clone)]
+pub struct NoncausalSettings {
+    /// RK4 step of both parts of the internal dynamics (s).
+    pub step: f64,
+    /// Sampling of the returned series (s), a whole multiple of `step`.
+    pub output_step: f64,
+    /// Relative size of the neglected tails that ends the pre- and post-actuation (default 1e-5;
+    /// see the module docs for the measure).
+    pub tail_tolerance: f64,
+    /// Bound on the pre-actuation (s); `None`: as long as the tail tolerance asks.
+    pub preview: Option<f64>,
+    /// Longest pre- or post-actuation searched (s, default 600).
+    pub max_span: f64,
+}
+
+impl NoncausalSettings {
+    /// Default tail tolerance, unbounded preview.
+    pub fn new(step: f64, output_step: f64) -> Self {
+        NoncausalSettings {
+            step,
+            output_step,
+            tail_tolerance: DEFAULT_TAIL_TOLERANCE,
+            preview: None,
+            max_span: 600.0,
+        }
+    }
+}
+
+/// Default relative tail tolerance.
+pub const DEFAULT_TAIL_TOLERANCE: f64 = 1e-5;
+
+/// Why a noncausal inversion could not be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NoncausalError {
+    /// An error shared with the causal method (plant, partition, `Gamma_A`, divergence).
+    #[error(transparent)]
+    Inversion(#[from] InversionError),
+    /// The plant is not linear (the noncausal method needs the linear plant).
+    #[error("noncausal inversion needs a linear plant (kind: linear)")]
+    NotLinear,
+    /// `M_ID` at `alpha = 1` is singular: the zero dynamics has fewer states than `2 (n - m)`.
+    #[error("the internal dynamics of the true output is singular (M_ID at alpha = 1 is not invertible)")]
+    SingularZeroDynamics,
+    /// Zeros on (or numerically at) the imaginary axis: the inverse is not bounded.
+    #[error("the zero dynamics is not hyperbolic: zeros on the imaginary axis {}", list(.zeros))]
+    NotHyperbolic {
+        /// The zeros with (nearly) zero real part.
+        zeros: Vec<Complex<f64>>,
+    },
+    /// The spectral projectors did not separate the stable and the unstable zeros accurately.
+    #[error("the stable and unstable parts of the zero dynamics could not be separated accurately (zeros {})", list(.zeros))]
+    SplitFailed {
+        /// All zeros.
+        zeros: Vec<Complex<f64>>,
+    },
+    /// RK4 at `step` cannot integrate a part of the zero dynamics.
+    #[error("RK4 at step {step} s cannot integrate the zeros {}; use a smaller step", list(.zeros))]
+    StepTooLarge {
+        /// The step.
+        step: f64,
+        /// The zeros `lambda` (forward: stable ones; backward: `-lambda` of unstable ones) out of
+        /// RK4's stability region.
+        zeros: Vec<Complex<f64>>,
+    },
+    /// The tails do not decay below the tolerance within `max_span`.
+    #[error("the {which}-actuation needs more than {max_span} s to bring the tail below {tolerance} (slowest zero {slowest}); give a preview or a larger tail_tolerance")]
+    SpanTooLong {
+        /// `"pre"` or `"post"`.
+        which: &'static str,
+        /// The limit.
+        max_span: f64,
+        /// The tolerance.
+        tolerance: f64,
+        /// The slowest zero of that part.
+        slowest: Complex<f64>,
+    },
+    /// The computation was stopped.
+    #[error(transparent)]
+    Stopped(#[from] Stopped),
+}
+
+fn list(z: &[Complex<f64>]) -> String {
+    z.iter()
+        .map(|p| format!("{:.6}{:+.6}i", p.re, p.im))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The noncausal feedforward.
+///
+/// `feedforward` is on the time axis of the first sample: its `t = 0` is `-pre_actuation` on the
+/// reference's axis ([`Noncausal::reference`] shifts a reference onto it, for the verification).
+#[derive(Debug, Clone)]
+pub struct Noncausal {
+    /// The input and the coordinates, from the first sample (`t = 0` is `-pre_actuation`).
+    pub feedforward: Feedforward,
+    /// Span of the input before the reference starts (s).
+    pub pre_actuation: f64,
+    /// Span of the input after the reference ends (s).
+    pub post_actuation: f64,
+    /// The pre-actuation the tail tolerance asks for, without preview bound (s).
+    pub required_pre_actuation: f64,
+    /// Whether the preview is shorter than the required pre-actuation (the truncation applies).
+    pub preview_binds: bool,
+    /// The preview used (s), when given.
+    pub preview: Option<f64>,
+    /// Zeros of the plant (poles of the internal dynamics at `alpha = 1`), the unstable first.
+    pub zeros: Vec<Complex<f64>>,
+    /// Number of zeros with positive real part.
+    pub unstable_zeros: usize,
+    /// The relative tails reached at the first and at the last sample.
+    pub tails: (f64, f64),
+    /// Largest tracking error per output that the preview costs, predicted from the linear model
+    /// (`None` without a binding preview).
+    pub predicted_preview_error: Option<Vec<f64>>,
+    /// The tail tolerance used.
+    pub tail_tolerance: f64,
+}
+
+impl Noncausal {
+    /// `reference` on the time axis of [`Noncausal::feedforward`] (held before its start and after
+    /// its end).
+    pub fn reference<'a>(&self, reference: &'a dyn Reference) -> Shifted<'a> {
+        Shifted {
+            inner: reference,
+            pre: self.pre_actuation,
+            post: self.post_actuation,
+        }
+    }
+}
+
+/// A reference delayed by the pre-actuation and held over the post-actuation.
+pub struct Shifted<'a> {
+    inner: &'a dyn Reference,
+    pre: f64,
+    post: f64,
+}
+
+impl Reference for Shifted<'_> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn motion_end(&self) -> f64 {
+        self.pre + self.inner.motion_end()
+    }
+    fn end_time(&self) -> f64 {
+        self.pre + self.inner.end_time() + self.post
+    }
+    fn eval(&self, t: f64, out: &mut [Kinematics]) {
+        let end = self.inner.end_time();
+        let s = t - self.pre;
+        let clamped = s.clamp(0.0, end);
+        self.inner.eval(clamped, out);
+        if clamped != s {
+            for o in out.iter_mut() {
+                o.v = 0.0;
+                o.a = 0.0;
+            }
+        }
+    }
+}
+
+/// The spectral split of `x' = A x + E w` into stable and unstable parts.
+struct Split {
+    /// `[V_s, V_u]`.
+    v: DMatrix<f64>,
+    ns: usize,
+    a_s: DMatrix<f64>,
+    e_s: DMatrix<f64>,
+    a_u: DMatrix<f64>,
+    e_u: DMatrix<f64>,
+}
+
+/// `sign(A)` by Newton's iteration with determinant scaling (Higham, Functions of Matrices, 5.3),
+/// until the update stops shrinking; `None` if the result is not an involution (`S^2 = I`: the
+/// eigenvalues are too near the imaginary axis).
+fn matrix_sign(a: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let n = a.nrows();
+    let mut s = a.clone();
+    let mut previous = f64::INFINITY;
+    let mut scaled = true;
+    for _ in 0..100 {
+        let lu = s.clone().lu();
+        let det = lu.determinant();
+        let inv = lu.try_inverse()?;
+        // Scaling speeds up the first iterations; near convergence it only adds round-off.
+        let c = if scaled && det.is_finite() && det != 0.0 {
+            det.abs().powf(-1.0 / n as f64)
+        } else {
+            1.0
+        };
+        let next = (&s * c + inv / c) * 0.5;
+        if !next.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let change = (&next - &s).amax() / next.amax().max(1.0);
+        s = next;
+        if change <= 1e-14 || (!scaled && change < 1e-9 && change >= previous) {
+            break;
+        }
+        if scaled && change < 1e-2 {
+            scaled = false;
+            previous = f64::INFINITY;
+        } else {
+            previous = change;
+        }
+    }
+    let check = (&s * &s - DMatrix::identity(n, n)).amax() / s.amax().max(1.0).powi(2);
+    (check <= 1e-8).then_some(s)
+}
+
+/// An orthonormal basis of the range of the projector `p` of rank `rank`: the first `rank`
+/// columns of `Q` of its column-pivoted QR decomposition.
+fn range_basis(p: &DMatrix<f64>, rank: usize) -> Option<DMatrix<f64>> {
+    let n = p.nrows();
+    if rank == 0 {
+        return Some(DMatrix::zeros(n, 0));
+    }
+    let qr = p.clone().col_piv_qr();
+    let r = qr.r();
+    // The rank must show in R's diagonal: `rank` entries of the order of `|P|`, then round-off.
+    let scale = p.amax().max(1.0);
+    if r[(rank - 1, rank - 1)].abs() <= 1e-8 * scale
+        || (rank < n.min(p.ncols()) && r[(rank, rank)].abs() > 1e-6 * scale)
+    {
+        return None;
+    }
+    Some(qr.q().columns(0, rank).clone_owned())
+}
+
+fn split(a: &DMatrix<f64>, e: &DMatrix<f64>, unstable: usize) -> Option<Split> {
+    let n = a.nrows();
+    let sign = matrix_sign(a)?;
+    let id = DMatrix::<f64>::identity(n, n);
+    let p_u = (&id + &sign) * 0.5;
+    let p_s = (&id - &sign) * 0.5;
+    let ns = n - unstable;
+    let v_s = range_basis(&p_s, ns)?;
+    let v_u = range_basis(&p_u, unstable)?;
+    let mut v = DMatrix::zeros(n, n);
+    v.columns_mut(0, ns).copy_from(&v_s);
+    v.columns_mut(ns, unstable).copy_from(&v_u);
+    let w = v.clone().try_inverse()?;
+    let t = &w * a * &v;
+    let f = &w * e;
+    let split = Split {
+        a_s: t.view((0, 0), (ns, ns)).clone_owned(),
+        a_u: t.view((ns, ns), (unstable, unstable)).clone_owned(),
+        e_s: f.rows(0, ns).clone_owned(),
+        e_u: f.rows(ns, unstable).clone_owned(),
+        ns,
+        v,
+    };
+    // The off-diagonal blocks vanish (both ranges are invariant) up to round-off.
+    let coupling = t
+        .view((0, ns), (ns, unstable))
+        .amax()
+        .max(t.view((ns, 0), (unstable, ns)).amax());
+    (coupling <= 1e-7 * t.amax().max(1.0)).then_some(split)
+}
+
+/// `w = [y; y'; y'']` of `reference` at `t`.
+fn pack(reference: &dyn Reference, t: f64, kin: &mut [Kinematics], w: &mut [f64]) {
+    let m = kin.len();
+    reference.eval(t, kin);
+    for (j, kj) in kin.iter().enumerate() {
+        w[j] = kj.p;
+        w[m + j] = kj.v;
+        w[2 * m + j] = kj.a;
+    }
+}
+
+/// The rest state `-A^{-1} E w` of a part.
+fn rest(
+    a_lu: &nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    e: &DMatrix<f64>,
+    w: &[f64],
+) -> DVector<f64> {
+    if e.nrows() == 0 {
+        return DVector::zeros(0);
+    }
+    let ew = e * DVector::from_column_slice(w);
+    a_lu.solve(&(-ew))
+        .unwrap_or_else(|| DVector::zeros(e.nrows()))
+}
+
+/// Largest entry of `v` in absolute value (0 for an empty vector).
+fn amax(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |s, x| s.max(x.abs()))
+}
+
+/// Compute the noncausal feedforward of the linear `plant` for `reference` (see the module docs).
+pub fn solve(
+    plant: &dyn Plant,
+    reference: &dyn Reference,
+    settings: &NoncausalSettings,
+    cancel: &Cancel,
+) -> Result<Noncausal, NoncausalError> {
+    let lin = plant.as_linear().ok_or(NoncausalError::NotLinear)?;
+    let n = lin.mass().nrows();
+    let m = lin.input().ncols();
+    if reference.dim() != m {
+        return Err(InversionError::OutputCount {
+            reference: reference.dim(),
+            inputs: m,
+        }
+        .into());
+    }
+    let k = n - m;
+    let nx = 2 * k;
+    let partition = Partition::new(lin.input())?;
+    let q = &partition.q;
+    let qt = q.transpose();
+    let work = LinearPlant::new(
+        (&qt * lin.mass() * q + (&qt * lin.mass() * q).transpose()) * 0.5,
+        &qt * lin.damping() * q,
+        &qt * lin.stiffness() * q,
+        &qt * lin.input(),
+        lin.output_matrix() * q,
+    )
+    .map_err(|e: ModelError| NoncausalError::Inversion(e.into()))?;
+    let internal = InternalDynamics::new(
+        work.mass().clone(),
+        work.damping().clone(),
+        work.stiffness().clone(),
+        work.output_matrix(),
+    )?;
+    let step = settings.step;
+    let id = internal
+        .matrices(1.0)
+        .ok_or(NoncausalError::SingularZeroDynamics)?;
+    let mut inversion = LinearInversion::new(&work, &internal, 1.0, Mode::Exact, step)
+        .ok_or(NoncausalError::SingularZeroDynamics)?;
+
+    // The zero dynamics x' = A x + E w (Eq. 112 at alpha = 1).
+    let mut a = DMatrix::zeros(nx, nx);
+    a.view_mut((0, k), (k, k)).fill_with_identity();
+    a.view_mut((k, 0), (k, k)).copy_from(&id.a_q);
+    a.view_mut((k, k), (k, k)).copy_from(&id.a_v);
+    let mut e = DMatrix::zeros(nx, 3 * m);
+    e.view_mut((k, 0), (k, m)).copy_from(&id.e_p);
+    e.view_mut((k, m), (k, m)).copy_from(&id.e_v);
+    e.view_mut((k, 2 * m), (k, m)).copy_from(&id.e_a);
+    let zeros = eigenvalues(&a).ok_or(NoncausalError::SingularZeroDynamics)?;
+    let on_axis: Vec<_> = zeros
+        .iter()
+        .copied()
+        .filter(|z| z.re.abs() <= 1e-8 * (1.0 + z.norm()))
+        .collect();
+    if !on_axis.is_empty() {
+        return Err(NoncausalError::NotHyperbolic { zeros: on_axis });
+    }
+    let unstable_zeros = zeros.iter().filter(|z| z.re > 0.0).count();
+    let forward_bad: Vec<_> = zeros
+        .iter()
+        .copied()
+        .filter(|z| rk4_amplification(step, -z.re.abs(), z.im) > 1.0 + 1e-12)
+        .collect();
+    if !forward_bad.is_empty() {
+        return Err(NoncausalError::StepTooLarge {
+            step,
+            zeros: forward_bad,
+        });
+    }
+    let sp = split(&a, &e, unstable_zeros).ok_or(NoncausalError::SplitFailed {
+        zeros: zeros.clone(),
+    })?;
+    let (ns, nu) = (sp.ns, unstable_zeros);
+    let as_lu = sp.a_s.clone().lu();
+    let au_lu = sp.a_u.clone().lu();
+    let mut fwd = LtiRk4::new(&sp.a_s, &sp.e_s, step);
+    let mut bwd = LtiRk4::new(&(-&sp.a_u), &(-&sp.e_u), step);
+    let v_s = sp.v.columns(0, ns).clone_owned();
+    let v_u = sp.v.columns(ns, nu).clone_owned();
+
+    // The reference's own span, sampled at the grid and at the half steps.
+    let ratio = ((settings.output_step / step).round() as usize).max(1);
+    let steps = (reference.end_time() / step - 1e-9).ceil().max(1.0) as usize;
+    let nw = 3 * m;
+    let mut kin = vec![Kinematics::default(); m];
+    let mut w_grid = vec![0.0; (steps + 1) * nw];
+    let mut w_half = vec![0.0; steps * nw];
+    for i in 0..=steps {
+        let t = i as f64 * step;
+        pack(reference, t, &mut kin, &mut w_grid[i * nw..(i + 1) * nw]);
+        if i < steps {
+            pack(
+                reference,
+                t + 0.5 * step,
+                &mut kin,
+                &mut w_half[i * nw..(i + 1) * nw],
+            );
+        }
+        cancel.check()?;
+    }
+    let w0 = w_grid[..nw].to_vec();
+    let w_end = w_grid[steps * nw..].to_vec();
+    let rest_s0 = rest(&as_lu, &sp.e_s, &w0);
+    let rest_u0 = rest(&au_lu, &sp.e_u, &w0);
+    let rest_s_end = rest(&as_lu, &sp.e_s, &w_end);
+    let rest_u_end = rest(&au_lu, &sp.e_u, &w_end);
+
+    // The unstable part backward over [0, T] from its rest state at T.
+    let mut xi_u = vec![0.0; (steps + 1) * nu];
+    let mut state = rest_u_end.clone();
+    xi_u[steps * nu..].copy_from_slice(state.as_slice());
+    for i in (0..steps).rev() {
+        let (b0, bh, b1) = bwd.inputs_mut();
+        b0.copy_from_slice(&w_grid[(i + 1) * nw..(i + 2) * nw]);
+        bh.copy_from_slice(&w_half[i * nw..(i + 1) * nw]);
+        b1.copy_from_slice(&w_grid[i * nw..(i + 1) * nw]);
+        bwd.step(&mut state);
+        xi_u[i * nu..(i + 1) * nu].copy_from_slice(state.as_slice());
+        cancel.check()?;
+    }
+    // The stable part forward over [0, T] from its rest state at 0.
+    let mut xi_s = vec![0.0; (steps + 1) * ns];
+    let mut state = rest_s0.clone();
+    xi_s[..ns].copy_from_slice(state.as_slice());
+    for i in 0..steps {
+        let (b0, bh, b1) = fwd.inputs_mut();
+        b0.copy_from_slice(&w_grid[i * nw..(i + 1) * nw]);
+        bh.copy_from_slice(&w_half[i * nw..(i + 1) * nw]);
+        b1.copy_from_slice(&w_grid[(i + 1) * nw..(i + 2) * nw]);
+        fwd.step(&mut state);
+        xi_s[(i + 1) * ns..(i + 2) * ns].copy_from_slice(state.as_slice());
+        cancel.check()?;
+    }
+
+    // Ranges of x and u over the reference's span set the scale of the tails.
+    let compose = |s: &[f64], u: &[f64], x: &mut DVector<f64>| {
+        x.fill(0.0);
+        for (c, &v) in s.iter().enumerate() {
+            x.axpy(v, &v_s.column(c), 1.0);
+        }
+        for (c, &v) in u.iter().enumerate() {
+            x.axpy(v, &v_u.column(c), 1.0);
+        }
+    };
+    let mut x = DVector::zeros(nx);
+    let mut u = DVector::zeros(m);
+    let mut lo = (vec![f64::INFINITY; nx], vec![f64::INFINITY; m]);
+    let mut hi = (vec![f64::NEG_INFINITY; nx], vec![f64::NEG_INFINITY; m]);
+    for i in 0..=steps {
+        compose(
+            &xi_s[i * ns..(i + 1) * ns],
+            &xi_u[i * nu..(i + 1) * nu],
+            &mut x,
+        );
+        inversion.force(&x, &w_grid[i * nw..(i + 1) * nw], &mut u);
+        for (j, v) in x.iter().enumerate() {
+            lo.0[j] = lo.0[j].min(*v);
+            hi.0[j] = hi.0[j].max(*v);
+        }
+        for (j, v) in u.iter().enumerate() {
+            lo.1[j] = lo.1[j].min(*v);
+            hi.1[j] = hi.1[j].max(*v);
+        }
+    }
+    let spread = |lo: &[f64], hi: &[f64]| {
+        let r = lo.iter().zip(hi).fold(0.0f64, |s, (a, b)| s.max(b - a));
+        if r.is_finite() && r > 0.0 {
+            r
+        } else {
+            1.0
+        }
+    };
+    let range_x = spread(&lo.0, &hi.0);
+    let range_u = spread(&lo.1, &hi.1);
+    let zero_w = vec![0.0; nw];
+    let mut dx = DVector::zeros(nx);
+    let mut du = DVector::zeros(m);
+    let mut tail_du = DVector::zeros(m);
+    let mut tail = |dxv: &DVector<f64>, inv: &mut LinearInversion| {
+        inv.force(dxv, &vec![0.0; nw], &mut tail_du);
+        (amax(tail_du.as_slice()) / range_u).max(amax(dxv.as_slice()) / range_x)
+    };
+    let tol = settings.tail_tolerance;
+    let max_steps = (settings.max_span / step).ceil() as usize;
+    let slowest = |unstable: bool| {
+        zeros
+            .iter()
+            .copied()
+            .filter(|z| (z.re > 0.0) == unstable)
+            .min_by(|a, b| a.re.abs().total_cmp(&b.re.abs()))
+            .unwrap_or_default()
+    };
+
+    // Pre-actuation: the unstable part backward with w(0) held; xi_u(-j step) = rest + d_j.
+    let preview_steps = settings.preview.map(|p| (p / step + 1e-9).floor() as usize);
+    let mut pre_dev: Vec<f64> = Vec::new();
+    let mut d = DVector::from_column_slice(&xi_u[..nu]) - &rest_u0;
+    let mut cut = None;
+    let needed_pre = {
+        let mut j = 0;
+        loop {
+            dx.gemv(1.0, &v_u, &d, 0.0);
+            if tail(&dx, &mut inversion) <= tol {
+                break j;
+            }
+            if preview_steps.is_some_and(|p| j >= p) && j % ratio == 0 {
+                // The preview binds: the truncation below sets the rest. The span the tolerance
+                // would ask is estimated from the slowest unstable zero's decay.
+                cut = Some(tail(&dx, &mut inversion));
+                break j;
+            }
+            if j >= max_steps {
+                return Err(NoncausalError::SpanTooLong {
+                    which: "pre",
+                    max_span: settings.max_span,
+                    tolerance: tol,
+                    slowest: slowest(true),
+                });
+            }
+            let (b0, bh, b1) = bwd.inputs_mut();
+            b0.copy_from_slice(&w0);
+            bh.copy_from_slice(&w0);
+            b1.copy_from_slice(&w0);
+            let mut full = &d + &rest_u0;
+            bwd.step(&mut full);
+            d = full - &rest_u0;
+            pre_dev.extend(d.iter().copied());
+            j += 1;
+            cancel.check()?;
+        }
+    };
+    let preview_binds = cut.is_some();
+    let pre_steps = match preview_steps {
+        Some(p) if preview_binds => p.div_ceil(ratio) * ratio,
+        _ => needed_pre.div_ceil(ratio) * ratio,
+    };
+    // xi_u on the full span: the deviations before 0 (index `pre_steps - j` is `-j step`).
+    let dev_at = |j: usize| -> DVector<f64> {
+        if j == 0 {
+            DVector::zeros(nu)
+        } else if j <= pre_dev.len() / nu.max(1) && nu > 0 {
+            DVector::from_column_slice(&pre_dev[(j - 1) * nu..j * nu])
+        } else {
+            DVector::zeros(nu)
+        }
+    };
+
+    // Post-actuation: the stable part forward with w(T) held.
+    let mut post_dev: Vec<f64> = Vec::new();
+    let mut d = DVector::from_column_slice(&xi_s[steps * ns..]) - &rest_s_end;
+    let needed_post = {
+        let mut j = 0;
+        loop {
+            dx.gemv(1.0, &v_s, &d, 0.0);
+            if tail(&dx, &mut inversion) <= tol && j % ratio == 0 {
+                break j;
+            }
+            if j >= max_steps {
+                return Err(NoncausalError::SpanTooLong {
+                    which: "post",
+                    max_span: settings.max_span,
+                    tolerance: tol,
+                    slowest: slowest(false),
+                });
+            }
+            let (b0, bh, b1) = fwd.inputs_mut();
+            b0.copy_from_slice(&w_end);
+            bh.copy_from_slice(&w_end);
+            b1.copy_from_slice(&w_end);
+            let mut full = &d + &rest_s_end;
+            fwd.step(&mut full);
+            d = full - &rest_s_end;
+            post_dev.extend(d.iter().copied());
+            j += 1;
+            cancel.check()?;
+        }
+    };
+    let post_steps = needed_post;
+
+    // The whole grid: index g = pre_steps + i is t_i = i step on the reference's axis.
+    let total = pre_steps + steps + post_steps;
+    let mut xs_full = DVector::zeros(ns);
+    let mut xu_full = DVector::zeros(nu);
+    let w_at = |g: usize| -> &[f64] {
+        if g < pre_steps {
+            &w0
+        } else if g - pre_steps <= steps {
+            &w_grid[(g - pre_steps) * nw..(g - pre_steps + 1) * nw]
+        } else {
+            &w_end
+        }
+    };
+    // xi_u and xi_s of the full (unbounded-preview) solution at grid index g.
+    let full_at = |g: usize, xs: &mut DVector<f64>, xu: &mut DVector<f64>| {
+        if g < pre_steps {
+            xs.copy_from(&rest_s0);
+            xu.copy_from(&(&rest_u0 + dev_at(pre_steps - g)));
+        } else if g - pre_steps <= steps {
+            let i = g - pre_steps;
+            xs.copy_from_slice(&xi_s[i * ns..(i + 1) * ns]);
+            xu.copy_from_slice(&xi_u[i * nu..(i + 1) * nu]);
+        } else {
+            let j = g - pre_steps - steps;
+            xs.copy_from(&rest_s_end);
+            if j > 0 && j * ns <= post_dev.len() {
+                *xs += DVector::from_column_slice(&post_dev[(j - 1) * ns..j * ns]);
+            }
+            xu.copy_from(&rest_u_end);
+        }
+    };
+    // The truncation of a binding preview: xi_u(t) += P^N (b(t + T_p) - xi_u(t + T_p)).
+    let truncation = if preview_binds {
+        let np = preview_steps.unwrap_or(0);
+        let p = bwd.transition().clone_owned();
+        let mut pn = DMatrix::<f64>::identity(nu, nu);
+        let mut base = p;
+        let mut e = np;
+        while e > 0 {
+            if e & 1 == 1 {
+                pn = &pn * &base;
+            }
+            base = &base * &base;
+            e >>= 1;
+        }
+        Some((np, pn))
+    } else {
+        None
+    };
+
+    let records = total / ratio + 1;
+    let mut out_t = Vec::with_capacity(records);
+    let series = |count: usize| {
+        (0..count)
+            .map(|_| Vec::with_capacity(records))
+            .collect::<Vec<Vec<f64>>>()
+    };
+    let (mut forces, mut actuated, mut unactuated, mut original) =
+        (series(m), series(m), series(k), series(n));
+    let mut samples = Vec::with_capacity((total + 1) * m);
+    let mut delta_u: Vec<f64> = Vec::new();
+    let mut qv = DVector::zeros(n);
+    let mut z = DVector::zeros(n);
+    let mut xs_ahead = DVector::zeros(ns);
+    let mut xu_ahead = DVector::zeros(nu);
+    let mut first_full = DVector::zeros(nx);
+    for g in 0..=total {
+        full_at(g, &mut xs_full, &mut xu_full);
+        let mut xu = xu_full.clone();
+        if let Some((np, pn)) = &truncation {
+            // Beyond the end the reference is held and the correction vanishes.
+            let ahead = g + np;
+            if ahead <= total {
+                full_at(ahead, &mut xs_ahead, &mut xu_ahead);
+                let b = rest(&au_lu, &sp.e_u, w_at(ahead));
+                xu += pn * (b - &xu_ahead);
+            }
+            compose(xs_full.as_slice(), xu_full.as_slice(), &mut dx);
+            if g == 0 {
+                first_full.copy_from(&dx);
+            }
+        }
+        compose(xs_full.as_slice(), xu.as_slice(), &mut x);
+        let w = w_at(g);
+        inversion.force(&x, w, &mut u);
+        if !u.iter().chain(x.iter()).all(|v| v.is_finite()) {
+            return Err(InversionError::Diverged {
+                time: g as f64 * step - pre_steps as f64 * step,
+            }
+            .into());
+        }
+        samples.extend(u.iter().copied());
+        if truncation.is_some() {
+            // dx = x_truncated - x_full.
+            dx.neg_mut();
+            dx += &x;
+            inversion.force(&dx, &zero_w, &mut du);
+            delta_u.extend(du.iter().copied());
+        }
+        if g % ratio == 0 {
+            inversion.coordinates(&x, &w[..m], &mut qv);
+            z.gemv(1.0, q, &qv, 0.0);
+            out_t.push(g as f64 * step);
+            for (s, v) in forces.iter_mut().zip(u.iter()) {
+                s.push(*v);
+            }
+            for (i, s) in actuated.iter_mut().enumerate() {
+                s.push(qv[i]);
+            }
+            for (i, s) in unactuated.iter_mut().enumerate() {
+                s.push(qv[m + i]);
+            }
+            for (i, s) in original.iter_mut().enumerate() {
+                s.push(z[i]);
+            }
+        }
+        cancel.check()?;
+    }
+    let tails = {
+        compose(
+            DVector::<f64>::zeros(ns).as_slice(),
+            dev_at(pre_steps.min(needed_pre)).as_slice(),
+            &mut dx,
+        );
+        let first = if preview_binds {
+            0.0
+        } else {
+            tail(&dx, &mut inversion)
+        };
+        let last = if post_steps > 0 && post_dev.len() >= post_steps * ns {
+            let dl = DVector::from_column_slice(&post_dev[(post_steps - 1) * ns..post_steps * ns]);
+            dx.gemv(1.0, &v_s, &dl, 0.0);
+            tail(&dx, &mut inversion)
+        } else {
+            dx.gemv(
+                1.0,
+                &v_s,
+                &(DVector::from_column_slice(&xi_s[steps * ns..]) - &rest_s_end),
+                0.0,
+            );
+            tail(&dx, &mut inversion)
+        };
+        (first, last)
+    };
+
+    // The plant at rest in the equilibrium of y(0) (the rest state of the zero dynamics at alpha = 1
+    // is the plant's static equilibrium).
+    let mut x_rest = DVector::zeros(nx);
+    compose(rest_s0.as_slice(), rest_u0.as_slice(), &mut x_rest);
+    inversion.coordinates(&x_rest, &w0[..m], &mut qv);
+    let mut initial_state = DVector::zeros(n);
+    initial_state.gemv(1.0, q, &qv, 0.0);
+
+    let predicted_preview_error = match &truncation {
+        Some(_) => Some(predict(
+            lin,
+            &mut inversion,
+            q,
+            &first_full,
+            &x_rest,
+            &w0,
+            &delta_u,
+            step,
+            cancel,
+        )?),
+        None => None,
+    };
+
+    let (stability_limit, integrator_limit) = internal.limits(step, 0.5);
+    let pre_actuation = pre_steps as f64 * step;
+    Ok(Noncausal {
+        feedforward: Feedforward {
+            t: out_t,
+            forces,
+            actuated,
+            unactuated,
+            original,
+            alpha: AlphaChoice {
+                alpha: 1.0,
+                automatic: false,
+                stability_limit,
+                integrator_limit,
+            },
+            poles: zeros.clone(),
+            q: partition.q.clone(),
+            gamma_a: internal.gamma_a.clone(),
+            gamma_u: internal.gamma_u.clone(),
+            step,
+            output_step: ratio as f64 * step,
+            mode: Mode::Exact,
+            initial_state,
+            samples,
+            inputs: m,
+        },
+        pre_actuation,
+        post_actuation: post_steps as f64 * step,
+        required_pre_actuation: match cut {
+            Some(reached) => {
+                let rate = slowest(true).re.max(f64::MIN_POSITIVE);
+                needed_pre as f64 * step + (reached / tol).ln().max(0.0) / rate
+            }
+            None => needed_pre as f64 * step,
+        },
+        preview_binds,
+        preview: settings.preview,
+        zeros,
+        unstable_zeros,
+        tails,
+        predicted_preview_error,
+        tail_tolerance: tol,
+    })
+}
+
+/// The tracking error a binding preview costs, from the linear model: the plant from the difference
+/// of its initial state (at rest) and the full solution's state at the first sample, driven by the
+/// difference `delta_u` of the inputs (RK4 at `step`, inputs linear between the samples).
+#[allow(clippy::too_many_arguments)]
+fn predict(
+    lin: &LinearPlant,
+    inversion: &mut LinearInversion,
+    q: &DMatrix<f64>,
+    first_full: &DVector<f64>,
+    x_rest: &DVector<f64>,
+    w0: &[f64],
+    delta_u: &[f64],
+    step: f64,
+    cancel: &Cancel,
+) -> Result<Vec<f64>, NoncausalError> {
+    let n = lin.mass().nrows();
+    let m = lin.input().ncols();
+    let k = n - m;
+    // Positions and velocities of both states in q, then z = Q q. At rest y' = 0.
+    let mut q_full = DVector::zeros(n);
+    let mut q_rest = DVector::zeros(n);
+    inversion.coordinates(first_full, &w0[..m], &mut q_full);
+    inversion.coordinates(x_rest, &w0[..m], &mut q_rest);
+    let mut vel = DVector::zeros(2 * k);
+    vel.rows_mut(0, k).copy_from(&first_full.rows(k, k));
+    let mut qd_full = DVector::zeros(n);
+    inversion.coordinates(&vel, &vec![0.0; m], &mut qd_full);
+    let mut state = DVector::zeros(2 * n);
+    state.rows_mut(0, n).copy_from(&(q * (&q_rest - &q_full)));
+    state.rows_mut(n, n).copy_from(&(q * (-qd_full)));
+    let lu = lin.mass().clone().lu();
+    let mut a = DMatrix::zeros(2 * n, 2 * n);
+    a.view_mut((0, n), (n, n)).fill_with_identity();
+    let (Some(mk), Some(mc), Some(mb)) = (
+        lu.solve(lin.stiffness()),
+        lu.solve(lin.damping()),
+        lu.solve(lin.input()),
+    ) else {
+        return Err(InversionError::Model(ModelError::NotPositiveDefinite { name: "mass" }).into());
+    };
+    a.view_mut((n, 0), (n, n)).copy_from(&-mk);
+    a.view_mut((n, n), (n, n)).copy_from(&-mc);
+    let mut e = DMatrix::zeros(2 * n, m);
+    e.view_mut((n, 0), (n, m)).copy_from(&mb);
+    let mut rk = LtiRk4::new(&a, &e, step);
+    let c = lin.output_matrix();
+    let mut worst = vec![0.0f64; m];
+    let observe = |state: &DVector<f64>, worst: &mut Vec<f64>| {
+        let y = c * state.rows(0, n);
+        for (w, v) in worst.iter_mut().zip(y.iter()) {
+            *w = w.max(v.abs());
+        }
+    };
+    observe(&state, &mut worst);
+    let count = delta_u.len() / m.max(1);
+    for i in 0..count.saturating_sub(1) {
+        let (w0, wh, w1) = rk.inputs_mut();
+        for r in 0..m {
+            let a0 = delta_u[i * m + r];
+            let a1 = delta_u[(i + 1) * m + r];
+            w0[r] = a0;
+            wh[r] = 0.5 * (a0 + a1);
+            w1[r] = a1;
+        }
+        rk.step(&mut state);
+        observe(&state, &mut worst);
+        cancel.check()?;
+    }
+    Ok(worst)
+}
+
+/// Eigenvalues of `a` (real Schur form), the unstable first; `None` if they do not converge.
+fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
+    if a.nrows() == 0 {
+        return Some(Vec::new());
+    }
+    let schur = nalgebra::linalg::Schur::try_new(a.clone(), 1e-14, 20_000)?;
+    let mut z: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
+    if z.iter().any(|p| !p.re.is_finite() || !p.im.is_finite()) {
+        return None;
+    }
+    z.sort_by(|a, b| b.re.total_cmp(&a.re).then(b.im.total_cmp(&a.im)));
+    Some(z)
+}
