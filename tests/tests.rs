@@ -27,3 +27,9 @@ mod cli;
 /// Noncausal stable inversion with pre-actuation and finite preview (issue 16), checked by an
 /// independent FFT-based inversion; the causal start at the internal dynamics' own equilibrium.
 mod noncausal;
+
+/// Every request in `examples/` through `tiptrack run`, the endpoint named by the file's prefix.
+mod examples_cli;
+
+/// The documents hold together: "ERRATA item N" citations and relative links in README.md and docs/.
+mod docs_links;
