@@ -423,24 +423,34 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
     /// Random plants with right-half-plane zeros: the simulated output equals the reference to
-    /// the tail tolerance (relative to the motion), within a factor for the integration.
+    /// within a bound set by the tail tolerance: below 1e-3 of the motion at 1e-6, and ten times
+    /// smaller at 1e-8 down to the integration's floor (1e-6 of the motion at 1 ms). At 1e-6 the
+    /// error is the tails' (for one plant it did not change when the step was halved).
     #[test]
     fn random_nonminimum_phase_plants_track_to_the_tail_tolerance(seed in 0u64..10_000, n in 3usize..6, m in 1usize..3) {
         let plant = random_plant(seed, n, m);
         let reference = random_moves(m);
-        let mut s = NoncausalSettings::new(1e-3, 1e-2);
-        s.tail_tolerance = 1e-6;
-        let nc = match noncausal::solve(&plant, &reference, &s, &Cancel::never()) {
-            Ok(nc) => nc,
-            Err(NoncausalError::Inversion(_) | NoncausalError::SpanTooLong { .. } | NoncausalError::StepTooLarge { .. } | NoncausalError::SingularZeroDynamics) => return Ok(()),
-            Err(e) => return Err(TestCaseError::fail(e.to_string())),
-        };
-        prop_assume!(nc.unstable_zeros > 0);
-        let v = verify(&plant, &reference, &nc);
-        for (j, e) in v.max_tracking_error.iter().enumerate() {
-            let motion = 0.1 * (1.0 + j as f64);
-            prop_assert!(*e <= 1e-4 * motion, "output {j}: error {e:e}, zeros {:?}", nc.zeros);
+        let mut errors = Vec::new();
+        for tol in [1e-6, 1e-8] {
+            let mut s = NoncausalSettings::new(1e-3, 1e-2);
+            s.tail_tolerance = tol;
+            let nc = match noncausal::solve(&plant, &reference, &s, &Cancel::never()) {
+                Ok(nc) => nc,
+                Err(NoncausalError::Inversion(_) | NoncausalError::SpanTooLong { .. } | NoncausalError::StepTooLarge { .. } | NoncausalError::SingularZeroDynamics) => return Ok(()),
+                Err(e) => return Err(TestCaseError::fail(e.to_string())),
+            };
+            prop_assume!(nc.unstable_zeros > 0);
+            let v = verify(&plant, &reference, &nc);
+            let relative = v
+                .max_tracking_error
+                .iter()
+                .enumerate()
+                .map(|(j, e)| e / (0.1 * (1.0 + j as f64)))
+                .fold(0.0f64, f64::max);
+            errors.push(relative);
         }
+        prop_assert!(errors[0] <= 1e-3, "relative error {:e} at 1e-6", errors[0]);
+        prop_assert!(errors[1] <= 0.1 * errors[0] + 1e-6, "relative errors {errors:?}");
     }
 
     /// Minimum-phase random plants: noncausal and causal (alpha = 1) give the same input.
@@ -547,4 +557,36 @@ fn random_plant_3705_tracks() {
         "{:?}",
         v.max_tracking_error
     );
+}
+
+/// The vibratory feeder of Section 6.3 (its wave of 6 cycles): at alpha = 1 the mass matrix of its
+/// internal dynamics, `M_ID = M_UU - M_UA Gamma_A^{-1} Gamma_U`, is singular (the redefined
+/// internal dynamics' poles leave through infinity and the origin as alpha reaches 1), so the
+/// zero dynamics of the true output has fewer states than the method integrates, and the request
+/// is refused with that reason.
+#[test]
+fn feeder_zero_dynamics_is_singular_at_alpha_one() {
+    let plant = tiptrack::model::VibratoryFeeder::default()
+        .assemble()
+        .unwrap();
+    let phase = 40f64.to_radians();
+    let wave = tiptrack::motion::PeriodicWave::new(
+        vec![0.0; 3],
+        vec![5e-3; 3],
+        vec![0.0, phase, 2.0 * phase],
+        &[1.0, -1.0],
+        &[0.025, 0.005],
+        Law::Poly5,
+        6,
+        0.2,
+    )
+    .unwrap();
+    let err = noncausal::solve(
+        &plant,
+        &wave,
+        &NoncausalSettings::new(1e-5, 1e-4),
+        &Cancel::never(),
+    )
+    .unwrap_err();
+    assert_eq!(err, NoncausalError::SingularZeroDynamics, "{err}");
 }

@@ -43,6 +43,7 @@ use super::{AlphaChoice, Feedforward, InternalDynamics, InversionError, Mode, Pa
 use crate::cancel::{Cancel, Stopped};
 use crate::model::{LinearPlant, ModelError, Plant};
 use crate::motion::{Kinematics, Reference};
+use crate::numeric::lti::matvec;
 use crate::numeric::rk4::rk4_amplification;
 use crate::numeric::LtiRk4;
 
@@ -477,15 +478,14 @@ pub fn solve(
     }
 
     // Ranges of x and u over the reference's span set the scale of the tails.
-    let compose = |s: &[f64], u: &[f64], x: &mut DVector<f64>| {
-        x.fill(0.0);
-        for (c, &v) in s.iter().enumerate() {
-            x.axpy(v, &v_s.column(c), 1.0);
-        }
-        for (c, &v) in u.iter().enumerate() {
-            x.axpy(v, &v_u.column(c), 1.0);
-        }
+    // x = V [xi_s; xi_u], one matrix-vector product (V column-major).
+    let v_all = sp.v.clone();
+    let compose = |s: &[f64], u: &[f64], buf: &mut [f64], x: &mut DVector<f64>| {
+        buf[..ns].copy_from_slice(s);
+        buf[ns..].copy_from_slice(u);
+        matvec(v_all.as_slice(), nx, buf, x.as_mut_slice());
     };
+    let mut xbuf = vec![0.0; nx];
     let mut x = DVector::zeros(nx);
     let mut u = DVector::zeros(m);
     let mut lo = (vec![f64::INFINITY; nx], vec![f64::INFINITY; m]);
@@ -494,6 +494,7 @@ pub fn solve(
         compose(
             &xi_s[i * ns..(i + 1) * ns],
             &xi_u[i * nu..(i + 1) * nu],
+            &mut xbuf,
             &mut x,
         );
         inversion.force(&x, &w_grid[i * nw..(i + 1) * nw], &mut u);
@@ -521,7 +522,7 @@ pub fn solve(
     let mut du = DVector::zeros(m);
     let mut tail_du = DVector::zeros(m);
     let mut tail = |dxv: &DVector<f64>, inv: &mut LinearInversion| {
-        inv.force(dxv, &vec![0.0; nw], &mut tail_du);
+        inv.force(dxv, &zero_w, &mut tail_du);
         (amax(tail_du.as_slice()) / range_u).max(amax(dxv.as_slice()) / range_x)
     };
     let tol = settings.tail_tolerance;
@@ -537,38 +538,46 @@ pub fn solve(
 
     // Pre-actuation: the unstable part backward with w(0) held; xi_u(-j step) = rest + d_j.
     let preview_steps = settings.preview.map(|p| (p / step + 1e-9).floor() as usize);
+    // The deviation from the rest state evolves by the transition matrix alone (RK4's fixed point
+    // under a constant input is the exact rest state); the tail is checked every output step.
+    let p_back = bwd.transition().clone_owned();
     let mut pre_dev: Vec<f64> = Vec::new();
-    let mut d = DVector::from_column_slice(&xi_u[..nu]) - &rest_u0;
+    let mut d: Vec<f64> = xi_u[..nu]
+        .iter()
+        .zip(rest_u0.iter())
+        .map(|(a, b)| a - b)
+        .collect();
+    let mut d_next = vec![0.0; nu];
     let mut cut = None;
+    let mut pre_tail = 0.0;
     let needed_pre = {
         let mut j = 0;
         loop {
-            dx.gemv(1.0, &v_u, &d, 0.0);
-            if tail(&dx, &mut inversion) <= tol {
-                break j;
+            if j % ratio == 0 {
+                matvec(v_u.as_slice(), nx, &d, dx.as_mut_slice());
+                let reached = tail(&dx, &mut inversion);
+                if reached <= tol {
+                    pre_tail = reached;
+                    break j;
+                }
+                if preview_steps.is_some_and(|p| j >= p) {
+                    // The preview binds: the truncation below sets the rest. The span the
+                    // tolerance would ask is estimated from the slowest unstable zero's decay.
+                    cut = Some(reached);
+                    break j;
+                }
+                if j >= max_steps {
+                    return Err(NoncausalError::SpanTooLong {
+                        which: "pre",
+                        max_span: settings.max_span,
+                        tolerance: tol,
+                        slowest: slowest(true),
+                    });
+                }
             }
-            if preview_steps.is_some_and(|p| j >= p) && j % ratio == 0 {
-                // The preview binds: the truncation below sets the rest. The span the tolerance
-                // would ask is estimated from the slowest unstable zero's decay.
-                cut = Some(tail(&dx, &mut inversion));
-                break j;
-            }
-            if j >= max_steps {
-                return Err(NoncausalError::SpanTooLong {
-                    which: "pre",
-                    max_span: settings.max_span,
-                    tolerance: tol,
-                    slowest: slowest(true),
-                });
-            }
-            let (b0, bh, b1) = bwd.inputs_mut();
-            b0.copy_from_slice(&w0);
-            bh.copy_from_slice(&w0);
-            b1.copy_from_slice(&w0);
-            let mut full = &d + &rest_u0;
-            bwd.step(&mut full);
-            d = full - &rest_u0;
-            pre_dev.extend(d.iter().copied());
+            matvec(p_back.as_slice(), nu, &d, &mut d_next);
+            std::mem::swap(&mut d, &mut d_next);
+            pre_dev.extend_from_slice(&d);
             j += 1;
             cancel.check()?;
         }
@@ -579,42 +588,37 @@ pub fn solve(
         _ => needed_pre.div_ceil(ratio) * ratio,
     };
     // xi_u on the full span: the deviations before 0 (index `pre_steps - j` is `-j step`).
-    let dev_at = |j: usize| -> DVector<f64> {
-        if j == 0 {
-            DVector::zeros(nu)
-        } else if j <= pre_dev.len() / nu.max(1) && nu > 0 {
-            DVector::from_column_slice(&pre_dev[(j - 1) * nu..j * nu])
-        } else {
-            DVector::zeros(nu)
-        }
-    };
-
     // Post-actuation: the stable part forward with w(T) held.
+    let p_fwd = fwd.transition().clone_owned();
+    let mut post_tail: f64;
     let mut post_dev: Vec<f64> = Vec::new();
-    let mut d = DVector::from_column_slice(&xi_s[steps * ns..]) - &rest_s_end;
+    let mut d: Vec<f64> = xi_s[steps * ns..]
+        .iter()
+        .zip(rest_s_end.iter())
+        .map(|(a, b)| a - b)
+        .collect();
+    let mut d_next = vec![0.0; ns];
     let needed_post = {
         let mut j = 0;
         loop {
-            dx.gemv(1.0, &v_s, &d, 0.0);
-            if tail(&dx, &mut inversion) <= tol && j % ratio == 0 {
-                break j;
+            if j % ratio == 0 {
+                matvec(v_s.as_slice(), nx, &d, dx.as_mut_slice());
+                post_tail = tail(&dx, &mut inversion);
+                if post_tail <= tol {
+                    break j;
+                }
+                if j >= max_steps {
+                    return Err(NoncausalError::SpanTooLong {
+                        which: "post",
+                        max_span: settings.max_span,
+                        tolerance: tol,
+                        slowest: slowest(false),
+                    });
+                }
             }
-            if j >= max_steps {
-                return Err(NoncausalError::SpanTooLong {
-                    which: "post",
-                    max_span: settings.max_span,
-                    tolerance: tol,
-                    slowest: slowest(false),
-                });
-            }
-            let (b0, bh, b1) = fwd.inputs_mut();
-            b0.copy_from_slice(&w_end);
-            bh.copy_from_slice(&w_end);
-            b1.copy_from_slice(&w_end);
-            let mut full = &d + &rest_s_end;
-            fwd.step(&mut full);
-            d = full - &rest_s_end;
-            post_dev.extend(d.iter().copied());
+            matvec(p_fwd.as_slice(), ns, &d, &mut d_next);
+            std::mem::swap(&mut d, &mut d_next);
+            post_dev.extend_from_slice(&d);
             j += 1;
             cancel.check()?;
         }
@@ -638,7 +642,13 @@ pub fn solve(
     let full_at = |g: usize, xs: &mut DVector<f64>, xu: &mut DVector<f64>| {
         if g < pre_steps {
             xs.copy_from(&rest_s0);
-            xu.copy_from(&(&rest_u0 + dev_at(pre_steps - g)));
+            xu.copy_from(&rest_u0);
+            let j = pre_steps - g;
+            if j * nu <= pre_dev.len() {
+                for (x, d) in xu.iter_mut().zip(&pre_dev[(j - 1) * nu..j * nu]) {
+                    *x += d;
+                }
+            }
         } else if g - pre_steps <= steps {
             let i = g - pre_steps;
             xs.copy_from_slice(&xi_s[i * ns..(i + 1) * ns]);
@@ -646,8 +656,10 @@ pub fn solve(
         } else {
             let j = g - pre_steps - steps;
             xs.copy_from(&rest_s_end);
-            if j > 0 && j * ns <= post_dev.len() {
-                *xs += DVector::from_column_slice(&post_dev[(j - 1) * ns..j * ns]);
+            if j * ns <= post_dev.len() {
+                for (x, d) in xs.iter_mut().zip(&post_dev[(j - 1) * ns..j * ns]) {
+                    *x += d;
+                }
             }
             xu.copy_from(&rest_u_end);
         }
@@ -666,7 +678,11 @@ pub fn solve(
             base = &base * &base;
             e >>= 1;
         }
-        Some((np, pn))
+        // b = -A_u^{-1} E_u w as one map.
+        let rest_map = au_lu
+            .solve(&(-&sp.e_u))
+            .ok_or(NoncausalError::SingularZeroDynamics)?;
+        Some((np, pn, rest_map))
     } else {
         None
     };
@@ -687,23 +703,28 @@ pub fn solve(
     let mut xs_ahead = DVector::zeros(ns);
     let mut xu_ahead = DVector::zeros(nu);
     let mut first_full = DVector::zeros(nx);
+    let mut xu = DVector::zeros(nu);
+    let mut corr = DVector::zeros(nu);
+    let mut wbuf = DVector::zeros(nw);
     for g in 0..=total {
         full_at(g, &mut xs_full, &mut xu_full);
-        let mut xu = xu_full.clone();
-        if let Some((np, pn)) = &truncation {
+        xu.copy_from(&xu_full);
+        if let Some((np, pn, rest_map)) = &truncation {
             // Beyond the end the reference is held and the correction vanishes.
             let ahead = g + np;
             if ahead <= total {
                 full_at(ahead, &mut xs_ahead, &mut xu_ahead);
-                let b = rest(&au_lu, &sp.e_u, w_at(ahead));
-                xu += pn * (b - &xu_ahead);
+                wbuf.copy_from_slice(w_at(ahead));
+                xu_ahead.gemv(-1.0, rest_map, &wbuf, 1.0);
+                corr.gemv(-1.0, pn, &xu_ahead, 0.0);
+                xu += &corr;
             }
-            compose(xs_full.as_slice(), xu_full.as_slice(), &mut dx);
+            compose(xs_full.as_slice(), xu_full.as_slice(), &mut xbuf, &mut dx);
             if g == 0 {
                 first_full.copy_from(&dx);
             }
         }
-        compose(xs_full.as_slice(), xu.as_slice(), &mut x);
+        compose(xs_full.as_slice(), xu.as_slice(), &mut xbuf, &mut x);
         let w = w_at(g);
         inversion.force(&x, w, &mut u);
         if !u.iter().chain(x.iter()).all(|v| v.is_finite()) {
@@ -739,37 +760,17 @@ pub fn solve(
         }
         cancel.check()?;
     }
-    let tails = {
-        compose(
-            DVector::<f64>::zeros(ns).as_slice(),
-            dev_at(pre_steps.min(needed_pre)).as_slice(),
-            &mut dx,
-        );
-        let first = if preview_binds {
-            0.0
-        } else {
-            tail(&dx, &mut inversion)
-        };
-        let last = if post_steps > 0 && post_dev.len() >= post_steps * ns {
-            let dl = DVector::from_column_slice(&post_dev[(post_steps - 1) * ns..post_steps * ns]);
-            dx.gemv(1.0, &v_s, &dl, 0.0);
-            tail(&dx, &mut inversion)
-        } else {
-            dx.gemv(
-                1.0,
-                &v_s,
-                &(DVector::from_column_slice(&xi_s[steps * ns..]) - &rest_s_end),
-                0.0,
-            );
-            tail(&dx, &mut inversion)
-        };
-        (first, last)
-    };
+    let tails = (if preview_binds { 0.0 } else { pre_tail }, post_tail);
 
     // The plant at rest in the equilibrium of y(0) (the rest state of the zero dynamics at alpha = 1
     // is the plant's static equilibrium).
     let mut x_rest = DVector::zeros(nx);
-    compose(rest_s0.as_slice(), rest_u0.as_slice(), &mut x_rest);
+    compose(
+        rest_s0.as_slice(),
+        rest_u0.as_slice(),
+        &mut xbuf,
+        &mut x_rest,
+    );
     inversion.coordinates(&x_rest, &w0[..m], &mut qv);
     let mut initial_state = DVector::zeros(n);
     initial_state.gemv(1.0, q, &qv, 0.0);
