@@ -27,6 +27,10 @@ mod crane_metrics;
 /// The `tiptrack` command: `run`, `endpoints`, `openapi`, and serving with no arguments.
 mod cli;
 
+/// Noncausal stable inversion with pre-actuation and finite preview (issue 16), checked by an
+/// independent FFT-based inversion; the causal start at the internal dynamics' own equilibrium.
+mod noncausal;
+
 /// Every request in `examples/` through `tiptrack run`, the endpoint named by the file's prefix.
 mod examples_cli;
 
