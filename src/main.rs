@@ -74,17 +74,28 @@ fn serve(args: &[String]) -> ExitCode {
         Ok(a) => a,
         Err(e) => return usage_error(&format!("bad address `{addr}`: {e}")),
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "tiptrack=info,tower_http=info".into()),
-        )
-        .init();
-    let rt = tokio::runtime::Builder::new_multi_thread()
+    if let Err(e) = init_logging() {
+        eprintln!("tiptrack: {e}");
+        return ExitCode::from(2);
+    }
+    let (config, settings) = match config_from_env() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("tiptrack: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let rt = match tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
-        .expect("tokio runtime");
-    rt.block_on(async move {
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("tiptrack: cannot start the runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let code = rt.block_on(async move {
         let listener = match tokio::net::TcpListener::bind(addr).await {
             Ok(l) => l,
             Err(e) => {
@@ -92,19 +103,26 @@ fn serve(args: &[String]) -> ExitCode {
                 return ExitCode::FAILURE;
             }
         };
+        let addr = listener.local_addr().unwrap_or(addr);
         tracing::info!(%addr, "tiptrack listening; docs at http://{addr}/docs");
-        let config = match config_from_env() {
-            Ok(c) => c,
-            Err(e) => {
-                eprintln!("tiptrack: {e}");
-                return ExitCode::from(2);
-            }
-        };
-        tracing::info!(?config, "limits");
-        match axum::serve(listener, http::app_with(config))
-            .with_graceful_shutdown(shutdown_signal())
-            .await
-        {
+        if config.token.is_some() {
+            tracing::info!("bearer token required (TIPTRACK_TOKEN)");
+        } else if !addr.ip().is_loopback() {
+            tracing::warn!(%addr, "listening beyond loopback without TIPTRACK_TOKEN");
+        }
+        tracing::info!(
+            body_limit = config.body_limit,
+            max_steps = config.max_steps,
+            time_limit_seconds = config.time_limit.as_secs_f64(),
+            max_concurrent = config.max_concurrent,
+            cors_origins = ?config.cors_origins,
+            ?settings,
+            "limits"
+        );
+        let state = http::AppState::new(config, http::Running::new());
+        let running = state.running().clone();
+        let app = http::app_with_state(state);
+        match http::serve(listener, app, running, settings, shutdown_signal()).await {
             Ok(()) => {
                 tracing::info!("tiptrack stopped");
                 ExitCode::SUCCESS
@@ -114,12 +132,40 @@ fn serve(args: &[String]) -> ExitCode {
                 ExitCode::FAILURE
             }
         }
-    })
+    });
+    // A computation that ignored its cancellation still holds a blocking thread: do not wait.
+    rt.shutdown_timeout(std::time::Duration::from_millis(100));
+    code
+}
+
+/// Logs on standard output: `TIPTRACK_LOG_FORMAT=json` for one JSON object a line, otherwise
+/// text, with colours only on a terminal. `RUST_LOG` filters (default `tiptrack=info`).
+fn init_logging() -> Result<(), String> {
+    use std::io::IsTerminal;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| "tiptrack=info".into());
+    let format = std::env::var("TIPTRACK_LOG_FORMAT").unwrap_or_else(|_| "text".into());
+    let builder = tracing_subscriber::fmt().with_env_filter(filter);
+    match format.as_str() {
+        "json" => builder
+            .json()
+            .flatten_event(true)
+            .with_current_span(false)
+            .try_init(),
+        "text" | "" => builder
+            .with_ansi(std::io::stdout().is_terminal())
+            .try_init(),
+        other => return Err(format!("TIPTRACK_LOG_FORMAT={other}: use text or json")),
+    }
+    .map_err(|e| format!("cannot start logging: {e}"))
 }
 
 /// Service limits from the environment: `TIPTRACK_BODY_LIMIT` (bytes), `TIPTRACK_MAX_STEPS`,
-/// `TIPTRACK_TIME_LIMIT` (seconds), `TIPTRACK_MAX_CONCURRENT`.
-fn config_from_env() -> Result<http::Config, String> {
+/// `TIPTRACK_TIME_LIMIT` (seconds), `TIPTRACK_MAX_CONCURRENT`, `TIPTRACK_TOKEN`,
+/// `TIPTRACK_CORS_ORIGINS` (comma-separated), and the connection timeouts (seconds)
+/// `TIPTRACK_HEADER_TIMEOUT`, `TIPTRACK_BODY_TIMEOUT`, `TIPTRACK_IDLE_TIMEOUT`,
+/// `TIPTRACK_SHUTDOWN_GRACE`.
+fn config_from_env() -> Result<(http::Config, http::ServerSettings), String> {
     fn var<T: std::str::FromStr>(name: &str) -> Result<Option<T>, String> {
         match std::env::var(name) {
             Ok(v) => v
@@ -136,16 +182,61 @@ fn config_from_env() -> Result<http::Config, String> {
     if let Some(v) = var("TIPTRACK_MAX_STEPS")? {
         c.max_steps = v;
     }
-    if let Some(v) = var::<f64>("TIPTRACK_TIME_LIMIT")? {
-        if !(v > 0.0 && v.is_finite()) {
-            return Err("TIPTRACK_TIME_LIMIT must be a positive number of seconds".into());
+    let seconds = |name: &str| -> Result<Option<std::time::Duration>, String> {
+        match var::<f64>(name)? {
+            Some(v) if v > 0.0 && v.is_finite() && v < 1e9 => {
+                Ok(Some(std::time::Duration::from_secs_f64(v)))
+            }
+            Some(_) => Err(format!("{name} must be a positive number of seconds")),
+            None => Ok(None),
         }
-        c.time_limit = std::time::Duration::from_secs_f64(v);
+    };
+    if let Some(v) = seconds("TIPTRACK_TIME_LIMIT")? {
+        c.time_limit = v;
     }
     if let Some(v) = var::<usize>("TIPTRACK_MAX_CONCURRENT")? {
         c.max_concurrent = v.max(1);
     }
-    Ok(c)
+    if let Ok(t) = std::env::var("TIPTRACK_TOKEN") {
+        let t = t.trim().to_string();
+        if !t.is_empty() {
+            c.token = Some(t);
+        }
+    }
+    if let Ok(list) = std::env::var("TIPTRACK_CORS_ORIGINS") {
+        c.cors_origins = list
+            .split(',')
+            .map(|o| o.trim().trim_end_matches('/').to_string())
+            .filter(|o| !o.is_empty())
+            .collect();
+        if let Some(bad) = c
+            .cors_origins
+            .iter()
+            .find(|o| !(o.starts_with("http://") || o.starts_with("https://")))
+        {
+            return Err(format!(
+                "TIPTRACK_CORS_ORIGINS: `{bad}` is not an origin (scheme://host[:port])"
+            ));
+        }
+    }
+    if let Some(v) = seconds("TIPTRACK_BODY_TIMEOUT")? {
+        c.body_timeout = v;
+    }
+    let mut s = http::ServerSettings::default();
+    if let Some(v) = seconds("TIPTRACK_HEADER_TIMEOUT")? {
+        s.header_read_timeout = v;
+    }
+    if let Some(v) = seconds("TIPTRACK_IDLE_TIMEOUT")? {
+        s.idle_timeout = v;
+    }
+    if let Some(v) = seconds("TIPTRACK_SHUTDOWN_GRACE")? {
+        s.grace = v;
+    }
+    // A client waits silently for its answer: the idle timeout must not cut it off.
+    s.idle_timeout = s
+        .idle_timeout
+        .max(c.time_limit + std::time::Duration::from_secs(5));
+    Ok((c, s))
 }
 
 async fn shutdown_signal() {
@@ -165,7 +256,7 @@ async fn shutdown_signal() {
         _ = ctrl_c => {},
         _ = term => {},
     }
-    tracing::info!("shutting down: finishing requests in flight");
+    tracing::info!("shutdown signal received");
 }
 
 fn run(args: &[String]) -> ExitCode {

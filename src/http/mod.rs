@@ -29,7 +29,9 @@ macro_rules! post_endpoint {
                     (String = "text/csv"),
                     (String = "image/svg+xml"))),
                 (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+                (status = 401, description = "Missing or wrong bearer token (only when the service has one)", body = Problem, content_type = "application/problem+json"),
                 (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
+                (status = 415, description = "The body is not declared `application/json`", body = Problem, content_type = "application/problem+json"),
                 (status = 422, description = $invalid, body = Problem, content_type = "application/problem+json"),
                 (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
             )
@@ -47,8 +49,12 @@ macro_rules! post_endpoint {
 
 pub mod crane;
 pub mod feedforward;
+pub mod metrics;
+pub mod middleware;
 pub mod problem;
 pub mod receptance;
+pub mod running;
+pub mod server;
 pub mod shaping;
 
 use std::sync::Arc;
@@ -62,8 +68,9 @@ use axum::response::{IntoResponse, Response};
 use axum::Router;
 use serde::Deserialize;
 use tokio::sync::Semaphore;
-use tower_http::trace::{DefaultMakeSpan, DefaultOnResponse, TraceLayer};
-use tracing::Level;
+use tower_http::compression::CompressionLayer;
+use tower_http::cors::{AllowOrigin, CorsLayer};
+use tower_http::timeout::RequestBodyTimeoutLayer;
 use utoipa::{IntoParams, OpenApi};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -71,6 +78,8 @@ use utoipa_swagger_ui::SwaggerUi;
 
 use crate::api::{self, ApiError, Budget, Endpoint, Format};
 pub use problem::{FieldError, Problem};
+pub use running::Running;
+pub use server::{serve, ServerSettings};
 
 /// Run an endpoint on a raw JSON body: what the CLI calls for `tiptrack run NAME`.
 pub type RunFn = fn(&[u8], Format, &Budget) -> Result<(String, &'static str), ApiError>;
@@ -99,6 +108,12 @@ pub struct Config {
     pub time_limit: Duration,
     /// Computations running at once; further requests get 503.
     pub max_concurrent: usize,
+    /// Bearer token every request but the probes and `/metrics` must carry (`TIPTRACK_TOKEN`).
+    pub token: Option<String>,
+    /// Origins allowed cross-origin requests (`TIPTRACK_CORS_ORIGINS`); none: no CORS headers.
+    pub cors_origins: Vec<String>,
+    /// Time a client has to send its whole body once the head arrived; 408 after.
+    pub body_timeout: Duration,
 }
 
 impl Default for Config {
@@ -110,6 +125,9 @@ impl Default for Config {
             max_concurrent: 2 * std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(2),
+            token: None,
+            cors_origins: Vec::new(),
+            body_timeout: Duration::from_secs(10),
         }
     }
 }
@@ -119,7 +137,45 @@ impl Default for Config {
 pub struct AppState {
     config: Arc<Config>,
     slots: Arc<Semaphore>,
+    running: Arc<Running>,
+    metrics: Arc<metrics::Metrics>,
 }
+
+impl AppState {
+    /// State for `config`, with `running` as the registry of computations (shared with the
+    /// server's shutdown).
+    pub fn new(config: Config, running: Arc<Running>) -> Self {
+        AppState {
+            slots: Arc::new(Semaphore::new(config.max_concurrent)),
+            config: Arc::new(config),
+            running,
+            metrics: Arc::default(),
+        }
+    }
+
+    /// The registry of running computations.
+    pub fn running(&self) -> &Arc<Running> {
+        &self.running
+    }
+
+    fn gauges(&self) -> metrics::Gauges {
+        let total = self.config.max_concurrent;
+        let free = self.slots.available_permits();
+        metrics::Gauges {
+            slots_total: total,
+            slots_in_use: total.saturating_sub(free),
+            running: self.running.len(),
+            wedged: self.running.wedged(WEDGED_MARGIN),
+            ready: free > 0 && !self.running.is_draining(),
+        }
+    }
+}
+
+/// A computation this long past its time limit counts as wedged (it does not check its `Cancel`).
+pub const WEDGED_MARGIN: Duration = Duration::from_secs(1);
+/// The handler answers 503 this long after the time limit even if the computation has not
+/// stopped (its slot stays held until it does; `/readyz` reports it as wedged).
+pub const ANSWER_MARGIN: Duration = Duration::from_millis(500);
 
 #[derive(OpenApi)]
 #[openapi(
@@ -135,13 +191,15 @@ pub struct AppState {
         (name = "receptance", description = "Receptance-designed feedback gains for systems with time delay (thesis Chapter 3)"),
         (name = "service", description = "Health and documentation")
     ),
-    components(schemas(Problem, FieldError))
+    components(schemas(Problem, FieldError, Readiness))
 )]
 struct ApiDoc;
 
 fn api_router() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(healthz))
+        .routes(routes!(readyz))
+        .routes(routes!(metrics_text))
         .routes(routes!(crane::plan))
         .routes(routes!(shaping::shapers))
         .routes(routes!(shaping::shape))
@@ -164,28 +222,104 @@ pub fn app() -> Router {
 
 /// The application with the given limits.
 pub fn app_with(config: Config) -> Router {
-    let state = AppState {
-        slots: Arc::new(Semaphore::new(config.max_concurrent)),
-        config: Arc::new(config.clone()),
-    };
+    app_with_state(AppState::new(config, Running::new()))
+}
+
+/// The application on a given state (the server shares its registry of computations).
+pub fn app_with_state(state: AppState) -> Router {
+    let config = Arc::clone(&state.config);
     let (router, doc) = api_router().split_for_parts();
-    router
+    let router = router
+        .route_layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            middleware::json_only,
+        ))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", doc))
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(config.body_limit))
-        .layer(
-            TraceLayer::new_for_http()
-                .make_span_with(DefaultMakeSpan::new().level(Level::INFO))
-                .on_request(())
-                .on_response(DefaultOnResponse::new().level(Level::INFO)),
+        .layer(RequestBodyTimeoutLayer::new(config.body_timeout))
+        .layer(CompressionLayer::new().gzip(true))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            middleware::authorize,
+        ))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            middleware::observe,
+        ))
+        .layer(axum::middleware::from_fn(middleware::finish));
+    let router = if config.cors_origins.is_empty() {
+        router
+    } else {
+        let origins: Vec<header::HeaderValue> = config
+            .cors_origins
+            .iter()
+            .filter_map(|o| header::HeaderValue::from_str(o).ok())
+            .collect();
+        router.layer(
+            CorsLayer::new()
+                .allow_origin(AllowOrigin::list(origins))
+                .allow_methods([axum::http::Method::GET, axum::http::Method::POST])
+                .allow_headers([header::CONTENT_TYPE, header::AUTHORIZATION, header::ACCEPT])
+                .max_age(Duration::from_secs(600)),
         )
-        .with_state(state)
+    };
+    router.with_state(state)
 }
 
 /// Liveness: 200 while the service runs.
 #[utoipa::path(get, path = "/healthz", tag = "service", responses((status = 200, description = "The service is up", body = String, example = "ok")))]
 async fn healthz() -> &'static str {
     "ok"
+}
+
+/// Readiness of one replica.
+#[derive(Debug, serde::Serialize, utoipa::ToSchema)]
+pub struct Readiness {
+    /// Whether a computation sent now would get a slot.
+    pub ready: bool,
+    /// Computation slots.
+    pub slots_total: usize,
+    /// Slots held now.
+    pub slots_in_use: usize,
+    /// Computations running well past their time limit (they hold their slot until they stop).
+    pub wedged: usize,
+    /// Shutting down.
+    pub draining: bool,
+}
+
+/// Readiness: 200 while a computation slot is free, 503 while every slot is busy or wedged, or
+/// the service is shutting down.
+#[utoipa::path(get, path = "/readyz", tag = "service", responses(
+    (status = 200, description = "Ready for computations", body = Readiness),
+    (status = 503, description = "Every slot busy or wedged, or shutting down", body = Readiness)))]
+async fn readyz(State(state): State<AppState>) -> Response {
+    let g = state.gauges();
+    let r = Readiness {
+        ready: g.ready,
+        slots_total: g.slots_total,
+        slots_in_use: g.slots_in_use,
+        wedged: g.wedged,
+        draining: state.running.is_draining(),
+    };
+    let status = if r.ready {
+        StatusCode::OK
+    } else {
+        StatusCode::SERVICE_UNAVAILABLE
+    };
+    (status, axum::Json(r)).into_response()
+}
+
+/// Metrics in the Prometheus text format: requests by route and status, computation-time
+/// histograms, slots in use, rejections by reason, deadline hits.
+#[utoipa::path(get, path = "/metrics", tag = "service", responses(
+    (status = 200, description = "Prometheus text exposition (version 0.0.4)", body = String, content_type = "text/plain")))]
+async fn metrics_text(State(state): State<AppState>) -> Response {
+    (
+        [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
+        state.metrics.render(state.gauges()),
+    )
+        .into_response()
 }
 
 async fn not_found() -> Response {
@@ -233,11 +367,24 @@ pub async fn compute<E: Endpoint>(
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> Response {
+    if state.running.is_draining() {
+        state.metrics.reject("draining");
+        return unavailable(
+            "shutting-down",
+            "Shutting down",
+            "this replica is shutting down; retry on another",
+        );
+    }
     let body = match body {
         Ok(b) => b,
         Err(rejection) => {
             let status = rejection.status();
+            let timed_out = std::error::Error::source(&rejection)
+                .and_then(|e| e.source())
+                .is_some_and(|e| e.is::<tower_http::timeout::TimeoutError>())
+                || rejection.body_text().contains("timed out");
             let problem = if status == StatusCode::PAYLOAD_TOO_LARGE {
+                state.metrics.reject("body_too_large");
                 Problem::new(
                     status,
                     "body-too-large",
@@ -245,6 +392,18 @@ pub async fn compute<E: Endpoint>(
                     format!(
                         "the request body exceeds the limit of {} bytes",
                         state.config.body_limit
+                    ),
+                    vec![],
+                )
+            } else if timed_out {
+                state.metrics.reject("body_timeout");
+                Problem::new(
+                    StatusCode::REQUEST_TIMEOUT,
+                    "body-timeout",
+                    "Request body too slow",
+                    format!(
+                        "the request body did not arrive within {} s",
+                        state.config.body_timeout.as_secs_f64()
                     ),
                     vec![],
                 )
@@ -268,21 +427,50 @@ pub async fn compute<E: Endpoint>(
         Err(e) => return e.into_response(),
     };
     let Ok(permit) = state.slots.clone().try_acquire_owned() else {
-        return Problem::new(
-            StatusCode::SERVICE_UNAVAILABLE,
+        state.metrics.reject("overloaded");
+        return unavailable(
             "overloaded",
             "Service overloaded",
             "all computation slots are busy; retry shortly",
-            vec![],
-        )
-        .into_response();
+        );
     };
-    let budget = Budget::new(state.config.max_steps, state.config.time_limit);
-    let result = tokio::task::spawn_blocking(move || {
+    let limit = state.config.time_limit;
+    let cancel = crate::cancel::Cancel::with_limit(limit);
+    // Held by this future: when the client disconnects, hyper drops it and the work is cancelled.
+    let guard = running::CancelOnDrop::new(cancel.clone());
+    // Held by the blocking task with the slot: the registry lists what really still runs.
+    let registration = state.running.register(E::NAME, cancel.clone());
+    let budget = Budget::with_cancel(state.config.max_steps, cancel.clone());
+    let metrics = Arc::clone(&state.metrics);
+    let task = tokio::task::spawn_blocking(move || {
         let _permit = permit;
-        api::run::<E>(&body, format, &budget)
-    })
-    .await;
+        let _registration = registration;
+        let result = api::run::<E>(&body, format, &budget);
+        metrics.compute_time(E::NAME, budget.cancel().elapsed());
+        match &result {
+            Err(ApiError::Deadline { .. }) => metrics.deadline_hit(E::NAME),
+            Err(ApiError::Cancelled) => metrics.cancelled(E::NAME),
+            _ => {}
+        }
+        result
+    });
+    let result = match tokio::time::timeout(limit + ANSWER_MARGIN, task).await {
+        Ok(r) => r,
+        Err(_) => {
+            // The computation ignores its deadline: answer now, keep asking it to stop.
+            cancel.cancel();
+            state.metrics.deadline_hit(E::NAME);
+            tracing::warn!(
+                endpoint = E::NAME,
+                "computation did not stop at its time limit; answered 503, its slot stays busy until it stops"
+            );
+            return ApiError::Deadline {
+                limit_seconds: limit.as_secs_f64(),
+            }
+            .into_response();
+        }
+    };
+    guard.disarm();
     match result {
         Ok(Ok((body, media_type))) => ([(header::CONTENT_TYPE, media_type)], body).into_response(),
         Ok(Err(e)) => e.into_response(),
@@ -290,4 +478,19 @@ pub async fn compute<E: Endpoint>(
             ApiError::Internal(format!("{} computation failed: {join}", E::NAME)).into_response()
         }
     }
+}
+
+/// A 503 problem with `Retry-After: 1`.
+fn unavailable(slug: &str, title: &str, detail: &str) -> Response {
+    let mut res = Problem::new(
+        StatusCode::SERVICE_UNAVAILABLE,
+        slug,
+        title,
+        detail,
+        vec![],
+    )
+    .into_response();
+    res.headers_mut()
+        .insert(header::RETRY_AFTER, header::HeaderValue::from_static("1"));
+    res
 }
