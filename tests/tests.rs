@@ -23,3 +23,10 @@ mod shaping;
 
 /// The `tiptrack` command: `run`, `endpoints`, `openapi`, and serving with no arguments.
 mod cli;
+
+/// Faults and overload against the real binary on 127.0.0.1 (issue 10): SIGTERM with running
+/// computations, half-sent requests, disconnected clients, deadlines, 10x overload, token, CORS.
+mod faults;
+
+/// The middleware through the router: 415, problem+json 405, security headers, probes, gzip.
+mod middleware;

@@ -33,15 +33,14 @@ pub const OPEN_PATHS: [&str; 3] = ["/healthz", "/readyz", "/metrics"];
 
 /// Security headers on every response; problem+json for the router's empty 405 answers.
 pub async fn finish(req: Request, next: Next) -> Response {
+    let method = req.method().clone();
     let mut res = next.run(req).await;
     if res.status() == StatusCode::METHOD_NOT_ALLOWED
         && !res.headers().contains_key(header::CONTENT_TYPE)
     {
+        // The router adds `Allow` around each route, after this layer; keep it when present.
         let allow = res.headers().get(header::ALLOW).cloned();
-        let detail = match allow.as_ref().and_then(|a| a.to_str().ok()) {
-            Some(a) => format!("this path accepts {a}"),
-            None => "this path does not accept this method".into(),
-        };
+        let detail = format!("this path does not accept {method}; see the `Allow` header");
         res = Problem::new(
             StatusCode::METHOD_NOT_ALLOWED,
             "method-not-allowed",

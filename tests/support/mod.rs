@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod independent_crane;
+pub mod process;
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};

@@ -1,0 +1,480 @@
+//! Faults against the real binary on 127.0.0.1: SIGTERM with computations running, half-sent
+//! requests, clients that go away, computations past their time limit, and a bounded overload.
+//! Every loop here is bounded in count and time; every server is killed when its test ends.
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::time::{Duration, Instant};
+
+use serde_json::json;
+
+use crate::support::process::{eventually, example, example_with, head, request, Server};
+
+/// A crane plan that takes about 10 s alone and checks its `Cancel` while it runs (a 1500 s move
+/// at the 1 ms step, under the default step cap).
+fn long_plan() -> String {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&example("crane-plan-test1-circle-8s.json")).unwrap();
+    v["timing"]["duration"] = json!(1500.0);
+    v["output_step"] = json!(1.0);
+    v.to_string()
+}
+
+fn ready(server: &Server) -> bool {
+    request(
+        server.addr,
+        "GET",
+        "/readyz",
+        &[],
+        b"",
+        Duration::from_secs(2),
+    )
+    .map(|a| a.status == 200)
+    .unwrap_or(false)
+}
+
+fn metric(server: &Server, name: &str) -> f64 {
+    server.metrics().get(name).copied().unwrap_or(0.0)
+}
+
+#[test]
+fn a_computation_past_its_time_limit_answers_503_and_frees_its_slot() {
+    let server = Server::start(&[("TIPTRACK_TIME_LIMIT", "1"), ("TIPTRACK_MAX_CONCURRENT", "1")]);
+    let a = server.request(
+        "POST",
+        "/v1/crane/plan",
+        &long_plan(),
+        Duration::from_secs(30),
+    );
+    assert_eq!(a.status, 503, "{}", a.text());
+    assert_eq!(a.json()["type"], "https://tiptrack.dev/problems/deadline");
+    assert!(
+        a.elapsed < Duration::from_millis(1600),
+        "answered after {:?}, limit 1 s",
+        a.elapsed
+    );
+    assert!(
+        eventually(Duration::from_secs(1), || ready(&server)),
+        "the slot must be free after the deadline"
+    );
+    assert_eq!(
+        metric(&server, "tiptrack_deadline_hits_total{endpoint=\"crane/plan\"}"),
+        1.0
+    );
+    // The one slot serves the next request.
+    let ok = server.request(
+        "POST",
+        "/v1/crane/plan",
+        &example("crane-plan-test1-circle-8s.json"),
+        Duration::from_secs(30),
+    );
+    assert_eq!(ok.status, 200, "{}", ok.text());
+}
+
+#[test]
+fn a_computation_that_ignores_its_deadline_is_answered_at_the_deadline_anyway() {
+    // The receptance analysis of a huge delay: its stability search does not stop by itself
+    // (issue 10); the handler answers 503 shortly after the limit, and `/readyz`'s wedged count
+    // says the slot is still held.
+    let server = Server::start(&[("TIPTRACK_TIME_LIMIT", "1"), ("TIPTRACK_MAX_CONCURRENT", "2")]);
+    let body = example_with(
+        "receptance-analyze-test1-thesis-gains.json",
+        "/delays/velocity",
+        json!(1e7),
+    );
+    let a = server.request(
+        "POST",
+        "/v1/receptance/analyze",
+        &body,
+        Duration::from_secs(30),
+    );
+    // Either the analysis refuses the scale (422) or it is cut at the deadline (503), promptly.
+    assert!(
+        a.status == 503 || a.status == 422,
+        "{} {}",
+        a.status,
+        a.text()
+    );
+    assert!(
+        a.elapsed < Duration::from_millis(2000),
+        "answered after {:?}, limit 1 s",
+        a.elapsed
+    );
+    let h = server.request("GET", "/healthz", "", Duration::from_secs(2));
+    assert_eq!(h.status, 200);
+}
+
+#[test]
+fn sigterm_exits_within_the_grace_period_while_computations_run() {
+    let mut server = Server::start(&[
+        ("TIPTRACK_TIME_LIMIT", "300"),
+        ("TIPTRACK_SHUTDOWN_GRACE", "2"),
+        ("TIPTRACK_MAX_CONCURRENT", "4"),
+    ]);
+    let addr = server.addr;
+    let stuck = example_with(
+        "receptance-analyze-test1-thesis-gains.json",
+        "/delays/velocity",
+        json!(1e9),
+    );
+    let clients: Vec<_> = [
+        ("/v1/crane/plan", long_plan()),
+        ("/v1/receptance/analyze", stuck),
+    ]
+    .into_iter()
+    .map(|(path, body)| {
+        std::thread::spawn(move || {
+            request(
+                addr,
+                "POST",
+                path,
+                &[],
+                body.as_bytes(),
+                Duration::from_secs(20),
+            )
+        })
+    })
+    .collect();
+    assert!(
+        eventually(Duration::from_secs(5), || metric(
+            &server,
+            "tiptrack_computations_running"
+        ) >= 1.0),
+        "the computations must have started"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let t0 = Instant::now();
+    server.signal("TERM");
+    let status = server.wait_exit(Duration::from_secs(6));
+    let took = t0.elapsed();
+    let status = status.unwrap_or_else(|| panic!("still running {took:?} after SIGTERM"));
+    assert!(status.success(), "{status:?}");
+    assert!(took < Duration::from_millis(2800), "exit took {took:?}, grace 2 s");
+    for c in clients {
+        // Each client got an answer (503 cancelled) or its connection closed; none hangs.
+        if let Ok(a) = c.join().unwrap() {
+            assert!(a.status == 503 || a.status == 422, "{} {}", a.status, a.text());
+        }
+    }
+    let warned = server
+        .log_lines("WARN")
+        .iter()
+        .any(|l| l["message"].as_str().unwrap_or("").contains("cancelled"));
+    assert!(
+        warned,
+        "the shutdown logs that it cancelled running computations"
+    );
+}
+
+#[test]
+fn half_sent_requests_time_out() {
+    let server = Server::start(&[
+        ("TIPTRACK_HEADER_TIMEOUT", "1"),
+        ("TIPTRACK_BODY_TIMEOUT", "1"),
+    ]);
+    let t0 = Instant::now();
+    let mut conns: Vec<(bool, TcpStream)> = (0..500)
+        .map(|i| {
+            let mut s = TcpStream::connect(server.addr).unwrap();
+            if i % 2 == 0 {
+                // Half a head.
+                s.write_all(b"POST /v1/crane/plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Ty")
+                    .unwrap();
+            } else {
+                // A whole head, a tenth of the body.
+                s.write_all(head("POST", "/v1/crane/plan", &[], 1000).as_bytes())
+                    .unwrap();
+                s.write_all(&[b' '; 100]).unwrap();
+            }
+            s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+            (i % 2 == 1, s)
+        })
+        .collect();
+    // Meanwhile the service answers.
+    let h = server.request("GET", "/healthz", "", Duration::from_secs(2));
+    assert_eq!(h.status, 200);
+    let mut body_timeouts = 0;
+    for (had_head, s) in &mut conns {
+        let mut raw = Vec::new();
+        let r = s.read_to_end(&mut raw);
+        assert!(
+            r.is_ok() || raw.is_empty(),
+            "the server closes the connection"
+        );
+        assert!(
+            t0.elapsed() < Duration::from_secs(4),
+            "held for {:?}",
+            t0.elapsed()
+        );
+        if *had_head && raw.starts_with(b"HTTP/1.1 408") {
+            body_timeouts += 1;
+        }
+    }
+    let took = t0.elapsed();
+    assert!(took < Duration::from_secs(4), "500 half-sent requests held for {took:?}");
+    assert!(
+        body_timeouts > 200,
+        "a stalled body is answered 408 ({body_timeouts} of 250)"
+    );
+}
+
+#[test]
+fn a_disconnected_clients_work_stops_and_frees_its_slot() {
+    let server = Server::start(&[
+        ("TIPTRACK_TIME_LIMIT", "120"),
+        ("TIPTRACK_MAX_CONCURRENT", "1"),
+    ]);
+    let body = long_plan();
+    let mut s = TcpStream::connect(server.addr).unwrap();
+    s.write_all(head("POST", "/v1/crane/plan", &[], body.len()).as_bytes())
+        .unwrap();
+    s.write_all(body.as_bytes()).unwrap();
+    assert!(
+        eventually(Duration::from_secs(5), || !ready(&server)),
+        "the one slot is busy"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let t0 = Instant::now();
+    drop(s);
+    assert!(
+        eventually(Duration::from_secs(3), || ready(&server)),
+        "the slot must be freed once the client is gone"
+    );
+    let freed = t0.elapsed();
+    assert_eq!(
+        metric(&server, "tiptrack_cancelled_total{endpoint=\"crane/plan\"}"),
+        1.0
+    );
+    assert!(freed < Duration::from_secs(3), "freed after {freed:?}");
+    let ok = server.request(
+        "POST",
+        "/v1/crane/plan",
+        &example("crane-plan-test1-circle-8s.json"),
+        Duration::from_secs(30),
+    );
+    assert_eq!(ok.status, 200);
+}
+
+/// Ten times more clients than slots for a few seconds: refusals are immediate, successes keep
+/// a bounded latency, memory stays bounded, the process survives, and the 503s are a few warning
+/// lines, not one each.
+#[test]
+fn overload_is_shed_fast_with_bounded_latency_and_memory() {
+    let slots = 2;
+    let server = Server::start(&[
+        ("TIPTRACK_MAX_CONCURRENT", &slots.to_string()),
+        ("TIPTRACK_TIME_LIMIT", "10"),
+    ]);
+    let body = example("crane-plan-test1-circle-8s.json");
+    // One request alone, for scale.
+    let alone = server.request("POST", "/v1/crane/plan", &body, Duration::from_secs(30));
+    assert_eq!(alone.status, 200);
+    let rss_before = server.rss_kib().unwrap_or(0);
+    let addr = server.addr;
+    let run_for = Duration::from_secs(4);
+    let workers: Vec<_> = (0..10 * slots)
+        .map(|_| {
+            let body = body.clone();
+            std::thread::spawn(move || {
+                let t0 = Instant::now();
+                let mut out = Vec::new();
+                while t0.elapsed() < run_for && out.len() < 2000 {
+                    match request(
+                        addr,
+                        "POST",
+                        "/v1/crane/plan",
+                        &[],
+                        body.as_bytes(),
+                        Duration::from_secs(30),
+                    ) {
+                        Ok(a) => out.push((a.status, a.elapsed)),
+                        Err(e) => {
+                            eprintln!("request failed: {e}");
+                            out.push((0, Duration::ZERO));
+                        }
+                    }
+                    if out.last().is_some_and(|(s, _)| *s == 503) {
+                        // A client that honours Retry-After would wait; this one retries soon.
+                        std::thread::sleep(Duration::from_millis(5));
+                    }
+                }
+                out
+            })
+        })
+        .collect();
+    let mut peak_rss = rss_before;
+    while workers.iter().any(|w| !w.is_finished()) {
+        peak_rss = peak_rss.max(server.rss_kib().unwrap_or(0));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let results: Vec<(u16, Duration)> = workers
+        .into_iter()
+        .flat_map(|w| w.join().unwrap())
+        .collect();
+    let p99 = |mut v: Vec<Duration>| -> Duration {
+        v.sort();
+        v.get(((v.len() as f64) * 0.99) as usize)
+            .or(v.last())
+            .copied()
+            .unwrap_or_default()
+    };
+    let ok: Vec<Duration> = results
+        .iter()
+        .filter(|(s, _)| *s == 200)
+        .map(|r| r.1)
+        .collect();
+    let shed: Vec<Duration> = results
+        .iter()
+        .filter(|(s, _)| *s == 503)
+        .map(|r| r.1)
+        .collect();
+    let other: Vec<_> = results
+        .iter()
+        .filter(|(s, _)| *s != 200 && *s != 503)
+        .collect();
+    let (ok_n, shed_n) = (ok.len(), shed.len());
+    let (ok_p99, shed_p99) = (p99(ok), p99(shed));
+    eprintln!(
+        "overload: alone {:?}; {ok_n} ok (p99 {ok_p99:?}), {shed_n} shed (p99 {shed_p99:?}), \
+         {} other; RSS {rss_before} -> peak {peak_rss} KiB",
+        alone.elapsed,
+        other.len()
+    );
+    assert!(other.is_empty(), "only 200 and 503: {other:?}");
+    assert!(ok_n >= 1 && shed_n >= 10, "{ok_n} ok, {shed_n} shed");
+    assert!(
+        shed_p99 < Duration::from_millis(100),
+        "503s must be immediate: p99 {shed_p99:?}"
+    );
+    // Two slots on a shared machine: a success waits at most for its own computation, slowed by
+    // the others running beside it.
+    let bound = alone.elapsed * 6 + Duration::from_millis(500);
+    assert!(ok_p99 < bound, "success p99 {ok_p99:?} over {bound:?}");
+    assert!(
+        peak_rss < rss_before + 256 * 1024,
+        "RSS grew from {rss_before} to {peak_rss} KiB"
+    );
+    let h = server.request("GET", "/healthz", "", Duration::from_secs(2));
+    assert_eq!(h.status, 200, "still alive");
+    let warnings = server
+        .log_lines("WARN")
+        .iter()
+        .filter(|l| l["message"].as_str().unwrap_or("").contains("answered 503"))
+        .count();
+    assert!(
+        (1..=3).contains(&warnings),
+        "{shed_n} 503s logged as {warnings} warning lines"
+    );
+    assert!(server.log_lines("ERROR").is_empty(), "no errors logged");
+    let m = server.metrics();
+    assert_eq!(
+        m.get("tiptrack_rejections_total{reason=\"overloaded\"}")
+            .copied(),
+        Some(shed_n as f64)
+    );
+}
+
+#[test]
+fn the_token_guards_everything_but_the_probes_and_metrics() {
+    let server = Server::start(&[("TIPTRACK_TOKEN", "s3cret")]);
+    let body = example("shapers-zv-crane.json");
+    for path in ["/healthz", "/readyz", "/metrics"] {
+        let a = server.request("GET", path, "", Duration::from_secs(5));
+        assert_eq!(a.status, 200, "{path}");
+    }
+    let a = server.request("POST", "/v1/shapers", &body, Duration::from_secs(5));
+    assert_eq!(a.status, 401);
+    assert_eq!(a.headers["content-type"], "application/problem+json");
+    assert!(a.headers["www-authenticate"].starts_with("Bearer"));
+    let wrong = request(
+        server.addr,
+        "POST",
+        "/v1/shapers",
+        &[("Authorization", "Bearer nope")],
+        body.as_bytes(),
+        Duration::from_secs(5),
+    )
+    .unwrap();
+    assert_eq!(wrong.status, 401);
+    let right = request(
+        server.addr,
+        "POST",
+        "/v1/shapers",
+        &[("Authorization", "Bearer s3cret")],
+        body.as_bytes(),
+        Duration::from_secs(5),
+    )
+    .unwrap();
+    assert_eq!(right.status, 200, "{}", right.text());
+}
+
+#[test]
+fn cors_answers_only_the_listed_origins() {
+    let server = Server::start(&[("TIPTRACK_CORS_ORIGINS", "https://app.example")]);
+    let preflight = |origin: &str| {
+        request(
+            server.addr,
+            "OPTIONS",
+            "/v1/shapers",
+            &[
+                ("Origin", origin),
+                ("Access-Control-Request-Method", "POST"),
+                ("Access-Control-Request-Headers", "content-type"),
+            ],
+            b"",
+            Duration::from_secs(5),
+        )
+        .unwrap()
+    };
+    let yes = preflight("https://app.example");
+    assert_eq!(
+        yes.headers.get("access-control-allow-origin").map(String::as_str),
+        Some("https://app.example")
+    );
+    let no = preflight("https://evil.example");
+    assert!(!no.headers.contains_key("access-control-allow-origin"));
+    // Without the variable there are no CORS headers at all.
+    let plain = Server::start(&[]);
+    let a = request(
+        plain.addr,
+        "OPTIONS",
+        "/v1/shapers",
+        &[("Origin", "https://app.example"), ("Access-Control-Request-Method", "POST")],
+        b"",
+        Duration::from_secs(5),
+    )
+    .unwrap();
+    assert!(!a.headers.contains_key("access-control-allow-origin"));
+    assert_eq!(a.status, 405);
+    assert_eq!(a.headers["content-type"], "application/problem+json");
+    assert!(a.headers["allow"].contains("POST"));
+}
+
+#[test]
+fn text_logs_have_no_colour_codes_off_a_terminal() {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_tiptrack"))
+        .args(["serve", "--addr", "127.0.0.1:0"])
+        .env("TIPTRACK_LOG_FORMAT", "text")
+        .env("RUST_LOG", "tiptrack=info")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut out = child.stdout.take().unwrap();
+    let mut buf = vec![0u8; 4096];
+    let mut got = Vec::new();
+    let t0 = Instant::now();
+    while !String::from_utf8_lossy(&got).contains("limits") && t0.elapsed() < Duration::from_secs(10)
+    {
+        let n = out.read(&mut buf).unwrap_or(0);
+        if n == 0 {
+            break;
+        }
+        got.extend_from_slice(&buf[..n]);
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    let text = String::from_utf8_lossy(&got);
+    assert!(text.contains("tiptrack listening"), "{text}");
+    assert!(!text.contains('\u{1b}'), "ANSI escapes in a pipe: {text:?}");
+}
