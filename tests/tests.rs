@@ -30,3 +30,9 @@ mod faults;
 
 /// The middleware through the router: 415, problem+json 405, security headers, probes, gzip.
 mod middleware;
+
+/// Every request in `examples/` through `tiptrack run`, the endpoint named by the file's prefix.
+mod examples_cli;
+
+/// The documents hold together: "ERRATA item N" citations and relative links in README.md and docs/.
+mod docs_links;
