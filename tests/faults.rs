@@ -39,7 +39,10 @@ fn metric(server: &Server, name: &str) -> f64 {
 
 #[test]
 fn a_computation_past_its_time_limit_answers_503_and_frees_its_slot() {
-    let server = Server::start(&[("TIPTRACK_TIME_LIMIT", "1"), ("TIPTRACK_MAX_CONCURRENT", "1")]);
+    let server = Server::start(&[
+        ("TIPTRACK_TIME_LIMIT", "1"),
+        ("TIPTRACK_MAX_CONCURRENT", "1"),
+    ]);
     let a = server.request(
         "POST",
         "/v1/crane/plan",
@@ -58,7 +61,10 @@ fn a_computation_past_its_time_limit_answers_503_and_frees_its_slot() {
         "the slot must be free after the deadline"
     );
     assert_eq!(
-        metric(&server, "tiptrack_deadline_hits_total{endpoint=\"crane/plan\"}"),
+        metric(
+            &server,
+            "tiptrack_deadline_hits_total{endpoint=\"crane/plan\"}"
+        ),
         1.0
     );
     // The one slot serves the next request.
@@ -76,7 +82,10 @@ fn a_computation_that_ignores_its_deadline_is_answered_at_the_deadline_anyway() 
     // The receptance analysis of a huge delay: its stability search does not stop by itself
     // (issue 10); the handler answers 503 shortly after the limit, and `/readyz`'s wedged count
     // says the slot is still held.
-    let server = Server::start(&[("TIPTRACK_TIME_LIMIT", "1"), ("TIPTRACK_MAX_CONCURRENT", "2")]);
+    let server = Server::start(&[
+        ("TIPTRACK_TIME_LIMIT", "1"),
+        ("TIPTRACK_MAX_CONCURRENT", "2"),
+    ]);
     let body = example_with(
         "receptance-analyze-test1-thesis-gains.json",
         "/delays/velocity",
@@ -149,11 +158,19 @@ fn sigterm_exits_within_the_grace_period_while_computations_run() {
     let took = t0.elapsed();
     let status = status.unwrap_or_else(|| panic!("still running {took:?} after SIGTERM"));
     assert!(status.success(), "{status:?}");
-    assert!(took < Duration::from_millis(2800), "exit took {took:?}, grace 2 s");
+    assert!(
+        took < Duration::from_millis(2800),
+        "exit took {took:?}, grace 2 s"
+    );
     for c in clients {
         // Each client got an answer (503 cancelled) or its connection closed; none hangs.
         if let Ok(a) = c.join().unwrap() {
-            assert!(a.status == 503 || a.status == 422, "{} {}", a.status, a.text());
+            assert!(
+                a.status == 503 || a.status == 422,
+                "{} {}",
+                a.status,
+                a.text()
+            );
         }
     }
     let warned = server
@@ -211,7 +228,10 @@ fn half_sent_requests_time_out() {
         }
     }
     let took = t0.elapsed();
-    assert!(took < Duration::from_secs(4), "500 half-sent requests held for {took:?}");
+    assert!(
+        took < Duration::from_secs(4),
+        "500 half-sent requests held for {took:?}"
+    );
     assert!(
         body_timeouts > 200,
         "a stalled body is answered 408 ({body_timeouts} of 250)"
@@ -428,7 +448,9 @@ fn cors_answers_only_the_listed_origins() {
     };
     let yes = preflight("https://app.example");
     assert_eq!(
-        yes.headers.get("access-control-allow-origin").map(String::as_str),
+        yes.headers
+            .get("access-control-allow-origin")
+            .map(String::as_str),
         Some("https://app.example")
     );
     let no = preflight("https://evil.example");
@@ -439,7 +461,10 @@ fn cors_answers_only_the_listed_origins() {
         plain.addr,
         "OPTIONS",
         "/v1/shapers",
-        &[("Origin", "https://app.example"), ("Access-Control-Request-Method", "POST")],
+        &[
+            ("Origin", "https://app.example"),
+            ("Access-Control-Request-Method", "POST"),
+        ],
         b"",
         Duration::from_secs(5),
     )
@@ -464,7 +489,8 @@ fn text_logs_have_no_colour_codes_off_a_terminal() {
     let mut buf = vec![0u8; 4096];
     let mut got = Vec::new();
     let t0 = Instant::now();
-    while !String::from_utf8_lossy(&got).contains("limits") && t0.elapsed() < Duration::from_secs(10)
+    while !String::from_utf8_lossy(&got).contains("limits")
+        && t0.elapsed() < Duration::from_secs(10)
     {
         let n = out.read(&mut buf).unwrap_or(0);
         if n == 0 {

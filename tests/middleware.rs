@@ -28,8 +28,11 @@ async fn a_post_that_is_not_declared_json_is_415_before_any_work() {
         if let Some(ct) = ct {
             req = req.header("content-type", ct);
         }
-        let (status, headers, body) =
-            call(req.body(Body::from(example("shapers-zv-crane.json"))).unwrap()).await;
+        let (status, headers, body) = call(
+            req.body(Body::from(example("shapers-zv-crane.json")))
+                .unwrap(),
+        )
+        .await;
         assert_eq!(status, StatusCode::UNSUPPORTED_MEDIA_TYPE, "{ct:?}");
         assert_eq!(headers["content-type"], "application/problem+json");
         let v: serde_json::Value = serde_json::from_slice(&body).unwrap();
@@ -107,12 +110,14 @@ async fn readyz_is_503_while_every_slot_is_busy() {
         serde_json::from_str(&example("crane-plan-test1-circle-8s.json")).unwrap();
     plan["timing"]["duration"] = serde_json::json!(400.0);
     plan["output_step"] = serde_json::json!(1.0);
-    let busy = tokio::spawn(app.clone().oneshot(
-        Request::post("/v1/crane/plan")
-            .header("content-type", "application/json")
-            .body(Body::from(plan.to_string()))
-            .unwrap(),
-    ));
+    let busy = tokio::spawn(
+        app.clone().oneshot(
+            Request::post("/v1/crane/plan")
+                .header("content-type", "application/json")
+                .body(Body::from(plan.to_string()))
+                .unwrap(),
+        ),
+    );
     let mut saw_busy = false;
     for _ in 0..200 {
         let res = app
@@ -126,7 +131,10 @@ async fn readyz_is_503_while_every_slot_is_busy() {
         }
         tokio::time::sleep(std::time::Duration::from_millis(5)).await;
     }
-    assert!(saw_busy, "readyz must say not ready while the one slot is busy");
+    assert!(
+        saw_busy,
+        "readyz must say not ready while the one slot is busy"
+    );
     let res = busy.await.unwrap().unwrap();
     assert_eq!(res.status(), StatusCode::OK);
     let res = app
@@ -149,12 +157,13 @@ async fn responses_are_gzipped_when_asked() {
     assert_eq!(status, StatusCode::OK);
     assert_eq!(headers["content-encoding"], "gzip");
     let mut plain = Vec::new();
-    std::io::Read::read_to_end(
-        &mut flate2::read::GzDecoder::new(&body[..]),
-        &mut plain,
-    )
-    .unwrap();
+    std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&body[..]), &mut plain).unwrap();
     let v: serde_json::Value = serde_json::from_slice(&plain).unwrap();
     assert!(v.is_object());
-    assert!(plain.len() > 2 * body.len(), "{} -> {}", plain.len(), body.len());
+    assert!(
+        plain.len() > 2 * body.len(),
+        "{} -> {}",
+        plain.len(),
+        body.len()
+    );
 }

@@ -230,7 +230,10 @@ impl Metrics {
             "Computations cancelled (client gone, shutdown), by endpoint.",
         );
         for (endpoint, n) in &t.cancelled {
-            let _ = writeln!(out, "tiptrack_cancelled_total{{endpoint=\"{endpoint}\"}} {n}");
+            let _ = writeln!(
+                out,
+                "tiptrack_cancelled_total{{endpoint=\"{endpoint}\"}} {n}"
+            );
         }
         let gauges = [
             (
@@ -295,10 +298,15 @@ mod tests {
             m.compute_time("crane/plan", Duration::from_secs_f64(s));
         }
         let text = m.render(gauges());
-        assert!(text.contains("tiptrack_compute_seconds_bucket{endpoint=\"crane/plan\",le=\"0.005\"} 1\n"));
-        assert!(text.contains("tiptrack_compute_seconds_bucket{endpoint=\"crane/plan\",le=\"0.025\"} 3\n"));
-        assert!(text.contains("tiptrack_compute_seconds_bucket{endpoint=\"crane/plan\",le=\"5\"} 4\n"));
-        assert!(text.contains("tiptrack_compute_seconds_bucket{endpoint=\"crane/plan\",le=\"+Inf\"} 5\n"));
+        assert!(text
+            .contains("tiptrack_compute_seconds_bucket{endpoint=\"crane/plan\",le=\"0.005\"} 1\n"));
+        assert!(text
+            .contains("tiptrack_compute_seconds_bucket{endpoint=\"crane/plan\",le=\"0.025\"} 3\n"));
+        assert!(
+            text.contains("tiptrack_compute_seconds_bucket{endpoint=\"crane/plan\",le=\"5\"} 4\n")
+        );
+        assert!(text
+            .contains("tiptrack_compute_seconds_bucket{endpoint=\"crane/plan\",le=\"+Inf\"} 5\n"));
         assert!(text.contains("tiptrack_compute_seconds_count{endpoint=\"crane/plan\"} 5\n"));
         let sum: f64 = text
             .lines()

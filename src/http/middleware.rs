@@ -22,7 +22,8 @@ use axum::response::{IntoResponse, Response};
 use super::{AppState, Problem};
 
 /// The CSP of HTML pages (the documentation UI): own scripts and styles only, no framing.
-pub const PAGE_CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; \
+pub const PAGE_CSP: &str =
+    "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; \
 img-src 'self' data:; connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; \
 frame-ancestors 'none'";
 /// The CSP of everything else (JSON, CSV, SVG): nothing may load or run, no framing.
@@ -142,8 +143,13 @@ pub async fn authorize(State(state): State<AppState>, req: Request, next: Next) 
 }
 
 /// 415 for a `POST` whose `Content-Type` is not JSON (`application/json`, or any `+json` type).
+/// Applies to the computations (`/v1/...`, all `POST`); a `POST` to a `GET` route stays a 405.
 pub async fn json_only(State(state): State<AppState>, req: Request, next: Next) -> Response {
-    if req.method() == Method::POST {
+    let computation = req
+        .extensions()
+        .get::<MatchedPath>()
+        .is_some_and(|p| p.as_str().starts_with("/v1/"));
+    if computation && req.method() == Method::POST {
         let ct = req
             .headers()
             .get(header::CONTENT_TYPE)

@@ -316,7 +316,10 @@ async fn readyz(State(state): State<AppState>) -> Response {
     (status = 200, description = "Prometheus text exposition (version 0.0.4)", body = String, content_type = "text/plain")))]
 async fn metrics_text(State(state): State<AppState>) -> Response {
     (
-        [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
         state.metrics.render(state.gauges()),
     )
         .into_response()
@@ -482,14 +485,8 @@ pub async fn compute<E: Endpoint>(
 
 /// A 503 problem with `Retry-After: 1`.
 fn unavailable(slug: &str, title: &str, detail: &str) -> Response {
-    let mut res = Problem::new(
-        StatusCode::SERVICE_UNAVAILABLE,
-        slug,
-        title,
-        detail,
-        vec![],
-    )
-    .into_response();
+    let mut res =
+        Problem::new(StatusCode::SERVICE_UNAVAILABLE, slug, title, detail, vec![]).into_response();
     res.headers_mut()
         .insert(header::RETRY_AFTER, header::HeaderValue::from_static("1"));
     res
