@@ -3,6 +3,7 @@
 pub mod lti;
 pub mod rk4;
 pub mod spline;
+pub mod summary;
 
 pub use lti::{LtiRk4, LtiRk4Block};
 pub use rk4::rk4_step;
