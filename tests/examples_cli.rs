@@ -13,12 +13,16 @@ use std::time::{Duration, Instant};
 const BIN: &str = env!("CARGO_BIN_EXE_tiptrack");
 
 /// File-name prefixes and the endpoint each one names, longest first where one prefix starts
-/// another (`feedforward-robustness-` before `feedforward-`).
+/// another (`feedforward-robustness-merge-` before `feedforward-robustness-` before `feedforward-`).
 const PREFIXES: &[(&str, &str)] = &[
     ("crane-plan-", "crane/plan"),
     ("crane-shape-", "crane/shape"),
     ("crane-compare-", "crane/compare"),
     ("shapers-", "shapers"),
+    (
+        "feedforward-robustness-merge-",
+        "feedforward/robustness/merge",
+    ),
     ("feedforward-robustness-", "feedforward/robustness"),
     ("feedforward-", "feedforward"),
     ("receptance-design-", "receptance/design"),

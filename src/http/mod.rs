@@ -56,6 +56,7 @@ pub mod receptance;
 pub mod running;
 pub mod server;
 pub mod shaping;
+pub mod studies;
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -93,6 +94,7 @@ pub const ENDPOINTS: &[(&str, RunFn)] = &[
     (shaping::CompareEndpoint::NAME, api::run::<shaping::CompareEndpoint>),
     (feedforward::FeedforwardEndpoint::NAME, api::run::<feedforward::FeedforwardEndpoint>),
     (feedforward::RobustnessEndpoint::NAME, api::run::<feedforward::RobustnessEndpoint>),
+    (studies::MergeEndpoint::NAME, api::run::<studies::MergeEndpoint>),
     (receptance::DesignEndpoint::NAME, api::run::<receptance::DesignEndpoint>),
     (receptance::AnalyzeEndpoint::NAME, api::run::<receptance::AnalyzeEndpoint>),
 ];
@@ -206,6 +208,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(shaping::compare))
         .routes(routes!(feedforward::feedforward))
         .routes(routes!(feedforward::robustness))
+        .routes(routes!(studies::merge_studies))
         .routes(routes!(receptance::design))
         .routes(routes!(receptance::analyze))
 }
