@@ -47,6 +47,7 @@ macro_rules! post_endpoint {
     };
 }
 
+pub mod common;
 pub mod crane;
 pub mod feedforward;
 pub mod metrics;
@@ -55,7 +56,7 @@ pub mod problem;
 pub mod receptance;
 pub mod running;
 pub mod server;
-pub mod shaping;
+pub mod shapers;
 pub mod studies;
 
 use std::sync::Arc;
@@ -89,9 +90,9 @@ pub type RunFn = fn(&[u8], Format, &Budget) -> Result<(String, &'static str), Ap
 #[rustfmt::skip]
 pub const ENDPOINTS: &[(&str, RunFn)] = &[
     (crane::PlanEndpoint::NAME, api::run::<crane::PlanEndpoint>),
-    (shaping::ShapersEndpoint::NAME, api::run::<shaping::ShapersEndpoint>),
-    (shaping::ShapeEndpoint::NAME, api::run::<shaping::ShapeEndpoint>),
-    (shaping::CompareEndpoint::NAME, api::run::<shaping::CompareEndpoint>),
+    (shapers::ShapersEndpoint::NAME, api::run::<shapers::ShapersEndpoint>),
+    (crane::ShapeEndpoint::NAME, api::run::<crane::ShapeEndpoint>),
+    (crane::CompareEndpoint::NAME, api::run::<crane::CompareEndpoint>),
     (feedforward::FeedforwardEndpoint::NAME, api::run::<feedforward::FeedforwardEndpoint>),
     (feedforward::RobustnessEndpoint::NAME, api::run::<feedforward::RobustnessEndpoint>),
     (studies::MergeEndpoint::NAME, api::run::<studies::MergeEndpoint>),
@@ -203,9 +204,9 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(readyz))
         .routes(routes!(metrics_text))
         .routes(routes!(crane::plan))
-        .routes(routes!(shaping::shapers))
-        .routes(routes!(shaping::shape))
-        .routes(routes!(shaping::compare))
+        .routes(routes!(shapers::shapers))
+        .routes(routes!(crane::shape))
+        .routes(routes!(crane::compare))
         .routes(routes!(feedforward::feedforward))
         .routes(routes!(feedforward::robustness))
         .routes(routes!(studies::merge_studies))
