@@ -39,3 +39,9 @@ mod examples_cli;
 
 /// The documents hold together: "ERRATA item N" citations and relative links in README.md and docs/.
 mod docs_links;
+
+/// The issue-10 reproducers: out-of-scale receptance inputs are fast 422s at the field.
+mod bounded;
+
+/// Sharded robustness studies merge to exactly the unsharded statistics.
+mod studies;

@@ -59,6 +59,10 @@ use crate::motion::Reference;
 pub struct StudySettings {
     /// Number of runs (the thesis uses 2000).
     pub runs: usize,
+    /// Index of the first run: a shard of a larger study computes the runs
+    /// `first_run..first_run + runs` (each run draws from its own seed, so a run's result does not
+    /// depend on the shard that computes it); 0 for a whole study.
+    pub first_run: usize,
     /// Relative standard deviation of the parameter perturbations (the thesis states 0.05).
     pub relative_std: f64,
     /// Range (Hz) of the uniformly drawn actuator bandwidth (the thesis uses 500-5000 Hz); `None`: ideal.
@@ -79,6 +83,7 @@ impl StudySettings {
     pub fn thesis(runs: usize, seed: u64) -> Self {
         StudySettings {
             runs,
+            first_run: 0,
             relative_std: 0.05,
             actuator_bandwidth: Some((500.0, 5000.0)),
             seed,
@@ -208,7 +213,7 @@ pub fn monte_carlo(
         lower: vec![vec![f64::INFINITY; len]; m],
         upper: vec![vec![f64::NEG_INFINITY; len]; m],
     };
-    let acc = (0..settings.runs)
+    let acc = (settings.first_run..settings.first_run + settings.runs)
         .into_par_iter()
         .map(|run| {
             let mut rng = rand::rngs::StdRng::seed_from_u64(

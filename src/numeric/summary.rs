@@ -11,6 +11,10 @@
 /// of `2^62` (about `4.6e18`) for the sum of values and for the sum of squares.
 pub const FRACTION_BITS: i32 = 64;
 
+/// Largest magnitude added to the sums; larger (and non-finite) values are counted in
+/// [`Summary::non_finite`] instead, so that 10 million values cannot overflow the sums.
+pub const MAX_VALUE: f64 = 1e6;
+
 /// Why two summaries cannot merge, or a value cannot be added.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SummaryError {
@@ -102,7 +106,7 @@ impl LogHistogram {
 pub struct Summary {
     /// Values added (finite ones; non-finite values are counted apart).
     pub count: u64,
-    /// Non-finite values (a diverged run), not in the sums.
+    /// Values not finite or beyond [`MAX_VALUE`] (a diverged run), not in the sums.
     pub non_finite: u64,
     /// Sum of the values, in units of `2^-FRACTION_BITS`.
     pub sum_fixed: i128,
@@ -145,7 +149,7 @@ impl Summary {
 
     /// Add one value.
     pub fn add(&mut self, x: f64) -> Result<(), SummaryError> {
-        if !x.is_finite() {
+        if !(x.is_finite() && x.abs() <= MAX_VALUE) {
             self.non_finite += 1;
             return Ok(());
         }
@@ -306,9 +310,10 @@ mod tests {
         let mut a = Summary::new(hist());
         let b = Summary::new(LogHistogram::new(1e-9, 1e3, 60).unwrap());
         assert_eq!(a.merge(&b), Err(SummaryError::EdgesDiffer));
-        assert_eq!(a.add(1e30), Err(SummaryError::Overflow));
+        a.add(1e30).unwrap();
         a.add(f64::NAN).unwrap();
-        assert_eq!((a.count, a.non_finite), (0, 1));
+        assert_eq!((a.count, a.non_finite), (0, 2));
+        assert_eq!(to_fixed(1e40), Err(SummaryError::Overflow));
         assert!(LogHistogram::new(0.0, 1.0, 10).is_none());
     }
 

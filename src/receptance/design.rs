@@ -186,12 +186,20 @@ fn analyze_on(
 ) -> Result<Analysis, ReceptanceError> {
     let lg = LoopGain::new(plant, delays, grid.frequencies());
     let values = lg.eval(&gains.stacked());
+    if let Some((w, _)) = lg
+        .frequencies
+        .iter()
+        .zip(&values)
+        .find(|(_, v)| !(v.re.is_finite() && v.im.is_finite()))
+    {
+        return Err(ReceptanceError::ReceptanceNotFinite { frequency: *w });
+    }
     let nyquist = NyquistCurve {
         frequencies: lg.frequencies,
         values,
     };
     let (ms, peak) = max_sensitivity(plant, gains, delays, &nyquist);
-    let (n_enc, tail) = encirclements(plant, gains, delays, grid.max_frequency);
+    let (n_enc, tail) = encirclements(plant, gains, delays, grid.max_frequency, cancel)?;
     let p = plant.unstable_open_loop_poles();
     let roots =
         DelayEquation::closed_loop(plant, gains, delays).rightmost_roots(&settings.spectrum);
@@ -256,7 +264,13 @@ pub fn design(
 
     // Search grid: the Ms grid merged with a log grid out to where |L| is small for k0, times 4,
     // which decides the encirclement count.
-    let (_, tail) = encirclements(plant, &placement.k0_gains(), delays, grid.max_frequency);
+    let (_, tail) = encirclements(
+        plant,
+        &placement.k0_gains(),
+        delays,
+        grid.max_frequency,
+        cancel,
+    )?;
     let winding = FrequencyGrid {
         min_frequency: 0.0,
         max_frequency: 4.0 * tail,

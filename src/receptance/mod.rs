@@ -276,9 +276,85 @@ pub enum ReceptanceError {
     /// The QR iteration for the open-loop poles did not converge (a matrix too ill-conditioned).
     #[error("the eigenvalues of the plant's first-order form could not be computed (the QR iteration did not converge)")]
     EigenvaluesFailed,
+    /// A delay so long against the plant's frequencies that the delayed loop's phase turns more
+    /// than [`MAX_DELAY_PHASE`] over them: the Nyquist curve cannot be traced nor the spectrum
+    /// resolved, and the method says nothing useful.
+    #[error("a {which} delay of {value} s against frequencies up to {frequency} rad/s turns the loop's phase by {phase:.3e} rad, more than {MAX_DELAY_PHASE:e}: the receptance method is meaningless at that scale (at most {max:.4e} s here; check the units)")]
+    DelayTooLong {
+        /// `velocity` or `displacement`.
+        which: &'static str,
+        /// The delay (s).
+        value: f64,
+        /// The largest frequency of the problem (rad/s).
+        frequency: f64,
+        /// `value * frequency`.
+        phase: f64,
+        /// The longest delay accepted here (s).
+        max: f64,
+    },
+    /// The plant's modes are faster than [`MAX_FREQUENCY`].
+    #[error("the plant has modes at {frequency:.4e} rad/s, above {MAX_FREQUENCY:e} rad/s: outside the scale the receptance method is computed at (check the units)")]
+    FrequencyOutOfScale {
+        /// The largest open-loop pole modulus (rad/s).
+        frequency: f64,
+    },
+    /// The receptance `H(jw)B` is not finite at a frequency (values out of floating-point range).
+    #[error("the receptance H(jw)B is not finite at w = {frequency} rad/s: the system's numbers are out of floating-point range")]
+    ReceptanceNotFinite {
+        /// The frequency (rad/s).
+        frequency: f64,
+    },
+    /// The Nyquist curve turns too fast to trace within [`nyquist::MAX_EVALUATIONS`] evaluations.
+    #[error("the Nyquist curve turns too fast to trace (more than {evaluations} evaluations): the delays are too long for the plant's frequencies")]
+    NyquistUnresolved {
+        /// Evaluations spent.
+        evaluations: usize,
+    },
     /// The computation was stopped: its deadline passed or it was cancelled.
     #[error(transparent)]
     Stopped(#[from] crate::cancel::Stopped),
+}
+
+/// Largest phase (rad) a delay may add over the problem's frequencies: `tau * w_max`.
+pub const MAX_DELAY_PHASE: f64 = 1e4;
+/// Largest open-loop pole modulus (rad/s) the method is computed for.
+pub const MAX_FREQUENCY: f64 = 1e6;
+
+impl Delays {
+    /// Refuse delays whose phase `tau * frequency` over the problem's largest frequency exceeds
+    /// [`MAX_DELAY_PHASE`] (before any work: such a problem cannot be traced nor meaningful).
+    pub fn check_scale(&self, frequency: f64) -> Result<(), ReceptanceError> {
+        let frequency = if frequency.is_finite() && frequency > 0.0 {
+            frequency
+        } else {
+            return Ok(());
+        };
+        for (which, value) in [
+            ("velocity", self.velocity),
+            ("displacement", self.displacement),
+        ] {
+            let phase = value * frequency;
+            if phase > MAX_DELAY_PHASE {
+                return Err(ReceptanceError::DelayTooLong {
+                    which,
+                    value,
+                    frequency,
+                    phase,
+                    max: MAX_DELAY_PHASE / frequency,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Refuse plants whose modes are faster than [`MAX_FREQUENCY`] (or not finite).
+pub fn check_frequency_scale(plant: &Plant) -> Result<(), ReceptanceError> {
+    let frequency = plant.frequency_scale();
+    if !(frequency.is_finite() && frequency <= MAX_FREQUENCY) {
+        return Err(ReceptanceError::FrequencyOutOfScale { frequency });
+    }
+    Ok(())
 }
 
 #[cfg(test)]

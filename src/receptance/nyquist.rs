@@ -16,6 +16,7 @@
 //! `L(jw) = c(w) k`, so that the robust search evaluates a candidate with one small product per
 //! frequency and no receptance solve.
 
+use crate::cancel::Cancel;
 use nalgebra::{DMatrix, DVector};
 
 use super::model::Plant;
@@ -105,12 +106,14 @@ impl LoopGain {
     }
 }
 
+/// The row of `L(jw)`'s coefficients; NaN where the receptance does not exist (the callers that
+/// trace the curve turn a non-finite value into [`ReceptanceError::ReceptanceNotFinite`]).
 fn coefficient_row(plant: &Plant, delays: Delays, w: f64) -> DVector<C64> {
     let n = plant.coordinates();
     let s = C64::new(0.0, w);
-    let r = plant
-        .receptance(s)
-        .expect("no open-loop pole on the imaginary axis");
+    let Some(r) = plant.receptance(s) else {
+        return DVector::from_element(2 * n, C64::new(f64::NAN, f64::NAN));
+    };
     let ef = -s * (-s * delays.velocity).exp();
     let eg = -(-s * delays.displacement).exp();
     let mut row = DVector::zeros(2 * n);
@@ -361,11 +364,34 @@ pub fn max_sensitivity(
 /// Clockwise encirclements of `-1` by `L(jw)`, `w` over the whole axis, traced adaptively: the
 /// frequency range is extended until `|L| < 1/2` and every step is bisected until the phase of
 /// `1 + L` turns by less than `pi / 8` per step. Returns `(N, tail frequency)`.
-pub fn encirclements(plant: &Plant, gains: &Gains, delays: Delays, start_max: f64) -> (i64, f64) {
-    let lg = |w: f64| loop_gain(plant, gains, delays, w);
+///
+/// Every evaluation checks `cancel`; past [`MAX_EVALUATIONS`] evaluations (a curve that turns
+/// too fast to trace) the answer is [`ReceptanceError::NyquistUnresolved`], and a non-finite
+/// value of the loop gain is [`ReceptanceError::ReceptanceNotFinite`].
+pub fn encirclements(
+    plant: &Plant,
+    gains: &Gains,
+    delays: Delays,
+    start_max: f64,
+    cancel: &Cancel,
+) -> Result<(i64, f64), ReceptanceError> {
+    let evaluations = std::cell::Cell::new(0usize);
+    let lg = |w: f64| -> Result<C64, ReceptanceError> {
+        cancel.check()?;
+        let n = evaluations.get() + 1;
+        evaluations.set(n);
+        if n > MAX_EVALUATIONS {
+            return Err(ReceptanceError::NyquistUnresolved { evaluations: n });
+        }
+        let v = loop_gain(plant, gains, delays, w);
+        if !(v.re.is_finite() && v.im.is_finite()) {
+            return Err(ReceptanceError::ReceptanceNotFinite { frequency: w });
+        }
+        Ok(v)
+    };
     let mut w_hi = start_max.max(1e-6);
     for _ in 0..60 {
-        if lg(w_hi).norm() < 0.5 && lg(2.0 * w_hi).norm() < 0.5 && lg(4.0 * w_hi).norm() < 0.5 {
+        if lg(w_hi)?.norm() < 0.5 && lg(2.0 * w_hi)?.norm() < 0.5 && lg(4.0 * w_hi)?.norm() < 0.5 {
             break;
         }
         w_hi *= 2.0;
@@ -378,27 +404,40 @@ pub fn encirclements(plant: &Plant, gains: &Gains, delays: Delays, start_max: f6
     .frequencies();
     let mut total = 0.0;
     let mut prev_w = base[0];
-    let mut prev = lg(prev_w) + 1.0;
+    let mut prev = lg(prev_w)? + 1.0;
     for &w in &base[1..] {
-        let next = lg(w) + 1.0;
-        total += phase_step(&lg, prev_w, prev, w, next, 0);
+        let next = lg(w)? + 1.0;
+        total += phase_step(&lg, prev_w, prev, w, next, 0)?;
         prev_w = w;
         prev = next;
     }
     // Over the whole axis the phase change doubles (conjugate symmetry); counter-clockwise turns
     // of 1 + L are anti-clockwise encirclements of -1 by L.
     let turns = 2.0 * total / std::f64::consts::TAU;
-    (-(turns.round() as i64), w_hi)
+    Ok((-(turns.round() as i64), w_hi))
 }
 
-fn phase_step(lg: &impl Fn(f64) -> C64, wa: f64, a: C64, wb: f64, b: C64, depth: u32) -> f64 {
+/// Most loop-gain evaluations [`encirclements`] spends (the thesis's cases need a few thousand).
+pub const MAX_EVALUATIONS: usize = 2_000_000;
+
+/// The phase change of `1 + L` from `wa` to `wb`, bisected until each step turns by less than
+/// `pi / 8` (at most 30 levels deep; every evaluation goes through `lg`, which checks the
+/// cancellation and the evaluation cap).
+fn phase_step(
+    lg: &impl Fn(f64) -> Result<C64, ReceptanceError>,
+    wa: f64,
+    a: C64,
+    wb: f64,
+    b: C64,
+    depth: u32,
+) -> Result<f64, ReceptanceError> {
     let step = (b / a).arg();
     if step.abs() < std::f64::consts::PI / 8.0 || depth > 30 {
-        return step;
+        return Ok(step);
     }
     let wm = 0.5 * (wa + wb);
-    let m = lg(wm) + 1.0;
-    phase_step(lg, wa, a, wm, m, depth + 1) + phase_step(lg, wm, m, wb, b, depth + 1)
+    let m = lg(wm)? + 1.0;
+    Ok(phase_step(lg, wa, a, wm, m, depth + 1)? + phase_step(lg, wm, m, wb, b, depth + 1)?)
 }
 
 #[cfg(test)]

@@ -496,8 +496,25 @@ pub(super) fn study_from_wire(
             );
         }
     }
+    let (mut first_run, mut runs) = (0, s.runs as usize);
+    if let Some(shard) = s.shard {
+        if c.require(
+            shard.count >= 1 && shard.count <= u64::from(s.runs),
+            "/study/shard/count",
+            "must be between 1 and `runs`",
+        ) && c.require(
+            shard.index < shard.count,
+            "/study/shard/index",
+            "must be below `count`",
+        ) {
+            let r = crate::http::studies::shard_runs(u64::from(s.runs), shard.index, shard.count);
+            first_run = r.start as usize;
+            runs = (r.end - r.start) as usize;
+        }
+    }
     StudySettings {
-        runs: s.runs as usize,
+        runs,
+        first_run,
         relative_std: s.relative_std,
         actuator_bandwidth: s.actuator_bandwidth.map(|[lo, hi]| (lo, hi)),
         seed: s.seed,
@@ -609,6 +626,7 @@ mod tests {
             actuator_bandwidth: Some([10.0, 1.0]),
             seed: 3,
             perturbed_parameters: None,
+            shard: None,
         };
         let settings = study_from_wire(&s, None, &mut c);
         assert_eq!(settings.seed, 3);

@@ -225,7 +225,7 @@ impl Endpoint for RobustnessEndpoint {
         let cancel = budget.cancel();
         let steps = reference.end_time() / settings.step;
         budget.admit(
-            steps * (1.0 + substeps as f64 * (1.0 + s.runs as f64)),
+            steps * (1.0 + substeps as f64 * (1.0 + study_settings.runs as f64)),
             "/study/runs",
             "integration steps",
         )?;
@@ -261,7 +261,25 @@ impl Endpoint for RobustnessEndpoint {
                 upper: trim(study.upper),
             },
             study: StudyResult {
-                runs: s.runs,
+                runs: study.rms.len() as u32,
+                shard: s.shard,
+                first_run: study_settings.first_run as u64,
+                statistics: {
+                    let mut summary = crate::http::studies::rms_summary();
+                    for &v in &study.rms {
+                        summary
+                            .add(v)
+                            .map_err(|e| ApiError::Internal(e.to_string()))?;
+                    }
+                    let (count, index) = s.shard.map_or((1, 0), |sh| (sh.count, sh.index));
+                    crate::http::studies::StudyStatistics::from_summary(
+                        &summary,
+                        u64::from(s.runs),
+                        s.seed,
+                        count,
+                        vec![index],
+                    )
+                },
                 nominal_rms_error: study.nominal_rms,
                 mean_rms_error: study.mean_rms,
                 max_rms_error: study.max_rms,

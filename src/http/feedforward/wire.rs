@@ -258,6 +258,11 @@ pub struct StudyWire {
     #[serde(default)]
     #[schema(example = json!(["link1_length", "link2_length"]))]
     pub perturbed_parameters: Option<Vec<String>>,
+    /// Compute only shard `index` of `count` of the study (the runs
+    /// `[index * runs / count, (index + 1) * runs / count)`), for studies fanned out over
+    /// replicas; merge the shards' `study.statistics` with `/v1/feedforward/robustness/merge`.
+    #[serde(default)]
+    pub shard: Option<crate::http::studies::StudyShard>,
 }
 
 /// A robustness request: a feedforward request plus the study.
@@ -393,6 +398,13 @@ pub struct StudyResult {
     pub rms_errors: Vec<f64>,
     /// The parameters perturbed (empty for plants whose parameters are not named).
     pub perturbed_parameters: Vec<String>,
+    /// The shard computed, when the request named one.
+    pub shard: Option<crate::http::studies::StudyShard>,
+    /// Index of the first run in `rms_errors` (0 unless a shard).
+    pub first_run: u64,
+    /// Mergeable statistics of the runs computed here (merge shards with
+    /// `/v1/feedforward/robustness/merge`).
+    pub statistics: crate::http::studies::StudyStatistics,
 }
 
 /// One percentile.

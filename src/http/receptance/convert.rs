@@ -41,6 +41,9 @@ pub(super) fn at(prefix: &str, e: ReceptanceError) -> ApiError {
         E::InvalidMaxSensitivity { .. } => "/max_sensitivity".into(),
         E::GainLength { which, .. } => format!("/gains/{which}"),
         E::Setting { setting, .. } => format!("{prefix}/{setting}"),
+        E::DelayTooLong { which, .. } => format!("/delays/{which}"),
+        E::FrequencyOutOfScale { .. } | E::ReceptanceNotFinite { .. } => "/system".into(),
+        E::NyquistUnresolved { .. } => "/delays".into(),
         E::Stopped(s) => return ApiError::from(*s),
     };
     ApiError::invalid(p, e.to_string())
@@ -147,6 +150,26 @@ pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
             None => c.fail(format!("/system/{name}"), "is required"),
         }
     }
+    // Entries beyond this scale overflow `s^2 M + s C + K` at the frequencies the method
+    // samples: refuse them before any work, at the entry.
+    for (i, v) in input.iter().enumerate() {
+        if v.abs() > MAX_ENTRY {
+            c.fail(format!("/system/input/{i}"), out_of_scale(*v));
+        }
+    }
+    for (name, m) in [
+        ("mass", &w.mass),
+        ("damping", &w.damping),
+        ("stiffness", &w.stiffness),
+    ] {
+        for (i, row) in m.iter().flatten().enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                if v.abs() > MAX_ENTRY {
+                    c.fail(format!("/system/{name}/{i}/{j}"), out_of_scale(*v));
+                }
+            }
+        }
+    }
     c.finish()?;
     let sys = SecondOrderSystem::new(
         matrix(w.mass.as_ref().unwrap()),
@@ -156,6 +179,29 @@ pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
     )
     .map_err(|e| at("/system", e))?;
     Plant::second_order(sys).map_err(|e| at("/system", e))
+}
+
+/// Largest magnitude of an entry of the system's matrices and input (SI units).
+pub const MAX_ENTRY: f64 = 1e12;
+
+fn out_of_scale(v: f64) -> String {
+    format!(
+        "{v:e} is beyond the {MAX_ENTRY:e} that the receptance method is computed at (the \
+         frequency response would overflow); express the system in other units"
+    )
+}
+
+/// Refuse, before any work, a problem whose scale makes the method meaningless: modes faster
+/// than [`receptance::MAX_FREQUENCY`], or delays whose phase over the problem's fastest
+/// frequency (the plant's modes and the requested poles) exceeds
+/// [`receptance::MAX_DELAY_PHASE`].
+pub(super) fn check_scale(plant: &Plant, delays: Delays, poles: &[C64]) -> Result<(), ApiError> {
+    receptance::check_frequency_scale(plant).map_err(|e| at("/system", e))?;
+    let frequency = poles
+        .iter()
+        .map(|p| p.norm())
+        .fold(plant.frequency_scale(), f64::max);
+    delays.check_scale(frequency).map_err(|e| at("/delays", e))
 }
 
 pub(super) fn delays_from_wire(w: &DelaysWire) -> Result<Delays, ApiError> {

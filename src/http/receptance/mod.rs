@@ -13,7 +13,7 @@ pub use convert::MAX_COORDINATES;
 pub use wire::*;
 
 use convert::{
-    at, complete_grid, delays_from_wire, frequency_grid_from_wire, gains_from_wire,
+    at, check_scale, complete_grid, delays_from_wire, frequency_grid_from_wire, gains_from_wire,
     impulse_from_wire, plant_from_wire, poles_from_wire, search_from_wire, spectrum_from_wire,
 };
 
@@ -84,6 +84,7 @@ impl Endpoint for DesignEndpoint {
         let plant = plant_from_wire(&req.system)?;
         let delays = delays_from_wire(&req.delays)?;
         let poles = poles_from_wire(&req.poles, req.max_sensitivity)?;
+        check_scale(&plant, delays, &poles)?;
         let grid = complete_grid(
             frequency_grid_from_wire(req.frequency_range)?,
             &plant,
@@ -218,6 +219,7 @@ impl Endpoint for AnalyzeEndpoint {
         let delays = delays_from_wire(&req.delays)?;
         let n = plant.coordinates();
         let gains = gains_from_wire(&req.gains, n)?;
+        check_scale(&plant, delays, &[])?;
         let grid = complete_grid(frequency_grid_from_wire(req.frequency_range)?, &plant, &[])?;
         let spectrum = spectrum_from_wire(req.spectrum)?;
         let impulse = impulse_from_wire(req.impulse.unwrap_or_default())?;
