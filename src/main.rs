@@ -12,8 +12,9 @@ tiptrack: offline trajectory planning for underactuated machines
 
 USAGE:
     tiptrack [serve] [--addr ADDR]      start the HTTP service (default 127.0.0.1:8080, or $TIPTRACK_ADDR)
-    tiptrack run NAME REQUEST.json [--format json|csv|svg] [-o FILE]
-                                        compute NAME (e.g. crane/plan) without a server; REQUEST.json may be -
+    tiptrack run NAME REQUEST.json [--format json|csv|svg] [-o FILE] [--shard I/N]
+                                        compute NAME (e.g. crane/plan) without a server; REQUEST.json may be -;
+                                        --shard sets study.shard (shard I of N of a robustness study)
     tiptrack endpoints                  list the endpoint names
     tiptrack openapi                    print the OpenAPI document
     tiptrack --help | --version
@@ -261,12 +262,20 @@ async fn shutdown_signal() {
 
 fn run(args: &[String]) -> ExitCode {
     let (mut name, mut input, mut format, mut output) = (None, None, Format::Json, None);
+    let mut shard: Option<(u64, u64)> = None;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--format" | "-f" => match it.next().and_then(|f| Format::parse(f)) {
                 Some(f) => format = f,
                 None => return usage_error("--format takes json, csv or svg"),
+            },
+            "--shard" => match it.next().and_then(|v| {
+                let (i, n) = v.split_once('/')?;
+                Some((i.trim().parse().ok()?, n.trim().parse().ok()?))
+            }) {
+                Some(s) => shard = Some(s),
+                None => return usage_error("--shard takes INDEX/COUNT, e.g. 0/16"),
             },
             "-o" | "--output" => match it.next() {
                 Some(f) => output = Some(f.clone()),
@@ -300,6 +309,19 @@ fn run(args: &[String]) -> ExitCode {
     if let Err(e) = read {
         eprintln!("tiptrack: cannot read {input}: {e}");
         return ExitCode::FAILURE;
+    }
+    if let Some((index, count)) = shard {
+        // Set `/study/shard` in the request; a body that is not a JSON object is left to the
+        // endpoint to reject.
+        if let Ok(serde_json::Value::Object(mut request)) = serde_json::from_slice(&body) {
+            if let Some(serde_json::Value::Object(study)) = request.get_mut("study") {
+                study.insert(
+                    "shard".into(),
+                    serde_json::json!({"index": index, "count": count}),
+                );
+            }
+            body = serde_json::Value::Object(request).to_string().into_bytes();
+        }
     }
     match f(&body, format, &Budget::default()) {
         Ok((text, _)) => {

@@ -167,3 +167,80 @@ async fn responses_are_gzipped_when_asked() {
         body.len()
     );
 }
+
+/// An endpoint that ignores its `Cancel` (what a solver loop without checks would do).
+struct Stuck;
+
+#[derive(serde::Deserialize)]
+struct StuckRequest {
+    seconds: f64,
+}
+
+impl tiptrack::api::Endpoint for Stuck {
+    const NAME: &'static str = "test/stuck";
+    type Request = StuckRequest;
+    type Response = serde_json::Value;
+
+    fn compute(
+        req: StuckRequest,
+        _budget: &tiptrack::api::Budget,
+    ) -> Result<serde_json::Value, tiptrack::api::ApiError> {
+        std::thread::sleep(std::time::Duration::from_secs_f64(req.seconds));
+        Ok(serde_json::json!({}))
+    }
+}
+
+#[tokio::test]
+async fn a_computation_that_ignores_its_deadline_is_answered_503_and_counted_wedged() {
+    use std::time::{Duration, Instant};
+    use tiptrack::http::{compute, AppState, Config, Running, WEDGED_MARGIN};
+    let config = Config {
+        time_limit: Duration::from_millis(200),
+        max_concurrent: 1,
+        ..Config::default()
+    };
+    let state = AppState::new(config, Running::new());
+    let running = state.running().clone();
+    let app = axum::Router::new()
+        .route("/stuck", axum::routing::post(compute::<Stuck>))
+        .with_state(state);
+    let t0 = Instant::now();
+    let res = app
+        .clone()
+        .oneshot(
+            Request::post("/stuck")
+                .header("content-type", "application/json")
+                .body(Body::from(r#"{"seconds": 2.5}"#))
+                .unwrap(),
+        )
+        .await
+        .unwrap();
+    let took = t0.elapsed();
+    assert_eq!(res.status(), StatusCode::SERVICE_UNAVAILABLE);
+    assert!(
+        took < Duration::from_millis(1200),
+        "answered after {took:?}"
+    );
+    // The computation still holds its slot, and is reported wedged past the margin.
+    assert_eq!(running.len(), 1);
+    tokio::time::sleep(Duration::from_millis(200) + WEDGED_MARGIN + Duration::from_millis(200))
+        .await;
+    assert_eq!(running.wedged(WEDGED_MARGIN), 1);
+    // Another request meanwhile is refused at once: the one slot is held.
+    let res = app
+        .oneshot(
+            Request::post("/stuck")
+                .header("content-type", "application/json")
+                .body(Body::from(r#"{"seconds": 0.0}"#))
+                .unwrap(),
+        )
+        .await
+        .unwrap();
+    assert_eq!(res.status(), StatusCode::SERVICE_UNAVAILABLE);
+    // Once it ends, the registry is empty again.
+    let t1 = Instant::now();
+    while !running.is_empty() && t1.elapsed() < Duration::from_secs(5) {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert!(running.is_empty());
+}
