@@ -30,6 +30,12 @@ mod cli;
 /// Noncausal stable inversion with pre-actuation and finite preview (issue 16), checked by an
 /// independent FFT-based inversion; the causal start at the internal dynamics' own equilibrium.
 mod noncausal;
+/// Faults and overload against the real binary on 127.0.0.1 (issue 10): SIGTERM with running
+/// computations, half-sent requests, disconnected clients, deadlines, 10x overload, token, CORS.
+mod faults;
+
+/// The middleware through the router: 415, problem+json 405, security headers, probes, gzip.
+mod middleware;
 
 /// Every request in `examples/` through `tiptrack run`, the endpoint named by the file's prefix.
 mod examples_cli;
@@ -43,3 +49,8 @@ mod mpc;
 /// `POST /v1/mpc/simulate` and `/v1/mpc/design` through the router: the issue's request, golden
 /// design numbers, CSV and SVG, problem+json for bad input and infeasible hard constraints.
 mod mpc_http;
+/// The issue-10 reproducers: out-of-scale receptance inputs are fast 422s at the field.
+mod bounded;
+
+/// Sharded robustness studies merge to exactly the unsharded statistics.
+mod studies;

@@ -8,6 +8,7 @@ pub mod lti;
 pub mod qp;
 pub mod rk4;
 pub mod spline;
+pub mod summary;
 
 pub use dense::solve_in_place;
 pub use eigen::eigenvalues;
