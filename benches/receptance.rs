@@ -5,13 +5,13 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{dmatrix, dvector, DVector};
 use tiptrack::receptance::{
-    analyze, design, AnalysisSettings, DelayEquation, Delays, DesignSettings, Gains, Plant,
-    SecondOrderSystem, SpectrumSettings, C64,
+    analyze, design, AnalysisSettings, DelayEquation, Delays, DesignSettings, Gains,
+    ReceptancePlant, SecondOrderSystem, SpectrumSettings, C64,
 };
 
-fn arm() -> Plant {
+fn arm() -> ReceptancePlant {
     // ERRATA item 1: the model that reproduces the chapter's numbers.
-    Plant::second_order(
+    ReceptancePlant::second_order(
         SecondOrderSystem::new(
             dmatrix![4.7364e-3, 2.7733e-4; 2.7733e-4, 1.6855e-4],
             dmatrix![1.1985e-2, 4.0453e-4; 4.0453e-4, 3.0140e-4],
@@ -26,7 +26,7 @@ fn arm() -> Plant {
 fn bench(c: &mut Criterion) {
     let plant = arm();
     let delays = Delays::new(0.04, 0.05).unwrap();
-    let never = || false;
+    let never = tiptrack::cancel::Cancel::never();
     c.bench_function("receptance design test 1 (Ms 1.75)", |b| {
         b.iter(|| {
             design(
@@ -53,7 +53,7 @@ fn bench(c: &mut Criterion) {
     });
     let gains = Gains::from_stacked(&DVector::from_vec(vec![-0.0388, -0.0071, 0.2311, -0.3180]));
     c.bench_function("receptance analysis (no impulse)", |b| {
-        b.iter(|| analyze(&plant, &gains, delays, &AnalysisSettings::default()).unwrap())
+        b.iter(|| analyze(&plant, &gains, delays, &AnalysisSettings::default(), &never).unwrap())
     });
     let eq = DelayEquation::closed_loop(&plant, &gains, delays);
     c.bench_function("receptance spectrum (degree 40)", |b| {

@@ -4,7 +4,8 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::verify::{simulate, SimOptions, Verification};
-use super::{solve, Feedforward, InversionError, Mode, Settings};
+use super::{solve, Feedforward, InversionError, InversionMode, Settings};
+use crate::cancel::Cancel;
 use crate::model::{CranePlant, FlexibleArm, LinearPlant, Plant, VibratoryFeeder};
 use crate::motion::{Kinematics, Law, Moves, PeriodicWave, Reference, Segment};
 
@@ -13,8 +14,15 @@ fn run(
     reference: &dyn Reference,
     settings: &Settings,
 ) -> (Feedforward, Verification) {
-    let ff = solve(plant, reference, settings).unwrap();
-    let v = simulate(plant, reference, &ff, &SimOptions::default()).unwrap();
+    let ff = solve(plant, reference, settings, &Cancel::never()).unwrap();
+    let v = simulate(
+        plant,
+        reference,
+        &ff,
+        &SimOptions::default(),
+        &Cancel::never(),
+    )
+    .unwrap();
     (ff, v)
 }
 
@@ -63,7 +71,8 @@ fn feeder_section_6_3_alpha_0_99_tracks_within_about_one_percent() {
     );
     // NOT THE THESIS'S NUMBER: the thesis reports 5.2e-2 mm = 1.0 % of the amplitude; this model
     // and wave give about 28 % (1.4 mm). The test below shows why (the reaction masses travel
-    // about 130 mm); README, "The vibratory feeder". This bound only guards against regressions.
+    // about 130 mm); docs/validation/chapter6-feedforward.md, "The vibratory feeder". This bound
+    // only guards against regressions.
     assert!(max < 0.35 * amplitude, "max error {max}");
     assert!(
         max > 1e-4 * amplitude,
@@ -72,7 +81,7 @@ fn feeder_section_6_3_alpha_0_99_tracks_within_about_one_percent() {
     // alpha = 1 leaves the internal dynamics unstable.
     settings.alpha = Some(1.0);
     assert!(matches!(
-        solve(&plant, &wave, &settings),
+        solve(&plant, &wave, &settings, &Cancel::never()),
         Err(InversionError::Unstable { .. })
     ));
 }
@@ -137,17 +146,33 @@ fn crane_section_6_4_circle() {
     }
     let max = v.max_tracking_error.iter().cloned().fold(0.0, f64::max);
     let contour = v.contour.unwrap();
+    // The window search this crate used before the exact contour index, for the record.
+    let windowed = |v: &Verification| {
+        let mut kin = [Kinematics::default(); 2];
+        let refs: Vec<Vec<f64>> = (0..2)
+            .map(|j| {
+                v.t.iter()
+                    .map(|&t| {
+                        circle.eval(t, &mut kin);
+                        kin[j].p
+                    })
+                    .collect()
+            })
+            .collect();
+        super::verify::tests::windowed(&v.outputs, &refs)
+    };
     eprintln!(
-        "crane exact: max tracking {max:e} m, max contour {:e} m, rms contour {:e} m; thesis 1.1e-4, 1.2e-4, 4e-5",
-        contour.max, contour.rms
+        "crane exact: max tracking {max:e} m, max contour {:e} m (window search: {:e} m), rms contour {:e} m; thesis 1.1e-4, 1.2e-4, 4e-5",
+        contour.max, windowed(&v), contour.rms
     );
-    settings.mode = Mode::Benchmark;
+    settings.mode = InversionMode::Benchmark;
     let (_, vb) = run(&crane, &circle, &settings);
     let max_b = vb.max_tracking_error.iter().cloned().fold(0.0, f64::max);
     let contour_b = vb.contour.unwrap();
     eprintln!(
-        "crane benchmark: max tracking {max_b:e} m, max contour {:e} m; thesis 3.5e-4, 3.5e-4",
-        contour_b.max
+        "crane benchmark: max tracking {max_b:e} m, max contour {:e} m (window search: {:e} m); thesis 3.5e-4, 3.5e-4",
+        contour_b.max,
+        windowed(&vb)
     );
     // Thesis: 0.11 mm tracking and 0.12 mm contour; the benchmark [3] 0.35 mm for both.
     assert!(max < 0.15e-3, "max tracking error {max}");
@@ -191,7 +216,7 @@ fn flexible_arm_section_6_5_pick_and_place() {
         let expected = (0.99 * found).min(ff.alpha.integrator_limit.unwrap_or(1.0));
         assert!((ff.alpha.alpha - expected).abs() < 1e-6, "{:?}", ff.alpha);
         let mut bench = settings.clone();
-        bench.mode = Mode::Benchmark;
+        bench.mode = InversionMode::Benchmark;
         let (_, vb) = run(&arm, &reference, &bench);
         eprintln!(
             "arm {opening} deg: exact max {:e} rms {:e}; benchmark I max {:e} rms {:e}; thesis {thesis_max:e} / {thesis_rms:e}",
@@ -224,13 +249,26 @@ fn flexible_arm_section_6_5_4_monte_carlo() {
         [(30.0, 1.0, 1.0e-3, 3.0e-3), (50.0, 2.0, 1.8e-3, 5.6e-3)]
     {
         let reference = pick_and_place(&arm, opening, rest);
-        let ff = solve(&arm, &reference, &Settings::new(1e-3, 1e-2)).unwrap();
+        let ff = solve(
+            &arm,
+            &reference,
+            &Settings::new(1e-3, 1e-2),
+            &Cancel::never(),
+        )
+        .unwrap();
         let third = StudySettings {
             relative_std: 0.05 / 3.0,
             ..StudySettings::thesis(200, 1)
         };
-        let s = monte_carlo(&arm, &reference, &ff, &third).unwrap();
-        let stated = monte_carlo(&arm, &reference, &ff, &StudySettings::thesis(200, 1)).unwrap();
+        let s = monte_carlo(&arm, &reference, &ff, &third, &Cancel::never()).unwrap();
+        let stated = monte_carlo(
+            &arm,
+            &reference,
+            &ff,
+            &StudySettings::thesis(200, 1),
+            &Cancel::never(),
+        )
+        .unwrap();
         eprintln!(
             "arm {opening} deg, 200 runs, sigma 5%/3: mean {:.3} max {:.3} p50 {:.3} p90 {:.3} p99 {:.3} mm; sigma 5%: mean {:.3} max {:.3} mm; thesis {:.1} / {:.1} mm",
             s.mean_rms * 1e3, s.max_rms * 1e3, s.percentiles[0].1 * 1e3, s.percentiles[1].1 * 1e3,
@@ -301,7 +339,12 @@ fn random_linear_plants_track_and_improve_as_alpha_approaches_its_limit() {
             ],
         )
         .unwrap();
-        let auto = match solve(&plant, &reference, &Settings::new(1e-3, 1e-2)) {
+        let auto = match solve(
+            &plant,
+            &reference,
+            &Settings::new(1e-3, 1e-2),
+            &Cancel::never(),
+        ) {
             Ok(ff) => ff,
             Err(
                 InversionError::GammaANotInvertible { .. } | InversionError::NoStableAlpha { .. },
@@ -315,8 +358,15 @@ fn random_linear_plants_track_and_improve_as_alpha_approaches_its_limit() {
         for alpha in [0.5, 0.9, 0.99, 1.0] {
             let mut s = Settings::new(1e-3, 1e-2);
             s.alpha = Some(alpha);
-            let ff = solve(&plant, &reference, &s).unwrap();
-            let v = simulate(&plant, &reference, &ff, &SimOptions::default()).unwrap();
+            let ff = solve(&plant, &reference, &s, &Cancel::never()).unwrap();
+            let v = simulate(
+                &plant,
+                &reference,
+                &ff,
+                &SimOptions::default(),
+                &Cancel::never(),
+            )
+            .unwrap();
             errors.push(v.max_tracking_error.iter().cloned().fold(0.0, f64::max));
         }
         let amplitude = to.iter().cloned().fold(0.0, f64::max);
@@ -387,8 +437,14 @@ fn nonlinear_newton_path_matches_closed_form() {
     };
     let mut settings = Settings::new(1e-3, 1e-2);
     settings.alpha = Some(0.99);
-    let a = solve(&CranePlant::default(), &circle, &settings).unwrap();
-    let b = solve(&NoClosedForm(CranePlant::default()), &circle, &settings).unwrap();
+    let a = solve(&CranePlant::default(), &circle, &settings, &Cancel::never()).unwrap();
+    let b = solve(
+        &NoClosedForm(CranePlant::default()),
+        &circle,
+        &settings,
+        &Cancel::never(),
+    )
+    .unwrap();
     for i in 0..2 {
         for (x, y) in a.forces[i].iter().zip(&b.forces[i]) {
             assert!((x - y).abs() < 1e-8 * (1.0 + x.abs()), "{x} vs {y}");
@@ -396,10 +452,10 @@ fn nonlinear_newton_path_matches_closed_form() {
     }
 }
 
-/// Why the feeder misses the thesis's 1 % (README, "The vibratory feeder"): in benchmark mode the
-/// plan of a linear plant is dynamically consistent, so the verified error is exactly the
-/// redefinition error `(1 - alpha) Gamma_U q_U` (Eqs. 108, 111), here `(1 - alpha) (eta_i +
-/// eta_ai) / 2` at each actuator node; it is large because the reaction masses must travel far
+/// Why the feeder misses the thesis's 1 % (docs/validation/chapter6-feedforward.md, "The vibratory
+/// feeder"): in benchmark mode the plan of a linear plant is dynamically consistent, so the
+/// verified error is exactly the redefinition error `(1 - alpha) Gamma_U q_U` (Eqs. 108, 111),
+/// here `(1 - alpha) (eta_i + eta_ai) / 2` at each actuator node; it is large because the reaction masses must travel far
 /// more than the beam to bend it through the phase-shifted wave. The exact inversion (the thesis's
 /// method) tracks the output in the plan but makes it dynamically inconsistent, and the open-loop
 /// plant's lightly damped modes roughly double the error.
@@ -409,7 +465,7 @@ fn feeder_error_is_the_redefinition_error_and_the_reaction_masses_explain_its_si
     let wave = feeder_wave(6);
     let mut settings = Settings::new(1e-5, 1e-4);
     settings.alpha = Some(0.99);
-    settings.mode = Mode::Benchmark;
+    settings.mode = InversionMode::Benchmark;
     let (ff, v) = run(&plant, &wave, &settings);
     let mut reference = vec![Kinematics::default(); 3];
     let (mut worst, mut predicted_max, mut reaction, mut beam) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
@@ -442,7 +498,7 @@ fn feeder_error_is_the_redefinition_error_and_the_reaction_masses_explain_its_si
     // to stay within about the beam's amplitude.
     assert!(reaction > 20.0 * 5e-3 && beam < 6e-3, "{reaction} {beam}");
     // The exact inversion is worse here.
-    settings.mode = Mode::Exact;
+    settings.mode = InversionMode::Exact;
     let (_, exact) = run(&plant, &wave, &settings);
     let exact_max = exact.max_tracking_error.iter().cloned().fold(0.0, f64::max);
     assert!(exact_max > 1.5 * max, "exact {exact_max}, benchmark {max}");

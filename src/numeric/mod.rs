@@ -1,10 +1,17 @@
-//! Numerical building blocks shared by the solvers: fixed-step integration, interpolation and dense QPs.
+//! Numerical building blocks shared by the solvers, each in one place: eigenvalues
+//! ([`eigen`]: balanced Hessenberg QR), RK4 in all its variants ([`rk4`], [`lti`]), dense solves
+//! ([`dense`]), dense convex QPs ([`qp`]) and interpolation ([`spline`]).
 
+pub mod dense;
+pub mod eigen;
 pub mod lti;
 pub mod qp;
 pub mod rk4;
 pub mod spline;
+pub mod summary;
 
+pub use dense::solve_in_place;
+pub use eigen::eigenvalues;
 pub use lti::{LtiRk4, LtiRk4Block};
-pub use rk4::rk4_step;
+pub use rk4::{rk4_amplification, rk4_step, Rk4};
 pub use spline::CubicSpline;

@@ -1,13 +1,14 @@
 //! The two computations offered: a robust design (placement, search, verification) and the
 //! analysis of given gains (roots, Ms, Nyquist, impulse response).
 
-use super::model::Plant;
+use super::model::ReceptancePlant;
 use super::nyquist::{encirclements, max_sensitivity, FrequencyGrid, LoopGain, NyquistCurve};
 use super::placement::{characteristic_value, ReceptancePlacement};
 use super::search::{robust_search, SearchOutcome, SearchSettings};
 use super::simulate::{impulse_response, ImpulseResponse, ImpulseSettings};
 use super::spectrum::{CharacteristicRoot, DelayEquation, SpectrumSettings};
 use super::{Delays, Gains, ReceptanceError, C64};
+use crate::cancel::Cancel;
 
 /// Default number of Nyquist samples.
 pub const DEFAULT_FREQUENCY_POINTS: usize = 2000;
@@ -130,7 +131,7 @@ pub struct Design {
     pub assigned_residuals: Vec<f64>,
 }
 
-fn default_grid(plant: &Plant, extra: &[C64]) -> FrequencyGrid {
+fn default_grid(plant: &ReceptancePlant, extra: &[C64]) -> FrequencyGrid {
     let scale = extra
         .iter()
         .map(|p| p.norm())
@@ -142,12 +143,13 @@ fn default_grid(plant: &Plant, extra: &[C64]) -> FrequencyGrid {
     }
 }
 
-/// Analyse the closed loop of `plant` under `gains`.
+/// Analyse the closed loop of `plant` under `gains`; `cancel` stops the impulse response.
 pub fn analyze(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     gains: &Gains,
     delays: Delays,
     settings: &AnalysisSettings,
+    cancel: &Cancel,
 ) -> Result<Analysis, ReceptanceError> {
     let n = plant.coordinates();
     for (which, v) in [
@@ -171,32 +173,42 @@ pub fn analyze(
     }
     let grid = settings.grid.unwrap_or_else(|| default_grid(plant, &[]));
     grid.validate()?;
-    Ok(analyze_on(plant, gains, delays, grid, settings))
+    analyze_on(plant, gains, delays, grid, settings, cancel)
 }
 
 fn analyze_on(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     gains: &Gains,
     delays: Delays,
     grid: FrequencyGrid,
     settings: &AnalysisSettings,
-) -> Analysis {
+    cancel: &Cancel,
+) -> Result<Analysis, ReceptanceError> {
     let lg = LoopGain::new(plant, delays, grid.frequencies());
     let values = lg.eval(&gains.stacked());
+    if let Some((w, _)) = lg
+        .frequencies
+        .iter()
+        .zip(&values)
+        .find(|(_, v)| !(v.re.is_finite() && v.im.is_finite()))
+    {
+        return Err(ReceptanceError::ReceptanceNotFinite { frequency: *w });
+    }
     let nyquist = NyquistCurve {
         frequencies: lg.frequencies,
         values,
     };
     let (ms, peak) = max_sensitivity(plant, gains, delays, &nyquist);
-    let (n_enc, tail) = encirclements(plant, gains, delays, grid.max_frequency);
+    let (n_enc, tail) = encirclements(plant, gains, delays, grid.max_frequency, cancel)?;
     let p = plant.unstable_open_loop_poles();
     let roots =
         DelayEquation::closed_loop(plant, gains, delays).rightmost_roots(&settings.spectrum);
     let stable = roots.first().is_some_and(|r| r.value.re < 0.0);
-    let impulse = settings
-        .impulse
-        .map(|s| impulse_response(plant, gains, delays, &s));
-    Analysis {
+    let impulse = match settings.impulse {
+        Some(s) => Some(impulse_response(plant, gains, delays, &s, cancel)?),
+        None => None,
+    };
+    Ok(Analysis {
         gains: gains.clone(),
         roots,
         stable,
@@ -209,19 +221,19 @@ fn analyze_on(
         nyquist_unstable_roots: p as i64 + n_enc,
         nyquist_tail_frequency: tail,
         impulse,
-    }
+    })
 }
 
 /// Design robust gains that assign `poles` (each standing for its conjugate pair).
 ///
-/// `stop` is polled during the search; when it returns `true` the design ends with
-/// [`ReceptanceError::Deadline`].
+/// `cancel` is checked during the search (the design ends with [`ReceptanceError::Stopped`] once
+/// it says stop) and told the search's progress.
 pub fn design(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     poles: &[C64],
     delays: Delays,
     settings: &DesignSettings,
-    stop: &dyn Fn() -> bool,
+    cancel: &Cancel,
 ) -> Result<Design, ReceptanceError> {
     if !(settings.max_sensitivity.is_finite() && settings.max_sensitivity > 1.0) {
         return Err(ReceptanceError::InvalidMaxSensitivity {
@@ -247,11 +259,18 @@ pub fn design(
         delays,
         grid,
         &analysis_settings,
-    );
+        cancel,
+    )?;
 
     // Search grid: the Ms grid merged with a log grid out to where |L| is small for k0, times 4,
     // which decides the encirclement count.
-    let (_, tail) = encirclements(plant, &placement.k0_gains(), delays, grid.max_frequency);
+    let (_, tail) = encirclements(
+        plant,
+        &placement.k0_gains(),
+        delays,
+        grid.max_frequency,
+        cancel,
+    )?;
     let winding = FrequencyGrid {
         min_frequency: 0.0,
         max_frequency: 4.0 * tail,
@@ -279,10 +298,10 @@ pub fn design(
             inv,
             plant.unstable_open_loop_poles(),
             &settings.search,
-            stop,
+            cancel,
         )?;
         let gains = Gains::from_stacked(&search.k);
-        let analysis = analyze_on(plant, &gains, delays, grid, &analysis_settings);
+        let analysis = analyze_on(plant, &gains, delays, grid, &analysis_settings, cancel)?;
         let ms_ok = analysis.max_sensitivity <= target * (1.0 + 1e-12);
         // The grid missed a sharper dip: demand more and search again.
         if search.feasible && analysis.stable && !ms_ok && attempt < 4 {

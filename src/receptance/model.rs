@@ -14,6 +14,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::{ReceptanceError, C64};
+use crate::model::{ModelError, SecondOrder};
 
 /// Relative distance below which a pole counts as lying on the imaginary axis.
 const AXIS_TOL: f64 = 1e-9;
@@ -31,13 +32,11 @@ pub struct StateSpace {
     pub cv: DMatrix<f64>,
 }
 
-/// `M q'' + D q' + K q = B u` with symmetric positive-definite `M` (Eq. 50).
+/// `M q'' + D q' + K q = B u` with symmetric positive-definite `M` (Eq. 50): a
+/// [`SecondOrder`] system with one input column.
 #[derive(Debug, Clone)]
 pub struct SecondOrderSystem {
-    mass: DMatrix<f64>,
-    damping: DMatrix<f64>,
-    stiffness: DMatrix<f64>,
-    input: DVector<f64>,
+    system: SecondOrder,
 }
 
 impl SecondOrderSystem {
@@ -78,63 +77,50 @@ impl SecondOrderSystem {
         if input.iter().all(|v| *v == 0.0) {
             return Err(ReceptanceError::ZeroInput);
         }
-        let scale = mass.amax();
-        let mut worst = (0, 0, 0.0);
-        for i in 0..n {
-            for j in 0..i {
-                let d = (mass[(i, j)] - mass[(j, i)]).abs();
-                if d > worst.2 {
-                    worst = (i, j, d);
-                }
-            }
-        }
-        if worst.2 > 1e-9 * scale {
-            return Err(ReceptanceError::MassNotSymmetric {
-                row: worst.0,
-                col: worst.1,
-                difference: worst.2,
-            });
-        }
-        if scale == 0.0 || mass.clone().cholesky().is_none() {
-            return Err(ReceptanceError::MassNotPositiveDefinite);
-        }
-        Ok(SecondOrderSystem {
-            mass,
-            damping,
-            stiffness,
-            input,
-        })
+        let input = DMatrix::from_column_slice(n, 1, input.as_slice());
+        let system = SecondOrder::new(mass, damping, stiffness, input).map_err(|e| match e {
+            // The same pair, reported from below the diagonal as this module always did.
+            ModelError::NotSymmetric {
+                row,
+                col,
+                asymmetry,
+                ..
+            } => ReceptanceError::MassNotSymmetric {
+                row: col,
+                col: row,
+                difference: asymmetry,
+            },
+            ModelError::NonFinite { name } => ReceptanceError::NonFinite { what: name },
+            _ => ReceptanceError::MassNotPositiveDefinite,
+        })?;
+        Ok(SecondOrderSystem { system })
     }
 
+    /// The validated system (shared with [`crate::model::LinearPlant`]).
+    pub fn system(&self) -> &SecondOrder {
+        &self.system
+    }
     /// The mass matrix.
     pub fn mass(&self) -> &DMatrix<f64> {
-        &self.mass
+        self.system.mass()
     }
     /// The damping matrix.
     pub fn damping(&self) -> &DMatrix<f64> {
-        &self.damping
+        self.system.damping()
     }
     /// The stiffness matrix.
     pub fn stiffness(&self) -> &DMatrix<f64> {
-        &self.stiffness
+        self.system.stiffness()
     }
     /// The input column B.
-    pub fn input(&self) -> &DVector<f64> {
-        &self.input
+    pub fn input(&self) -> DVector<f64> {
+        self.system.input().column(0).into_owned()
     }
 
     fn state_space(&self) -> StateSpace {
-        let n = self.input.len();
-        let chol = self.mass.clone().cholesky().expect("checked in new");
-        let minv_k = chol.solve(&self.stiffness);
-        let minv_d = chol.solve(&self.damping);
-        let minv_b = chol.solve(&self.input);
-        let mut a = DMatrix::zeros(2 * n, 2 * n);
-        a.view_mut((0, n), (n, n)).fill_with_identity();
-        a.view_mut((n, 0), (n, n)).copy_from(&(-minv_k));
-        a.view_mut((n, n), (n, n)).copy_from(&(-minv_d));
-        let mut b = DVector::zeros(2 * n);
-        b.rows_mut(n, n).copy_from(&minv_b);
+        let n = self.system.dofs();
+        let (a, e) = self.system.first_order();
+        let b = e.column(0).into_owned();
         let mut cq = DMatrix::zeros(n, 2 * n);
         cq.view_mut((0, 0), (n, n)).fill_with_identity();
         let mut cv = DMatrix::zeros(n, 2 * n);
@@ -143,16 +129,7 @@ impl SecondOrderSystem {
     }
 
     fn receptance(&self, s: C64) -> Option<DVector<C64>> {
-        let n = self.input.len();
-        let z = DMatrix::from_fn(n, n, |i, j| {
-            s * s * self.mass[(i, j)]
-                + s * self.damping[(i, j)]
-                + C64::new(self.stiffness[(i, j)], 0.0)
-        });
-        let b = self.input.map(|v| C64::new(v, 0.0));
-        z.lu()
-            .solve(&b)
-            .filter(|r| r.iter().all(|v| v.re.is_finite() && v.im.is_finite()))
+        self.system.receptance(s, 0)
     }
 }
 
@@ -165,6 +142,16 @@ pub struct ModalSystem {
 }
 
 impl ModalSystem {
+    /// The poles, one per conjugate pair (`im >= 0`).
+    pub fn poles(&self) -> &[C64] {
+        &self.poles
+    }
+
+    /// The residue vector of each pole.
+    pub fn residues(&self) -> &[DVector<C64>] {
+        &self.residues
+    }
+
     /// A pole with a negative imaginary part is replaced by its conjugate (and its residue by the
     /// conjugate residue). Residues of real poles must be real; all residues must sum to zero
     /// (relative tolerance `1e-6`).
@@ -235,23 +222,26 @@ impl ModalSystem {
 
     /// The modal model of a second-order system (for tests and cross-checks): eigen-decomposition
     /// of its first-order form.
-    pub fn from_second_order(sys: &SecondOrderSystem) -> Self {
+    pub fn from_second_order(sys: &SecondOrderSystem) -> Result<Self, ReceptanceError> {
         let ss = sys.state_space();
-        let poles = open_loop_poles_of(&ss.a);
+        let poles = open_loop_poles_of(&ss.a)?;
         let mut p_out = Vec::new();
         let mut r_out = Vec::new();
         for p in poles.into_iter().filter(|p| p.im >= 0.0) {
             // Residue of Cq (sI - A)^-1 b at a simple pole: limit (s - p) r(s), by a tiny offset.
             let eps = 1e-7 * p.norm().max(1.0);
             let s = p + C64::new(eps, 0.0);
-            let r = sys.receptance(s).expect("near, not at, a pole") * C64::new(eps, 0.0);
+            let r = sys
+                .receptance(s)
+                .ok_or(ReceptanceError::EigenvaluesFailed)?
+                * C64::new(eps, 0.0);
             p_out.push(p);
             r_out.push(r);
         }
-        ModalSystem {
+        Ok(ModalSystem {
             poles: p_out,
             residues: r_out,
-        }
+        })
     }
 
     fn coordinates(&self) -> usize {
@@ -324,7 +314,7 @@ impl ModalSystem {
 
 /// A plant for the receptance method, validated, with its open-loop poles and realisation.
 #[derive(Debug, Clone)]
-pub struct Plant {
+pub struct ReceptancePlant {
     kind: PlantKind,
     poles: Vec<C64>,
     state_space: StateSpace,
@@ -336,11 +326,11 @@ enum PlantKind {
     Modal(ModalSystem),
 }
 
-impl Plant {
+impl ReceptancePlant {
     /// A plant from its matrices. Fails if an open-loop pole lies on the imaginary axis.
     pub fn second_order(sys: SecondOrderSystem) -> Result<Self, ReceptanceError> {
         let state_space = sys.state_space();
-        let poles = open_loop_poles_of(&state_space.a);
+        let poles = open_loop_poles_of(&state_space.a)?;
         Self::finish(PlantKind::SecondOrder(sys), poles, state_space)
     }
 
@@ -369,7 +359,7 @@ impl Plant {
         {
             return Err(ReceptanceError::OpenLoopPoleOnImaginaryAxis { re: p.re, im: p.im });
         }
-        Ok(Plant {
+        Ok(ReceptancePlant {
             kind,
             poles,
             state_space,
@@ -418,9 +408,9 @@ impl Plant {
     }
 }
 
-fn open_loop_poles_of(a: &DMatrix<f64>) -> Vec<C64> {
-    let mut poles = super::spectrum::eigenvalues(a.clone())
-        .expect("the QR iteration converges on a small companion-like matrix");
+fn open_loop_poles_of(a: &DMatrix<f64>) -> Result<Vec<C64>, ReceptanceError> {
+    let mut poles =
+        crate::numeric::eigen::eigenvalues(a.clone()).ok_or(ReceptanceError::EigenvaluesFailed)?;
     // Eigenvalues of a real matrix come in exact conjugate pairs; clean up the rounding.
     for p in poles.iter_mut() {
         if p.im.abs() <= 1e-13 * p.norm() {
@@ -428,7 +418,7 @@ fn open_loop_poles_of(a: &DMatrix<f64>) -> Vec<C64> {
         }
     }
     sort_rightmost_first(&mut poles);
-    poles
+    Ok(poles)
 }
 
 /// Sort by decreasing real part, then by decreasing imaginary part (a pair's upper root first).
@@ -471,7 +461,7 @@ pub(crate) mod tests {
     #[test]
     fn open_loop_poles_of_the_errata_arm_match_table_3() {
         // Table 3, "Open-Loop Poles": -1.197 +/- 7.122j, -1.037 +/- 38.177j (3 significant digits).
-        let plant = Plant::second_order(errata_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
         let p = plant.open_loop_poles();
         let expect = [
             (-1.037, 38.177),
@@ -491,7 +481,7 @@ pub(crate) mod tests {
     #[test]
     fn table_1_as_printed_gives_the_errata_poles() {
         // ERRATA item 1: Table 1 with Eqs. 45-48 gives -0.761 +/- 7.596j and -0.949 +/- 39.434j.
-        let plant = Plant::second_order(table1_arm()).unwrap();
+        let plant = ReceptancePlant::second_order(table1_arm()).unwrap();
         let p = plant.open_loop_poles();
         assert!(
             (p[0].re + 0.761).abs() < 1e-3 && (p[0].im - 7.596).abs() < 1e-3,
@@ -506,11 +496,11 @@ pub(crate) mod tests {
     #[test]
     fn receptance_solves_the_dynamic_stiffness() {
         let sys = errata_arm();
-        let plant = Plant::second_order(sys.clone()).unwrap();
+        let plant = ReceptancePlant::second_order(sys.clone()).unwrap();
         let s = C64::new(-0.3, 12.0);
         let r = plant.receptance(s).unwrap();
         let z = DMatrix::from_fn(2, 2, |i, j| {
-            s * s * sys.mass[(i, j)] + s * sys.damping[(i, j)] + sys.stiffness[(i, j)]
+            s * s * sys.mass()[(i, j)] + s * sys.damping()[(i, j)] + sys.stiffness()[(i, j)]
         });
         let back = z * &r;
         assert!((back[0] - 1.0).norm() < 1e-12 && back[1].norm() < 1e-12);
@@ -529,10 +519,10 @@ pub(crate) mod tests {
     #[test]
     fn modal_model_reproduces_the_receptance_and_realisation() {
         let sys = errata_arm();
-        let direct = Plant::second_order(sys.clone()).unwrap();
-        let modal = ModalSystem::from_second_order(&sys);
+        let direct = ReceptancePlant::second_order(sys.clone()).unwrap();
+        let modal = ModalSystem::from_second_order(&sys).unwrap();
         let modal = ModalSystem::new(modal.poles.clone(), modal.residues.clone()).unwrap();
-        let plant = Plant::modal(modal).unwrap();
+        let plant = ReceptancePlant::modal(modal).unwrap();
         for s in [C64::new(0.0, 3.0), C64::new(-2.0, 40.0), C64::new(1.0, 0.0)] {
             let a = direct.receptance(s).unwrap();
             let b = plant.receptance(s).unwrap();
@@ -593,7 +583,7 @@ pub(crate) mod tests {
         )
         .unwrap();
         assert!(matches!(
-            Plant::second_order(free),
+            ReceptancePlant::second_order(free),
             Err(ReceptanceError::OpenLoopPoleOnImaginaryAxis { .. })
         ));
         let e = ModalSystem::new(

@@ -4,7 +4,7 @@
 use nalgebra::DMatrix;
 
 use super::wire::*;
-use crate::api::{ApiError, Check, Violation};
+use crate::contract::{ApiError, Check, Violation};
 use crate::model::two_link_arm::TwoLinkArm;
 use crate::model::{LinearPlant, ModelError, Plant};
 use crate::motion::{Law, Moves, Segment};

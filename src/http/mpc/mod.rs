@@ -9,7 +9,7 @@ pub mod wire;
 use nalgebra::Complex;
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::api::{ApiError, Budget, Endpoint};
+use crate::contract::{ApiError, Budget, Endpoint};
 use crate::motion::Reference;
 use crate::mpc::design::{design, DiskMargin};
 use crate::mpc::simulate::{simulate, Run};
