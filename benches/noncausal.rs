@@ -43,7 +43,16 @@ fn noncausal(c: &mut Criterion) {
     let nc = solve(&plant, &reference, &settings, &cancel).unwrap();
     let shifted = nc.reference(&reference);
     c.bench_function("chain 3 DOF at 0.1 ms: verification at 50 us", |b| {
-        b.iter(|| simulate(&plant, &shifted, &nc.feedforward, &SimOptions::default()).unwrap())
+        b.iter(|| {
+            simulate(
+                &plant,
+                &shifted,
+                &nc.feedforward,
+                &SimOptions::default(),
+                &tiptrack::cancel::Cancel::never(),
+            )
+            .unwrap()
+        })
     });
     let mut preview = settings.clone();
     preview.preview = Some(5.0);

@@ -59,7 +59,14 @@ fn out_and_back() -> Moves {
 
 fn verify(plant: &dyn Plant, reference: &dyn Reference, nc: &Noncausal) -> Verification {
     let shifted = nc.reference(reference);
-    simulate(plant, &shifted, &nc.feedforward, &SimOptions::default()).unwrap()
+    simulate(
+        plant,
+        &shifted,
+        &nc.feedforward,
+        &SimOptions::default(),
+        &Cancel::never(),
+    )
+    .unwrap()
 }
 
 fn noncausal_of(plant: &dyn Plant, reference: &dyn Reference, s: &NoncausalSettings) -> Noncausal {
@@ -67,8 +74,21 @@ fn noncausal_of(plant: &dyn Plant, reference: &dyn Reference, s: &NoncausalSetti
 }
 
 fn causal_error(plant: &dyn Plant, reference: &dyn Reference, step: f64) -> (f64, f64) {
-    let ff = inversion::solve(plant, reference, &Settings::new(step, step)).unwrap();
-    let v = simulate(plant, reference, &ff, &SimOptions::default()).unwrap();
+    let ff = inversion::solve(
+        plant,
+        reference,
+        &Settings::new(step, step),
+        &Cancel::never(),
+    )
+    .unwrap();
+    let v = simulate(
+        plant,
+        reference,
+        &ff,
+        &SimOptions::default(),
+        &Cancel::never(),
+    )
+    .unwrap();
     (v.max_tracking_error[0], ff.alpha.alpha)
 }
 
@@ -322,7 +342,7 @@ fn minimum_phase_noncausal_equals_the_exact_causal_inversion() {
     assert_eq!(nc.pre_actuation, 0.0);
     let mut settings = Settings::new(step, 1e-2);
     settings.alpha = Some(1.0);
-    let causal = inversion::solve(&plant, &reference, &settings).unwrap();
+    let causal = inversion::solve(&plant, &reference, &settings, &Cancel::never()).unwrap();
     let n = causal.t.len();
     assert!(nc.feedforward.t.len() >= n);
     let scale = causal.forces[0].iter().fold(0.0f64, |s, x| s.max(x.abs()));
@@ -465,7 +485,7 @@ proptest! {
         prop_assume!(nc.unstable_zeros == 0);
         let mut settings = Settings::new(1e-3, 1e-2);
         settings.alpha = Some(1.0);
-        let Ok(causal) = inversion::solve(&plant, &reference, &settings) else {
+        let Ok(causal) = inversion::solve(&plant, &reference, &settings, &Cancel::never()) else {
             return Ok(());
         };
         let scale = causal.forces[0].iter().fold(0.0f64, |s, x| s.max(x.abs()));
@@ -501,7 +521,7 @@ fn causal_force_is_continuous_from_the_holding_force() {
     let settings = Settings::new(1e-3, 1e-3);
     for law in [Law::Poly5, Law::Poly7] {
         let reference = swing(&arm, law);
-        let ff = inversion::solve(&arm, &reference, &settings).unwrap();
+        let ff = inversion::solve(&arm, &reference, &settings, &Cancel::never()).unwrap();
         // Holding torque: at the plant's equilibrium b_U = 0 and u = b_A / B_A.
         let z0 = &ff.initial_state;
         let mut bias = DVector::zeros(2);
@@ -511,7 +531,14 @@ fn causal_force_is_continuous_from_the_holding_force() {
         let hold = bias[0] / b[(0, 0)];
         assert!(bias[1].abs() < 1e-9, "not an equilibrium: {bias}");
         let u = &ff.forces[0];
-        let v = simulate(&arm, &reference, &ff, &SimOptions::default()).unwrap();
+        let v = simulate(
+            &arm,
+            &reference,
+            &ff,
+            &SimOptions::default(),
+            &Cancel::never(),
+        )
+        .unwrap();
         let jumps = u
             .windows(2)
             .take(20)

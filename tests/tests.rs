@@ -27,12 +27,12 @@ mod crane_metrics;
 /// The `tiptrack` command: `run`, `endpoints`, `openapi`, and serving with no arguments.
 mod cli;
 
-/// Noncausal stable inversion with pre-actuation and finite preview (issue 16), checked by an
-/// independent FFT-based inversion; the causal start at the internal dynamics' own equilibrium.
-mod noncausal;
 /// Faults and overload against the real binary on 127.0.0.1 (issue 10): SIGTERM with running
 /// computations, half-sent requests, disconnected clients, deadlines, 10x overload, token, CORS.
 mod faults;
+/// Noncausal stable inversion with pre-actuation and finite preview (issue 16), checked by an
+/// independent FFT-based inversion; the causal start at the internal dynamics' own equilibrium.
+mod noncausal;
 
 /// The middleware through the router: 415, problem+json 405, security headers, probes, gzip.
 mod middleware;
@@ -43,14 +43,14 @@ mod examples_cli;
 /// The documents hold together: "ERRATA item N" citations and relative links in README.md and docs/.
 mod docs_links;
 
+/// The issue-10 reproducers: out-of-scale receptance inputs are fast 422s at the field.
+mod bounded;
 /// MPC with embedded reference dynamics (thesis Chapter 2): Figs. 4 and 10, encoders, the exported
 /// QP re-solved independently, several inputs with active bounds, infeasible and soft bounds.
 mod mpc;
 /// `POST /v1/mpc/simulate` and `/v1/mpc/design` through the router: the issue's request, golden
 /// design numbers, CSV and SVG, problem+json for bad input and infeasible hard constraints.
 mod mpc_http;
-/// The issue-10 reproducers: out-of-scale receptance inputs are fast 422s at the field.
-mod bounded;
 
 /// Sharded robustness studies merge to exactly the unsharded statistics.
 mod studies;

@@ -50,9 +50,9 @@ macro_rules! post_endpoint {
 pub mod common;
 pub mod crane;
 pub mod feedforward;
-pub mod mpc;
 pub mod metrics;
 pub mod middleware;
+pub mod mpc;
 pub mod problem;
 pub mod receptance;
 pub mod running;

@@ -39,7 +39,7 @@
 use nalgebra::{Complex, DMatrix, DVector};
 
 use super::linear::LinearInversion;
-use super::{AlphaChoice, Feedforward, InternalDynamics, InversionError, Mode, Partition};
+use super::{AlphaChoice, Feedforward, InternalDynamics, InversionError, InversionMode, Partition};
 use crate::cancel::{Cancel, Stopped};
 use crate::model::{LinearPlant, ModelError, Plant};
 use crate::motion::{Kinematics, Reference};
@@ -379,7 +379,7 @@ pub fn solve(
     let id = internal
         .matrices(1.0)
         .ok_or(NoncausalError::SingularZeroDynamics)?;
-    let mut inversion = LinearInversion::new(&work, &internal, 1.0, Mode::Exact, step)
+    let mut inversion = LinearInversion::new(&work, &internal, 1.0, InversionMode::Exact, step)
         .ok_or(NoncausalError::SingularZeroDynamics)?;
 
     // The zero dynamics x' = A x + E w (Eq. 112 at alpha = 1).
@@ -811,7 +811,7 @@ pub fn solve(
             gamma_u: internal.gamma_u.clone(),
             step,
             output_step: ratio as f64 * step,
-            mode: Mode::Exact,
+            mode: InversionMode::Exact,
             initial_state,
             samples,
             inputs: m,

@@ -58,7 +58,8 @@ fn model_pointer(e: &ModelError) -> String {
         ModelError::Parameter { name, .. } => format!("/plant/{name}"),
         ModelError::Shape { name, .. }
         | ModelError::NotSymmetric { name, .. }
-        | ModelError::NotPositiveDefinite { name } => format!("/plant/{name}"),
+        | ModelError::NotPositiveDefinite { name }
+        | ModelError::NonFinite { name } => format!("/plant/{name}"),
         ModelError::RankDeficientInput { .. } | ModelError::NotUnderactuated { .. } => {
             "/plant/input".into()
         }

@@ -195,7 +195,11 @@ fn out_of_scale(v: f64) -> String {
 /// than [`receptance::MAX_FREQUENCY`], or delays whose phase over the problem's fastest
 /// frequency (the plant's modes and the requested poles) exceeds
 /// [`receptance::MAX_DELAY_PHASE`].
-pub(super) fn check_scale(plant: &ReceptancePlant, delays: Delays, poles: &[C64]) -> Result<(), ApiError> {
+pub(super) fn check_scale(
+    plant: &ReceptancePlant,
+    delays: Delays,
+    poles: &[C64],
+) -> Result<(), ApiError> {
     receptance::check_frequency_scale(plant).map_err(|e| at("/system", e))?;
     let frequency = poles
         .iter()
