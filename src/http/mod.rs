@@ -92,7 +92,7 @@ pub const ENDPOINTS: &[(&str, RunFn)] = &[
 /// Service limits.
 #[derive(Debug, Clone)]
 pub struct Config {
-    /// Largest request body [bytes]; larger bodies get 413.
+    /// Largest request body (bytes); larger bodies get 413.
     pub body_limit: usize,
     /// Work units (integration steps) one request may ask for.
     pub max_steps: u64,

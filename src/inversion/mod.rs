@@ -17,7 +17,7 @@
 //!    its poles without growth ([`crate::numeric::rk4_amplification`]). The thesis's `alpha = 0.99`
 //!    for the feeder and the crane is this rule with the default margin 0.01. (For the arm the
 //!    thesis scales its stability limit `Gamma_lim` instead of `Gamma_U`; its `alpha` is ours times
-//!    `Gamma_U / Gamma_lim`, and [`Feedforward::alpha_limit`] reports the limit.)
+//!    `Gamma_U / Gamma_lim`, and [`AlphaChoice::stability_limit`] reports the limit.)
 //! 5. **Forward integration** of the stabilised, nonlinear internal dynamics (Eq. 112) by RK4 at `step`.
 //!    For a linear plant the whole method is linear and is precomputed once per request
 //!    (`linear.rs`: the RK4 step of the LTI internal dynamics as one matrix, [`crate::numeric::LtiRk4`],
@@ -26,7 +26,7 @@
 //!    the plant has one, Newton otherwise), `q_A'` and `q_A''` from its Jacobian (Eqs. 114-115), then
 //!    `u = B_A^{-1} (M_AA q_A'' + M_AU q_U'' + b_A)`. [`InversionMode::Benchmark`] uses the linear
 //!    combination (Eq. 109 with the redefined output) here too: the thesis's "benchmark I", the
-//!    method of its references [2] and [3].
+//!    method of its references 2 and 3.
 //! 7. **Verification** ([`verify`]): `u(t)` applied open-loop to the plant (the nonlinear model),
 //!    simulated by RK4 with a finer step; max and RMS tracking error per output, the residual after
 //!    the motion and, for two outputs, the contour error.

@@ -1,9 +1,9 @@
 //! The 4-DOF overhead crane of thesis Eq. 126 (Chapters 6 and 7).
 //!
-//! Coordinates `q = [x_p, y_p, theta_x, theta_y]`: the platform translations are actuated
+//! Coordinates `q = (x_p, y_p, theta_x, theta_y)`: the platform translations are actuated
 //! (`q_A`), the swing angles unactuated (`q_U`); `theta_x` is the swing projected on the XZ plane,
 //! `theta_y` the angle out of it. The cable of length `h` is taut and not hoisted. The load is at
-//! `y = q_A + g(q_U)`, `g(q_U) = h [sin theta_x cos theta_y, sin theta_y]` (Eq. 145).
+//! `y = q_A + g(q_U)`, `g(q_U) = h (sin theta_x cos theta_y, sin theta_y)` (Eq. 145).
 //!
 //! Partitioned form (Eq. 143): `M_AU^T q_A'' + M_UU q_U'' + C_U = F_U` is the unactuated subsystem
 //! (Eq. 144), where `M_AU^T = m J_g^T`.
@@ -14,22 +14,22 @@ use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 /// Platform (trolley) parameters, needed only for the actuator forces (Eq. 153) and the full model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Platform {
-    /// Translational masses `M_X, M_Y` [kg].
+    /// Translational masses `M_X, M_Y` (kg).
     pub mass: [f64; 2],
-    /// Viscous friction `c_X, c_Y` [N s/m].
+    /// Viscous friction `c_X, c_Y` (N s/m).
     pub damping: [f64; 2],
 }
 
 /// Overhead crane parameters (thesis Table 8, Table 10).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Crane {
-    /// Cable (pendulum) length `h` [m].
+    /// Cable (pendulum) length `h` (m).
     pub cable_length: f64,
-    /// Load mass `m` [kg].
+    /// Load mass `m` (kg).
     pub load_mass: f64,
-    /// Swing viscous friction `c_theta` [N m s/rad].
+    /// Swing viscous friction `c_theta` (N m s/rad).
     pub swing_damping: f64,
-    /// Gravity acceleration `g` [m/s^2].
+    /// Gravity acceleration `g` (m/s^2).
     pub gravity: f64,
     /// Platform masses and damping, where known.
     pub platform: Option<Platform>,
@@ -61,7 +61,7 @@ impl Crane {
         }
     }
 
-    /// Natural frequency of the linearised pendulum, `sqrt(g / h)` [rad/s].
+    /// Natural frequency of the linearised pendulum, `sqrt(g / h)` (rad/s).
     pub fn natural_frequency(&self) -> f64 {
         (self.gravity / self.cable_length).sqrt()
     }

@@ -1,7 +1,7 @@
 //! Eigenvalues of real matrices: the one routine every solver uses.
 //!
 //! [`eigenvalues`] balances the matrix (Parlett-Reinsch), reduces it to upper Hessenberg form and
-//! runs the implicit double-shift QR iteration without Schur vectors ([`hessenberg_eigenvalues`]:
+//! runs the implicit double-shift QR iteration without Schur vectors (`hessenberg_eigenvalues`:
 //! about half the work of the Schur form, which no caller needs). Should that iteration stall, the
 //! balanced matrix goes to nalgebra's real Schur form *with an iteration limit*: nalgebra's
 //! `complex_eigenvalues` neither balances nor stops when the QR iteration stalls, so it is not

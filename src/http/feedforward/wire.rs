@@ -12,11 +12,11 @@ use crate::http::crane::wire::{LawWire, PathWire, TimingWire};
 pub enum PlantWire {
     /// `mass z'' + damping z' + stiffness z = input u`, `y = output z` (thesis Eq. 118).
     Linear {
-        /// Mass matrix M (n x n, symmetric positive definite) [kg, kg m^2].
+        /// Mass matrix M (n x n, symmetric positive definite) (kg, kg m^2).
         mass: Vec<Vec<f64>>,
-        /// Damping matrix C (n x n) [N s/m, ...].
+        /// Damping matrix C (n x n) (N s/m, ...).
         damping: Vec<Vec<f64>>,
-        /// Stiffness matrix K (n x n) [N/m, ...].
+        /// Stiffness matrix K (n x n) (N/m, ...).
         stiffness: Vec<Vec<f64>>,
         /// Input matrix B (n x m, full column rank, 1 <= m < n).
         input: Vec<Vec<f64>>,
@@ -25,27 +25,27 @@ pub enum PlantWire {
     },
     /// The overhead crane of thesis Eq. 126 (Table 8 defaults); output: the load position (Eq. 127).
     Crane {
-        /// Cable length h [m]; default 1.
+        /// Cable length h (m); default 1.
         #[serde(default)]
         cable_length: Option<f64>,
-        /// Load mass m [kg]; default 0.7.
+        /// Load mass m (kg); default 0.7.
         #[serde(default)]
         load_mass: Option<f64>,
-        /// Platform masses M_X, M_Y [kg]; default 30, 30.
+        /// Platform masses M_X, M_Y (kg); default 30, 30.
         #[serde(default)]
         platform_mass: Option<[f64; 2]>,
-        /// Platform viscous friction c_X, c_Y [N s/m]; default 0.5, 0.5.
+        /// Platform viscous friction c_X, c_Y (N s/m); default 0.5, 0.5.
         #[serde(default)]
         platform_damping: Option<[f64; 2]>,
-        /// Swing viscous friction c_theta [N m s/rad]; default 0.25.
+        /// Swing viscous friction c_theta (N m s/rad); default 0.25.
         #[serde(default)]
         swing_damping: Option<f64>,
-        /// Gravity [m/s^2]; default 9.81.
+        /// Gravity (m/s^2); default 9.81.
         #[serde(default)]
         gravity: Option<f64>,
     },
     /// The two-link arm with a flexible passive joint of thesis Eq. 131 (Table 9 defaults);
-    /// output: the tip's horizontal displacement [m] (Eq. 134).
+    /// output: the tip's horizontal displacement (m) (Eq. 134).
     FlexibleArm(ArmWire),
 }
 
@@ -53,49 +53,49 @@ pub enum PlantWire {
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema, Default)]
 #[serde(deny_unknown_fields)]
 pub struct ArmWire {
-    /// l1 [m]; default 0.17.
+    /// l1 (m); default 0.17.
     #[serde(default)]
     pub link1_length: Option<f64>,
-    /// l2 [m]; default 0.155.
+    /// l2 (m); default 0.155.
     #[serde(default)]
     pub link2_length: Option<f64>,
-    /// m1 [kg]; default 0.05.
+    /// m1 (kg); default 0.05.
     #[serde(default)]
     pub link1_mass: Option<f64>,
-    /// m2 [kg]; default 0.021.
+    /// m2 (kg); default 0.021.
     #[serde(default)]
     pub link2_mass: Option<f64>,
-    /// J1 about joint A [kg m^2]; default 4.82e-4.
+    /// J1 about joint A (kg m^2); default 4.82e-4.
     #[serde(default)]
     pub link1_inertia: Option<f64>,
-    /// J2 about joint B [kg m^2]; default 1.68e-4.
+    /// J2 about joint B (kg m^2); default 1.68e-4.
     #[serde(default)]
     pub link2_inertia: Option<f64>,
-    /// J_m [kg m^2]; default 2.7e-5.
+    /// J_m (kg m^2); default 2.7e-5.
     #[serde(default)]
     pub motor_inertia: Option<f64>,
-    /// J_d [kg m^2]; default 2.3e-5.
+    /// J_d (kg m^2); default 2.3e-5.
     #[serde(default)]
     pub coupling_inertia: Option<f64>,
-    /// m_B [kg]; default 0.178.
+    /// m_B (kg); default 0.178.
     #[serde(default)]
     pub joint_mass: Option<f64>,
-    /// k_s [N m/rad]; default 0.177.
+    /// k_s (N m/rad); default 0.177.
     #[serde(default)]
     pub joint_stiffness: Option<f64>,
-    /// c_m [N m s/rad]; not in Table 9, default 6.3e-3.
+    /// c_m (N m s/rad); not in Table 9, default 6.3e-3.
     #[serde(default)]
     pub motor_damping: Option<f64>,
-    /// c_s [N m s/rad]; not in Table 9, default 3e-4.
+    /// c_s (N m s/rad); not in Table 9, default 3e-4.
     #[serde(default)]
     pub joint_damping: Option<f64>,
-    /// Gravity [m/s^2]; default 9.81.
+    /// Gravity (m/s^2); default 9.81.
     #[serde(default)]
     pub gravity: Option<f64>,
-    /// Coulomb friction at joint A [N m] (Section 6.5.5 uses 0.01); default 0.
+    /// Coulomb friction at joint A (N m) (Section 6.5.5 uses 0.01); default 0.
     #[serde(default)]
     pub coulomb_friction: Option<f64>,
-    /// Velocity scale of the smoothed sign, tanh(w / v) [rad/s]; default 1e-3.
+    /// Velocity scale of the smoothed sign, tanh(w / v) (rad/s); default 1e-3.
     #[serde(default)]
     pub coulomb_velocity: Option<f64>,
 }
@@ -114,9 +114,9 @@ pub enum SegmentWire {
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MoveWire {
-    /// Target of every output [m or rad, as the output].
+    /// Target of every output (m or rad, as the output).
     pub to: Vec<f64>,
-    /// Duration [s], positive.
+    /// Duration (s), positive.
     pub duration: f64,
     /// Motion law; default `poly5`.
     #[serde(default)]
@@ -127,7 +127,7 @@ pub struct MoveWire {
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DwellWire {
-    /// Duration [s].
+    /// Duration (s).
     pub dwell: f64,
 }
 
@@ -152,29 +152,29 @@ pub enum ReferenceWire {
         base: Vec<f64>,
         /// Amplitude of each output.
         amplitude: Vec<f64>,
-        /// Phase delay of each output [rad of the period]; default all 0.
+        /// Phase delay of each output (rad of the period); default all 0.
         #[serde(default)]
         phase: Option<Vec<f64>>,
         /// Normalised levels reached in turn.
         levels: Vec<f64>,
-        /// Duration of each move [s].
+        /// Duration of each move (s).
         durations: Vec<f64>,
         /// Motion law; default `poly5`.
         #[serde(default)]
         law: Option<LawWire>,
         /// Number of periods.
         cycles: u32,
-        /// Rest after the last period [s]; default 0.
+        /// Rest after the last period (s); default 0.
         #[serde(default)]
         hold: f64,
     },
     /// Samples of each output at a fixed step (clamped cubic spline, zero end slopes).
     Samples {
-        /// Sample step [s].
+        /// Sample step (s).
         step: f64,
         /// One array of samples per output, all of the same length (at least 4).
         values: Vec<Vec<f64>>,
-        /// Rest after the last sample [s]; default 0.
+        /// Rest after the last sample (s); default 0.
         #[serde(default)]
         hold: f64,
     },
@@ -221,9 +221,9 @@ pub struct FeedforwardRequest {
     /// Relative margin of the automatic alpha below its limit; default 0.01.
     #[serde(default)]
     pub alpha_margin: Option<f64>,
-    /// RK4 step of the internal dynamics [s].
+    /// RK4 step of the internal dynamics (s).
     pub step: f64,
-    /// Step of the returned series [s], a whole multiple of `step`; default `step`.
+    /// Step of the returned series (s), a whole multiple of `step`; default `step`.
     #[serde(default)]
     pub output_step: Option<f64>,
     /// `exact` (default) or `benchmark`.
@@ -243,7 +243,7 @@ pub struct StudyWire {
     pub runs: u32,
     /// Relative standard deviation of the Gaussian parameter perturbations (the thesis uses 0.05).
     pub relative_std: f64,
-    /// Range of the actuator's first-order bandwidth [Hz], drawn uniformly (the thesis uses
+    /// Range of the actuator's first-order bandwidth (Hz), drawn uniformly (the thesis uses
     /// 500-5000 Hz); default: ideal actuator.
     #[serde(default)]
     pub actuator_bandwidth: Option<[f64; 2]>,
@@ -274,9 +274,9 @@ pub struct RobustnessRequest {
     /// As in `/v1/feedforward`.
     #[serde(default)]
     pub alpha_margin: Option<f64>,
-    /// RK4 step [s].
+    /// RK4 step (s).
     pub step: f64,
-    /// Output step of the band [s]; default `step`.
+    /// Output step of the band (s); default `step`.
     #[serde(default)]
     pub output_step: Option<f64>,
     /// `exact` (default) or `benchmark`.
@@ -308,11 +308,11 @@ pub struct FeedforwardSettings {
     pub alpha_integrator_limit: Option<f64>,
     /// `exact` or `benchmark`.
     pub mode: FeedforwardMode,
-    /// RK4 step [s].
+    /// RK4 step (s).
     pub step: f64,
-    /// Output step [s].
+    /// Output step (s).
     pub output_step: f64,
-    /// Step of the verification simulation [s].
+    /// Step of the verification simulation (s).
     pub verification_step: f64,
 }
 
@@ -330,15 +330,15 @@ pub struct PartitionWire {
 /// What the open-loop simulation of the plant under `forces` measured, per output.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct FeedforwardMetrics {
-    /// Max |y - y_des| per output [m or rad].
+    /// Max |y - y_des| per output (m or rad).
     pub max_tracking_error: Vec<f64>,
     /// RMS of y - y_des per output over the whole trajectory.
     pub rms_tracking_error: Vec<f64>,
     /// Max |y - y_des| per output after the motion.
     pub residual: Vec<f64>,
-    /// Max distance to the reference path (two outputs only) [m].
+    /// Max distance to the reference path (two outputs only) (m).
     pub max_contour_error: Option<f64>,
-    /// RMS distance to the reference path (two outputs only) [m].
+    /// RMS distance to the reference path (two outputs only) (m).
     pub rms_contour_error: Option<f64>,
 }
 
@@ -354,9 +354,9 @@ pub struct OutputSeries {
 /// A feedforward (every series sampled at `output_step`, one array per signal).
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct FeedforwardResponse {
-    /// Times [s].
+    /// Times (s).
     pub t: Vec<f64>,
-    /// u_FFW, one array per input [N or N m].
+    /// u_FFW, one array per input (N or N m).
     pub forces: Vec<Vec<f64>>,
     /// Actuated coordinates q_A (references for a feedback loop).
     pub actuated: Vec<Vec<f64>>,
@@ -381,7 +381,7 @@ pub struct FeedforwardResponse {
 pub struct StudyResult {
     /// Runs.
     pub runs: u32,
-    /// RMS tracking error of the nominal plant (norm over the outputs) [m or rad].
+    /// RMS tracking error of the nominal plant (norm over the outputs) (m or rad).
     pub nominal_rms_error: f64,
     /// Mean of the runs' RMS errors.
     pub mean_rms_error: f64,
@@ -416,7 +416,7 @@ pub struct BandWire {
 /// A robustness study.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct RobustnessResponse {
-    /// Times of the band [s].
+    /// Times of the band (s).
     pub t: Vec<f64>,
     /// The desired outputs.
     pub reference: Vec<Vec<f64>>,

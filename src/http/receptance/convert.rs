@@ -5,6 +5,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::wire::*;
 use crate::api::{ApiError, Check};
+use crate::http::common::ComplexWire;
 use crate::receptance::{
     self, Delays, FrequencyGrid, Gains, ImpulseSettings, ModalSystem, Objective, ReceptanceError,
     ReceptancePlant, SearchSettings, SecondOrderSystem, SpectrumSettings, C64,
@@ -204,7 +205,7 @@ pub(super) fn spectrum_from_wire(w: Option<SpectrumWire>) -> Result<SpectrumSett
 }
 
 /// The requested poles at `/poles` (finite) and the target at `/max_sensitivity` (above 1).
-pub(super) fn poles_from_wire(poles: &[ComplexNumber], ms: f64) -> Result<Vec<C64>, ApiError> {
+pub(super) fn poles_from_wire(poles: &[ComplexWire], ms: f64) -> Result<Vec<C64>, ApiError> {
     let mut c = Check::new();
     for (i, p) in poles.iter().enumerate() {
         c.finite(&format!("/poles/{i}/re"), p.re);
@@ -333,13 +334,13 @@ mod tests {
             ["/system/input/1", "/system/damping"]
         );
         let mut w = arm();
-        w.poles = Some(vec![ComplexNumber { re: -1.0, im: 1.0 }]);
+        w.poles = Some(vec![ComplexWire { re: -1.0, im: 1.0 }]);
         assert_eq!(pointers(plant_from_wire(&w).unwrap_err()), ["/system"]);
     }
 
     #[test]
     fn poles_gains_and_settings_are_checked() {
-        let bad = [ComplexNumber {
+        let bad = [ComplexWire {
             re: f64::NAN,
             im: 1.0,
         }];

@@ -19,6 +19,7 @@ use convert::{
 
 use super::{compute, AppState, FormatQuery, Problem};
 use crate::api::{ApiError, Budget, Endpoint};
+use crate::http::common::ComplexWire;
 use crate::receptance::{
     self, Analysis, AnalysisSettings, DesignSettings, DesignStatus, Gains, NotMetReason,
     ReceptancePlant, Termination,
@@ -62,7 +63,7 @@ fn closed_loop_wire(a: &Analysis) -> ClosedLoopWire {
     }
 }
 
-fn poles_wire(plant: &ReceptancePlant) -> Vec<ComplexNumber> {
+fn poles_wire(plant: &ReceptancePlant) -> Vec<ComplexWire> {
     plant
         .open_loop_poles()
         .iter()
@@ -198,7 +199,7 @@ impl Endpoint for DesignEndpoint {
             &r.open_loop_poles,
             &r.assigned_poles
                 .iter()
-                .map(|p| ComplexNumber { re: p.re, im: p.im })
+                .map(|p| ComplexWire { re: p.re, im: p.im })
                 .collect::<Vec<_>>(),
             None,
         ))

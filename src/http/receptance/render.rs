@@ -2,7 +2,8 @@
 
 use std::fmt::Write;
 
-use super::wire::{AnalyzeResponse, ComplexNumber, ImpulseResponseWire, NyquistWire, RootWire};
+use super::wire::{AnalyzeResponse, ImpulseResponseWire, NyquistWire, RootWire};
+use crate::http::common::ComplexWire;
 use crate::plot::{self, Chart, Circle, Series, Style};
 
 /// CSV of the Nyquist samples: `frequency,re,im,distance` (distance = |1 + L|).
@@ -36,8 +37,8 @@ pub(super) fn receptance_svg(
     n: &NyquistWire,
     ms: f64,
     roots: &[RootWire],
-    open_loop: &[ComplexNumber],
-    assigned: &[ComplexNumber],
+    open_loop: &[ComplexWire],
+    assigned: &[ComplexWire],
     impulse: Option<&ImpulseResponseWire>,
 ) -> String {
     // The curve near -1 is what matters: clip the samples to a window around the unit circle.
@@ -174,7 +175,7 @@ mod tests {
             displacement: vec![vec![0.0, 1e-3]],
             control: vec![0.0, 0.0],
         };
-        let pole = ComplexNumber { re: -1.0, im: 7.0 };
+        let pole = ComplexWire { re: -1.0, im: 7.0 };
         let svg = receptance_svg("N", &curve(), 2.0, &[], &[pole], &[pole], Some(&ir));
         assert!(svg.starts_with("<svg"));
         for text in ["Pole map", "Impulse response", "assigned poles"] {

@@ -6,29 +6,8 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::receptance::{Gains, C64};
-
-/// A complex number.
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ComplexNumber {
-    /// Real part.
-    pub re: f64,
-    /// Imaginary part.
-    pub im: f64,
-}
-
-impl From<ComplexNumber> for C64 {
-    fn from(c: ComplexNumber) -> C64 {
-        C64::new(c.re, c.im)
-    }
-}
-
-impl From<C64> for ComplexNumber {
-    fn from(c: C64) -> Self {
-        ComplexNumber { re: c.re, im: c.im }
-    }
-}
+use crate::http::common::ComplexWire;
+use crate::receptance::Gains;
 
 /// The plant: either its matrices (`mass`, `damping`, `stiffness`, `input`: `M q'' + D q' + K q = B u`,
 /// Eq. 50) or its modal model (`poles`, `residues`: `H(s) B = sum rho_k / (s - lambda_k)` over the
@@ -42,36 +21,36 @@ impl From<C64> for ComplexNumber {
     "input": [1.0, 0.0]
 }))]
 pub struct SystemWire {
-    /// Mass matrix M (N x N, symmetric positive definite) [kg, kg m^2].
+    /// Mass matrix M (N x N, symmetric positive definite) (kg, kg m^2).
     #[serde(default)]
     pub mass: Option<Vec<Vec<f64>>>,
-    /// Damping matrix D (N x N) [N s/m, N m s/rad].
+    /// Damping matrix D (N x N) (N s/m, N m s/rad).
     #[serde(default)]
     pub damping: Option<Vec<Vec<f64>>>,
-    /// Stiffness matrix K (N x N) [N/m, N m/rad].
+    /// Stiffness matrix K (N x N) (N/m, N m/rad).
     #[serde(default)]
     pub stiffness: Option<Vec<Vec<f64>>>,
     /// Input column B (N entries; for an underactuated system some are zero).
     #[serde(default)]
     pub input: Option<Vec<f64>>,
-    /// Modal model: the open-loop poles [rad/s], each complex one standing for its conjugate pair.
+    /// Modal model: the open-loop poles (rad/s), each complex one standing for its conjugate pair.
     #[serde(default)]
-    pub poles: Option<Vec<ComplexNumber>>,
+    pub poles: Option<Vec<ComplexWire>>,
     /// Modal model: one residue vector of `H(s) B` (N complex entries) per pole; they must sum to
     /// zero (counting the conjugates), as for any second-order system.
     #[serde(default)]
-    pub residues: Option<Vec<Vec<ComplexNumber>>>,
+    pub residues: Option<Vec<Vec<ComplexWire>>>,
 }
 
-/// Delays of the measurements (Eq. 51) [s].
+/// Delays of the measurements (Eq. 51) (s).
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, Default)]
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"velocity": 0.04, "displacement": 0.05}))]
 pub struct DelaysWire {
-    /// `tau_f`: delay of the velocity measurement [s], >= 0.
+    /// `tau_f`: delay of the velocity measurement (s), >= 0.
     #[serde(default)]
     pub velocity: f64,
-    /// `tau_g`: delay of the displacement measurement [s], >= 0.
+    /// `tau_g`: delay of the displacement measurement (s), >= 0.
     #[serde(default)]
     pub displacement: f64,
 }
@@ -81,9 +60,9 @@ pub struct DelaysWire {
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"velocity": [-0.0388, -0.0071], "displacement": [0.2311, -0.3180]}))]
 pub struct GainsWire {
-    /// `f`, one per coordinate [N m s/rad for a torque on an angle].
+    /// `f`, one per coordinate (N m s/rad for a torque on an angle).
     pub velocity: Vec<f64>,
-    /// `g`, one per coordinate [N m/rad].
+    /// `g`, one per coordinate (N m/rad).
     pub displacement: Vec<f64>,
 }
 
@@ -96,15 +75,15 @@ impl From<&Gains> for GainsWire {
     }
 }
 
-/// Frequencies on which Ms is required and the Nyquist curve is returned [rad/s].
+/// Frequencies on which Ms is required and the Nyquist curve is returned (rad/s).
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({"min_frequency": 0.0, "max_frequency": 450.0, "points": 2000}))]
 pub struct FrequencyRangeWire {
-    /// Lowest frequency [rad/s]; 0 (default) includes the static gain.
+    /// Lowest frequency (rad/s); 0 (default) includes the static gain.
     #[serde(default)]
     pub min_frequency: f64,
-    /// Highest frequency [rad/s]; default 10 x the largest pole modulus (open-loop or requested).
+    /// Highest frequency (rad/s); default 10 x the largest pole modulus (open-loop or requested).
     #[serde(default)]
     pub max_frequency: Option<f64>,
     /// Samples, logarithmically spaced; default 2000.
@@ -180,8 +159,8 @@ pub struct DesignRequest {
     /// Measurement delays; default none.
     #[serde(default)]
     pub delays: DelaysWire,
-    /// Poles to assign [rad/s], each standing for its conjugate pair; at most 2N counting conjugates.
-    pub poles: Vec<ComplexNumber>,
+    /// Poles to assign (rad/s), each standing for its conjugate pair; at most 2N counting conjugates.
+    pub poles: Vec<ComplexWire>,
     /// Target maximum sensitivity Ms > 1 (the Nyquist curve stays outside the circle of radius 1/Ms around -1).
     pub max_sensitivity: f64,
     /// Seed of the search; default 1.
@@ -206,13 +185,13 @@ fn default_seed() -> u64 {
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, Default)]
 #[serde(deny_unknown_fields)]
 pub struct ImpulseResponseRequest {
-    /// Simulated time [s]; default 3.
+    /// Simulated time (s); default 3.
     #[serde(default)]
     pub duration: Option<f64>,
-    /// Largest RK4 step [s], reduced to the shortest delay; default 0.001.
+    /// Largest RK4 step (s), reduced to the shortest delay; default 0.001.
     #[serde(default)]
     pub step: Option<f64>,
-    /// Size of the input impulse [N m s for a torque]; default 0.001.
+    /// Size of the input impulse (N m s for a torque); default 0.001.
     #[serde(default)]
     pub magnitude: Option<f64>,
 }
@@ -254,13 +233,13 @@ pub struct AnalyzeRequest {
 pub struct RootWire {
     /// Real part [1/s].
     pub re: f64,
-    /// Imaginary part [rad/s] (>= 0: one per conjugate pair).
+    /// Imaginary part (rad/s) (>= 0: one per conjugate pair).
     pub im: f64,
     /// `|det Delta(s)|` normalised by Hadamard's bound (0 at an exact root).
     pub residual: f64,
-    /// `|s|` [rad/s].
+    /// `|s|` (rad/s).
     pub natural_frequency: f64,
-    /// `|s| / 2 pi` [Hz].
+    /// `|s| / 2 pi` (Hz).
     pub natural_frequency_hz: f64,
     /// `-Re(s) / |s|`.
     pub damping_ratio: f64,
@@ -271,7 +250,7 @@ pub struct RootWire {
 pub struct AssignedPoleWire {
     /// Real part [1/s].
     pub re: f64,
-    /// Imaginary part [rad/s].
+    /// Imaginary part (rad/s).
     pub im: f64,
     /// `|1 + L(p)|`, the left-hand side of Eq. 56 at the pole with the designed gains.
     pub residual: f64,
@@ -280,7 +259,7 @@ pub struct AssignedPoleWire {
 /// Nyquist samples of `L(jw)` (columnar) and the encirclement count.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct NyquistWire {
-    /// Frequencies [rad/s].
+    /// Frequencies (rad/s).
     pub frequency: Vec<f64>,
     /// Re L(jw).
     pub re: Vec<f64>,
@@ -292,7 +271,7 @@ pub struct NyquistWire {
     pub open_loop_unstable_poles: usize,
     /// `Z = P + N`: closed-loop roots in the right half-plane by the Nyquist criterion.
     pub unstable_roots: i64,
-    /// Highest frequency traced for the count [rad/s] (|L| < 1/2 beyond).
+    /// Highest frequency traced for the count (rad/s) (|L| < 1/2 beyond).
     pub traced_to_frequency: f64,
 }
 
@@ -305,7 +284,7 @@ pub struct ClosedLoopWire {
     pub verdicts_agree: bool,
     /// `1 / min |1 + L(jw)|` over the frequency range.
     pub achieved_max_sensitivity: f64,
-    /// Frequency of the sensitivity peak [rad/s].
+    /// Frequency of the sensitivity peak (rad/s).
     pub peak_frequency: f64,
     /// Rightmost roots, primary and latent, rightmost first.
     pub roots: Vec<RootWire>,
@@ -333,9 +312,9 @@ pub struct SearchReportWire {
 /// Settings used, so that the result can be reproduced.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct ReceptanceSettingsWire {
-    /// Lowest frequency [rad/s].
+    /// Lowest frequency (rad/s).
     pub min_frequency: f64,
-    /// Highest frequency [rad/s].
+    /// Highest frequency (rad/s).
     pub max_frequency: f64,
     /// Frequency samples.
     pub points: usize,
@@ -349,7 +328,7 @@ pub struct ReceptanceSettingsWire {
     /// Generations of the search (design only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub generations: Option<usize>,
-    /// Impulse step [s] (analysis only).
+    /// Impulse step (s) (analysis only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub impulse_step: Option<f64>,
 }
@@ -373,14 +352,14 @@ pub struct DesignResponse {
     pub achieved_max_sensitivity: f64,
     /// The target Ms.
     pub target_max_sensitivity: f64,
-    /// Frequency of the sensitivity peak [rad/s].
+    /// Frequency of the sensitivity peak (rad/s).
     pub peak_frequency: f64,
     /// Rightmost roots of the closed loop, primary and latent, rightmost first.
     pub roots: Vec<RootWire>,
     /// The requested poles and the residual of Eq. 56 at each.
     pub assigned_poles: Vec<AssignedPoleWire>,
     /// Open-loop poles, rightmost first.
-    pub open_loop_poles: Vec<ComplexNumber>,
+    pub open_loop_poles: Vec<ComplexWire>,
     /// The Nyquist curve of the designed loop.
     pub nyquist: NyquistWire,
     /// The closed loop with k0, for comparison.
@@ -394,11 +373,11 @@ pub struct DesignResponse {
 /// The simulated impulse response (columnar).
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct ImpulseResponseWire {
-    /// Time [s].
+    /// Time (s).
     pub t: Vec<f64>,
-    /// Displacements, one series per coordinate [m or rad].
+    /// Displacements, one series per coordinate (m or rad).
     pub displacement: Vec<Vec<f64>>,
-    /// Control input u(t) [N or N m].
+    /// Control input u(t) (N or N m).
     pub control: Vec<f64>,
 }
 
@@ -411,12 +390,12 @@ pub struct AnalyzeResponse {
     pub verdicts_agree: bool,
     /// Ms of the gains.
     pub achieved_max_sensitivity: f64,
-    /// Frequency of the sensitivity peak [rad/s].
+    /// Frequency of the sensitivity peak (rad/s).
     pub peak_frequency: f64,
     /// Rightmost roots, primary and latent, with natural frequency and damping ratio.
     pub roots: Vec<RootWire>,
     /// Open-loop poles, rightmost first.
-    pub open_loop_poles: Vec<ComplexNumber>,
+    pub open_loop_poles: Vec<ComplexWire>,
     /// The Nyquist curve.
     pub nyquist: NyquistWire,
     /// The impulse response of the delayed closed loop.
@@ -438,7 +417,10 @@ mod tests {
         .unwrap();
         assert_eq!(r.delays.velocity, 0.0);
         assert!(r.impulse.is_none() && r.frequency_range.is_none());
-        assert_eq!(C64::from(r.system.poles.unwrap()[0]), C64::new(-1.0, 7.0));
+        assert_eq!(
+            crate::receptance::C64::from(r.system.poles.unwrap()[0]),
+            crate::receptance::C64::new(-1.0, 7.0)
+        );
         let bad = serde_json::json!({"system": {}, "gains": {"velocity": [], "displacement": []},
                                      "impulses": {}});
         assert!(serde_json::from_value::<AnalyzeRequest>(bad).is_err());
