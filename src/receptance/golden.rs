@@ -345,6 +345,59 @@ fn unit() -> impl Strategy<Value = f64> {
     0.0..1.0f64
 }
 
+/// A random `n`-coordinate system from `u` (entries in [0, 1)): `M = A A^T + I/2`,
+/// `K = C C^T + I`, Rayleigh damping, a dense input column.
+fn random_system_of_size(n: usize, u: &[f64]) -> SecondOrderSystem {
+    let mut next = u.iter().cycle().copied();
+    let mut draw = move || next.next().unwrap_or(0.5) - 0.5;
+    let a = DMatrix::from_fn(n, n, |_, _| draw());
+    let c = DMatrix::from_fn(n, n, |_, _| 20.0 * draw());
+    let m = &a * a.transpose() + DMatrix::identity(n, n) * 0.5;
+    let k = &c * c.transpose() + DMatrix::identity(n, n);
+    let d = &m * (0.1 + 0.2 * (draw() + 0.5)) + &k * (0.001 + 0.002 * (draw() + 0.5));
+    let b = DVector::from_fn(n, |i, _| if i == 0 { 1.0 } else { draw() });
+    SecondOrderSystem::new(m, d, k, b).unwrap()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    /// Pole placement (Eq. 57) on random plants of 2 to 5 coordinates with 1 to N random pole
+    /// pairs and random delays: every assigned pole is a root of the closed-loop characteristic
+    /// equation (Eq. 56) for every gain of the family `k0 + V k_r` (Eq. 59).
+    #[test]
+    fn assigned_poles_are_closed_loop_roots_on_random_plants(
+        n in 2usize..=5,
+        u in proptest::collection::vec(unit(), 64),
+        poles in proptest::collection::vec((-10.0..-0.2f64, 0.5..60.0f64), 1..=5),
+        tf in 0.0..0.05f64,
+        tg in 0.0..0.05f64,
+        kr in proptest::collection::vec(-1.0..1.0f64, 10),
+    ) {
+        let plant = ReceptancePlant::second_order(random_system_of_size(n, &u)).unwrap();
+        let delays = Delays::new(tf, tg).unwrap();
+        let poles: Vec<C64> = poles.iter().take(n).map(|&(re, im)| C64::new(re, im)).collect();
+        // Coincident poles (with each other or the plant's) are refused; that is tested elsewhere.
+        let Ok(pl) = ReceptancePlacement::new(&plant, &poles, delays) else {
+            return Err(TestCaseError::reject("poles coincide"));
+        };
+        let s = &pl.singular_values;
+        prop_assume!(s.last().copied().unwrap_or(0.0) > 1e-9 * s[0]);
+        prop_assert_eq!(pl.freedom(), 2 * n - 2 * poles.len());
+        let k = pl.gains(&DVector::from_iterator(pl.freedom(), kr.iter().copied().take(pl.freedom())));
+        let g = Gains::from_stacked(&k);
+        // The size of the terms that cancel in Eq. 56: the tolerance is relative to it.
+        let eq = DelayEquation::closed_loop(&plant, &g, delays);
+        for p in &poles {
+            let chi = characteristic_value(&plant, &g, delays, *p).unwrap();
+            let r = plant.receptance(*p).unwrap();
+            let scale = 1.0 + k.norm() * r.norm() * p.norm().max(1.0);
+            prop_assert!(chi.norm() < 1e-9 * scale, "|Eq. 56| = {} at {p}", chi.norm());
+            prop_assert!(eq.residual(*p) < 1e-8, "sigma ratio {} at {p}", eq.residual(*p));
+        }
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
