@@ -161,7 +161,7 @@ pub(crate) fn simulate_with(
                 let k = i + j + 1;
                 stats.observe(k, k as f64 * h, &ys[j * m..(j + 1) * m])?;
             }
-            if (i / LTI_BLOCK) % 2048 == 0 {
+            if (i / LTI_BLOCK).is_multiple_of(2048) {
                 cancel.check_now()?;
                 cancel.report(i as f64 / steps as f64);
             }
@@ -276,7 +276,7 @@ impl<'a> Stats<'a> {
             }
         }
         self.total_sq += e2;
-        if i % self.record_every == 0 {
+        if i.is_multiple_of(self.record_every) {
             self.t_rec.push(t);
             for (j, o) in self.outputs.iter_mut().enumerate() {
                 o.push(y[j]);

@@ -293,8 +293,9 @@ impl DelayEquation {
 /// Methods in MATLAB*, `cheb`).
 fn chebyshev_differentiation(x: &[f64]) -> DMatrix<f64> {
     let n = x.len() - 1;
-    let c =
-        |i: usize| (if i == 0 || i == n { 2.0 } else { 1.0 }) * if i % 2 == 0 { 1.0 } else { -1.0 };
+    let c = |i: usize| {
+        (if i == 0 || i == n { 2.0 } else { 1.0 }) * if i.is_multiple_of(2) { 1.0 } else { -1.0 }
+    };
     let mut d = DMatrix::zeros(n + 1, n + 1);
     for i in 0..=n {
         let mut row_sum = 0.0;
