@@ -12,11 +12,11 @@ use crate::http::crane::wire::{LawWire, PathWire, TimingWire};
 pub enum PlantWire {
     /// `mass z'' + damping z' + stiffness z = input u`, `y = output z` (thesis Eq. 118).
     Linear {
-        /// Mass matrix M (n x n, symmetric positive definite) [kg, kg m^2].
+        /// Mass matrix M (n x n, symmetric positive definite) (kg, kg m^2).
         mass: Vec<Vec<f64>>,
-        /// Damping matrix C (n x n) [N s/m, ...].
+        /// Damping matrix C (n x n) (N s/m, ...).
         damping: Vec<Vec<f64>>,
-        /// Stiffness matrix K (n x n) [N/m, ...].
+        /// Stiffness matrix K (n x n) (N/m, ...).
         stiffness: Vec<Vec<f64>>,
         /// Input matrix B (n x m, full column rank, 1 <= m < n).
         input: Vec<Vec<f64>>,
@@ -34,13 +34,13 @@ pub enum PlantWire {
         /// Platform masses M_X, M_Y (kg); default 30, 30.
         #[serde(default)]
         platform_mass: Option<[f64; 2]>,
-        /// Platform viscous friction c_X, c_Y [N s/m]; default 0.5, 0.5.
+        /// Platform viscous friction c_X, c_Y (N s/m); default 0.5, 0.5.
         #[serde(default)]
         platform_damping: Option<[f64; 2]>,
-        /// Swing viscous friction c_theta [N m s/rad]; default 0.25.
+        /// Swing viscous friction c_theta (N m s/rad); default 0.25.
         #[serde(default)]
         swing_damping: Option<f64>,
-        /// Gravity [m/s^2]; default 9.81.
+        /// Gravity (m/s^2); default 9.81.
         #[serde(default)]
         gravity: Option<f64>,
     },
@@ -65,37 +65,37 @@ pub struct ArmWire {
     /// m2 (kg); default 0.021.
     #[serde(default)]
     pub link2_mass: Option<f64>,
-    /// J1 about joint A [kg m^2]; default 4.82e-4.
+    /// J1 about joint A (kg m^2); default 4.82e-4.
     #[serde(default)]
     pub link1_inertia: Option<f64>,
-    /// J2 about joint B [kg m^2]; default 1.68e-4.
+    /// J2 about joint B (kg m^2); default 1.68e-4.
     #[serde(default)]
     pub link2_inertia: Option<f64>,
-    /// J_m [kg m^2]; default 2.7e-5.
+    /// J_m (kg m^2); default 2.7e-5.
     #[serde(default)]
     pub motor_inertia: Option<f64>,
-    /// J_d [kg m^2]; default 2.3e-5.
+    /// J_d (kg m^2); default 2.3e-5.
     #[serde(default)]
     pub coupling_inertia: Option<f64>,
     /// m_B (kg); default 0.178.
     #[serde(default)]
     pub joint_mass: Option<f64>,
-    /// k_s [N m/rad]; default 0.177.
+    /// k_s (N m/rad); default 0.177.
     #[serde(default)]
     pub joint_stiffness: Option<f64>,
-    /// c_m [N m s/rad]; not in Table 9, default 6.3e-3.
+    /// c_m (N m s/rad); not in Table 9, default 6.3e-3.
     #[serde(default)]
     pub motor_damping: Option<f64>,
-    /// c_s [N m s/rad]; not in Table 9, default 3e-4.
+    /// c_s (N m s/rad); not in Table 9, default 3e-4.
     #[serde(default)]
     pub joint_damping: Option<f64>,
-    /// Gravity [m/s^2]; default 9.81.
+    /// Gravity (m/s^2); default 9.81.
     #[serde(default)]
     pub gravity: Option<f64>,
-    /// Coulomb friction at joint A [N m] (Section 6.5.5 uses 0.01); default 0.
+    /// Coulomb friction at joint A (N m) (Section 6.5.5 uses 0.01); default 0.
     #[serde(default)]
     pub coulomb_friction: Option<f64>,
-    /// Velocity scale of the smoothed sign, tanh(w / v) [rad/s]; default 1e-3.
+    /// Velocity scale of the smoothed sign, tanh(w / v) (rad/s); default 1e-3.
     #[serde(default)]
     pub coulomb_velocity: Option<f64>,
 }
@@ -114,7 +114,7 @@ pub enum SegmentWire {
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MoveWire {
-    /// Target of every output [m or rad, as the output].
+    /// Target of every output (m or rad, as the output).
     pub to: Vec<f64>,
     /// Duration (s), positive.
     pub duration: f64,
@@ -152,7 +152,7 @@ pub enum ReferenceWire {
         base: Vec<f64>,
         /// Amplitude of each output.
         amplitude: Vec<f64>,
-        /// Phase delay of each output [rad of the period]; default all 0.
+        /// Phase delay of each output (rad of the period); default all 0.
         #[serde(default)]
         phase: Option<Vec<f64>>,
         /// Normalised levels reached in turn.
@@ -335,7 +335,7 @@ pub struct PartitionWire {
 /// What the open-loop simulation of the plant under `forces` measured, per output.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct FeedforwardMetrics {
-    /// Max |y - y_des| per output [m or rad].
+    /// Max |y - y_des| per output (m or rad).
     pub max_tracking_error: Vec<f64>,
     /// RMS of y - y_des per output over the whole trajectory.
     pub rms_tracking_error: Vec<f64>,
@@ -361,7 +361,7 @@ pub struct OutputSeries {
 pub struct FeedforwardResponse {
     /// Times (s).
     pub t: Vec<f64>,
-    /// u_FFW, one array per input [N or N m].
+    /// u_FFW, one array per input (N or N m).
     pub forces: Vec<Vec<f64>>,
     /// Actuated coordinates q_A (references for a feedback loop).
     pub actuated: Vec<Vec<f64>>,
@@ -386,7 +386,7 @@ pub struct FeedforwardResponse {
 pub struct StudyResult {
     /// Runs.
     pub runs: u32,
-    /// RMS tracking error of the nominal plant (norm over the outputs) [m or rad].
+    /// RMS tracking error of the nominal plant (norm over the outputs) (m or rad).
     pub nominal_rms_error: f64,
     /// Mean of the runs' RMS errors.
     pub mean_rms_error: f64,
