@@ -12,14 +12,14 @@
 //!    (N ρ − F x)`; constraint rows (Eqs. 38-43, plus move and output bounds, soft output bounds
 //!    with one slack per output and L1/L2 penalties) as a parametric QP whose gradient and bounds
 //!    are affine in `(x, ρ, u(k−1))`.
-//! 3. [`reference`]: the three formulations: `ei` holds `r(k)` (Eq. 19), `erd` predicts the
+//! 3. [`reference`](mod@reference): the three formulations: `ei` holds `r(k)` (Eq. 19), `erd` predicts the
 //!    reference by an autonomous model `A_r, C_r` (Eqs. 20-36) fitted by Dynamic Mode
 //!    Decomposition (Eq. 25, truncated SVD Eq. 32), `preview` uses the true future samples.
 //! 4. [`controller`]: one control step: gradient and bounds from the measurement, the QP solved
 //!    for real (a 1-variable QP is an exact clamp; otherwise [`crate::numeric::qp`]), warm-started.
-//! 5. [`simulate`]: the closed loop on the true nonlinear plant (RK4 with substeps, ZOH input),
+//! 5. [`simulate`](mod@simulate): the closed loop on the true nonlinear plant (RK4 with substeps, ZOH input),
 //!    encoders, filtered speed estimate, actuator lag, delay and input disturbances.
-//! 6. [`design`]: what a user needs to run the controller elsewhere: discrete and augmented
+//! 6. [`design`](mod@design): what a user needs to run the controller elsewhere: discrete and augmented
 //!    models, gains, the parametric QP, the reference model, closed-loop poles and disk margins.
 
 pub mod condense;

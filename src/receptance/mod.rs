@@ -27,12 +27,12 @@
 //! The free `k_r` is chosen for robustness (Eq. 61): the Nyquist curve of the loop gain
 //! `L(jw) = -(g e^{-jw tau_g} + jw f e^{-jw tau_f})^T H(jw) B` (Eq. 60 with the factor `jw` of
 //! ERRATA item 3) must stay outside the circle of radius `1/Ms` around `-1` and must not encircle
-//! it ([`nyquist`], [`search`]).
+//! it (`nyquist`, `search`).
 //!
 //! Stability is certified independently of the Nyquist test by the rightmost roots of the
-//! delayed closed loop ([`spectrum`]: Chebyshev collocation of the infinitesimal generator, then
+//! delayed closed loop (`spectrum`: Chebyshev collocation of the infinitesimal generator, then
 //! Newton on the characteristic matrix), and the impulse response is obtained by integrating the
-//! delay equation with its history ([`simulate`]).
+//! delay equation with its history (`simulate`).
 //!
 //! Only the receptances `H(s) B` enter the design, so the plant may be given as matrices or as a
 //! modal model (poles and residue vectors of `H(s) B`), see [`ReceptancePlant`].
@@ -303,7 +303,7 @@ pub enum ReceptanceError {
         /// The frequency (rad/s).
         frequency: f64,
     },
-    /// The Nyquist curve turns too fast to trace within [`nyquist::MAX_EVALUATIONS`] evaluations.
+    /// The Nyquist curve turns too fast to trace within `nyquist::MAX_EVALUATIONS` evaluations.
     #[error("the Nyquist curve turns too fast to trace (more than {evaluations} evaluations): the delays are too long for the plant's frequencies")]
     NyquistUnresolved {
         /// Evaluations spent.
