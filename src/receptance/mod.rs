@@ -303,7 +303,7 @@ pub enum ReceptanceError {
         /// The frequency (rad/s).
         frequency: f64,
     },
-    /// The Nyquist curve turns too fast to trace within [`nyquist::MAX_EVALUATIONS`] evaluations.
+    /// The Nyquist curve turns too fast to trace within `nyquist::MAX_EVALUATIONS` evaluations.
     #[error("the Nyquist curve turns too fast to trace (more than {evaluations} evaluations): the delays are too long for the plant's frequencies")]
     NyquistUnresolved {
         /// Evaluations spent.
