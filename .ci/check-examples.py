@@ -13,10 +13,11 @@ import sys
 
 import jsonschema
 
-# Operations whose published 200 schema is known to be wrong (the `ImpulseWire` component is
-# defined twice); their failures are reported but do not fail the check. Remove an entry as soon
-# as it passes: the script fails when a known failure no longer happens.
-KNOWN = {"/v1/shapers", "/v1/crane/shape", "/v1/crane/compare"}
+# Operations whose published 200 schema is known to be wrong; their failures are reported but do
+# not fail the check. Remove an entry as soon as it passes: the script fails when a known failure
+# no longer happens. (Empty since the shapers' and the receptance's impulse types got their own
+# component names.)
+KNOWN: set[str] = set()
 
 
 def main() -> int:
