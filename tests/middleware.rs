@@ -176,15 +176,15 @@ struct StuckRequest {
     seconds: f64,
 }
 
-impl tiptrack::api::Endpoint for Stuck {
+impl tiptrack::contract::Endpoint for Stuck {
     const NAME: &'static str = "test/stuck";
     type Request = StuckRequest;
     type Response = serde_json::Value;
 
     fn compute(
         req: StuckRequest,
-        _budget: &tiptrack::api::Budget,
-    ) -> Result<serde_json::Value, tiptrack::api::ApiError> {
+        _budget: &tiptrack::contract::Budget,
+    ) -> Result<serde_json::Value, tiptrack::contract::ApiError> {
         std::thread::sleep(std::time::Duration::from_secs_f64(req.seconds));
         Ok(serde_json::json!({}))
     }

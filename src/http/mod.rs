@@ -1,6 +1,6 @@
 //! The HTTP service: router, OpenAPI document, and the generic handler every endpoint shares.
 //!
-//! Each endpoint is an [`crate::api::Endpoint`]; its handler here only names it for the OpenAPI
+//! Each endpoint is an [`crate::contract::Endpoint`]; its handler here only names it for the OpenAPI
 //! document and calls [`compute`], which reads the body (413 past the limit), picks the output
 //! format, and runs the computation on the blocking pool under a concurrency limit (503 when all
 //! slots are busy) and the request's [`Budget`].
@@ -50,6 +50,7 @@ macro_rules! post_endpoint {
 pub mod common;
 pub mod crane;
 pub mod feedforward;
+pub mod mpc;
 pub mod metrics;
 pub mod middleware;
 pub mod problem;
@@ -78,7 +79,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 use utoipa_swagger_ui::SwaggerUi;
 
-use crate::api::{self, ApiError, Budget, Endpoint, Format};
+use crate::contract::{self, ApiError, Budget, Endpoint, Format};
 pub use problem::{FieldError, Problem};
 pub use running::Running;
 pub use server::{serve, ServerSettings};
@@ -89,15 +90,17 @@ pub type RunFn = fn(&[u8], Format, &Budget) -> Result<(String, &'static str), Ap
 /// Every endpoint by name, for the CLI (`tiptrack run crane/plan REQUEST.json`).
 #[rustfmt::skip]
 pub const ENDPOINTS: &[(&str, RunFn)] = &[
-    (crane::PlanEndpoint::NAME, api::run::<crane::PlanEndpoint>),
-    (shapers::ShapersEndpoint::NAME, api::run::<shapers::ShapersEndpoint>),
-    (crane::ShapeEndpoint::NAME, api::run::<crane::ShapeEndpoint>),
-    (crane::CompareEndpoint::NAME, api::run::<crane::CompareEndpoint>),
-    (feedforward::FeedforwardEndpoint::NAME, api::run::<feedforward::FeedforwardEndpoint>),
-    (feedforward::RobustnessEndpoint::NAME, api::run::<feedforward::RobustnessEndpoint>),
-    (studies::MergeEndpoint::NAME, api::run::<studies::MergeEndpoint>),
-    (receptance::DesignEndpoint::NAME, api::run::<receptance::DesignEndpoint>),
-    (receptance::AnalyzeEndpoint::NAME, api::run::<receptance::AnalyzeEndpoint>),
+    (crane::PlanEndpoint::NAME, contract::run::<crane::PlanEndpoint>),
+    (shapers::ShapersEndpoint::NAME, contract::run::<shapers::ShapersEndpoint>),
+    (crane::ShapeEndpoint::NAME, contract::run::<crane::ShapeEndpoint>),
+    (crane::CompareEndpoint::NAME, contract::run::<crane::CompareEndpoint>),
+    (feedforward::FeedforwardEndpoint::NAME, contract::run::<feedforward::FeedforwardEndpoint>),
+    (feedforward::RobustnessEndpoint::NAME, contract::run::<feedforward::RobustnessEndpoint>),
+    (studies::MergeEndpoint::NAME, contract::run::<studies::MergeEndpoint>),
+    (receptance::DesignEndpoint::NAME, contract::run::<receptance::DesignEndpoint>),
+    (receptance::AnalyzeEndpoint::NAME, contract::run::<receptance::AnalyzeEndpoint>),
+    (mpc::DesignEndpoint::NAME, contract::run::<mpc::DesignEndpoint>),
+    (mpc::SimulateEndpoint::NAME, contract::run::<mpc::SimulateEndpoint>),
 ];
 
 /// Service limits.
@@ -123,8 +126,8 @@ impl Default for Config {
     fn default() -> Self {
         Config {
             body_limit: 8 * 1024 * 1024,
-            max_steps: api::DEFAULT_MAX_STEPS,
-            time_limit: api::DEFAULT_TIME_LIMIT,
+            max_steps: contract::DEFAULT_MAX_STEPS,
+            time_limit: contract::DEFAULT_TIME_LIMIT,
             max_concurrent: 2 * std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(2),
@@ -192,6 +195,7 @@ pub const ANSWER_MARGIN: Duration = Duration::from_millis(500);
         (name = "shaping", description = "Input shapers (ZV, ZVD, MZV, EI family) and their sensitivity"),
         (name = "feedforward", description = "Stable-inversion feedforward for underactuated plants (thesis Chapter 6)"),
         (name = "receptance", description = "Receptance-designed feedback gains for systems with time delay (thesis Chapter 3)"),
+        (name = "mpc", description = "Model predictive control with embedded reference dynamics (thesis Chapter 2)"),
         (name = "service", description = "Health and documentation")
     ),
     components(schemas(Problem, FieldError, Readiness))
@@ -212,6 +216,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(studies::merge_studies))
         .routes(routes!(receptance::design))
         .routes(routes!(receptance::analyze))
+        .routes(routes!(mpc::design_handler))
+        .routes(routes!(mpc::simulate_handler))
 }
 
 /// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).
@@ -452,7 +458,7 @@ pub async fn compute<E: Endpoint>(
     let task = tokio::task::spawn_blocking(move || {
         let _permit = permit;
         let _registration = registration;
-        let result = api::run::<E>(&body, format, &budget);
+        let result = contract::run::<E>(&body, format, &budget);
         metrics.compute_time(E::NAME, budget.cancel().elapsed());
         match &result {
             Err(ApiError::Deadline { .. }) => metrics.deadline_hit(E::NAME),

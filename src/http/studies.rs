@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::api::{ApiError, Budget, Endpoint, Violation};
+use crate::contract::{ApiError, Budget, Endpoint, Violation};
 use crate::numeric::summary::{LogHistogram, Summary, FRACTION_BITS};
 
 /// Histogram range of the RMS errors (m or rad): 1e-9 to 1e3, 10 bins per decade. Fixed, so that

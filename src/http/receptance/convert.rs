@@ -4,10 +4,10 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::wire::*;
-use crate::api::{ApiError, Check};
+use crate::contract::{ApiError, Check};
 use crate::receptance::{
-    self, Delays, FrequencyGrid, Gains, ImpulseSettings, ModalSystem, Objective, Plant,
-    ReceptanceError, SearchSettings, SecondOrderSystem, SpectrumSettings, C64,
+    self, Delays, FrequencyGrid, Gains, ImpulseSettings, ModalSystem, Objective, ReceptanceError,
+    ReceptancePlant, SearchSettings, SecondOrderSystem, SpectrumSettings, C64,
 };
 
 /// Most coordinates a system may have (the spectrum's matrices grow as `(2N (n + 1))^2`).
@@ -56,7 +56,7 @@ fn matrix(rows: &[Vec<f64>]) -> DMatrix<f64> {
 }
 
 /// Validate the plant at `/system`.
-pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
+pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<ReceptancePlant, ApiError> {
     let mut c = Check::new();
     let matrices =
         w.mass.is_some() || w.damping.is_some() || w.stiffness.is_some() || w.input.is_some();
@@ -123,7 +123,7 @@ pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
                 .collect(),
         )
         .map_err(|e| at("/system", e))?;
-        return Plant::modal(sys).map_err(|e| at("/system", e));
+        return ReceptancePlant::modal(sys).map_err(|e| at("/system", e));
     }
     let Some(input) = &w.input else {
         return Err(ApiError::invalid(
@@ -178,7 +178,7 @@ pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
         DVector::from_column_slice(input),
     )
     .map_err(|e| at("/system", e))?;
-    Plant::second_order(sys).map_err(|e| at("/system", e))
+    ReceptancePlant::second_order(sys).map_err(|e| at("/system", e))
 }
 
 /// Largest magnitude of an entry of the system's matrices and input (SI units).
@@ -195,7 +195,7 @@ fn out_of_scale(v: f64) -> String {
 /// than [`receptance::MAX_FREQUENCY`], or delays whose phase over the problem's fastest
 /// frequency (the plant's modes and the requested poles) exceeds
 /// [`receptance::MAX_DELAY_PHASE`].
-pub(super) fn check_scale(plant: &Plant, delays: Delays, poles: &[C64]) -> Result<(), ApiError> {
+pub(super) fn check_scale(plant: &ReceptancePlant, delays: Delays, poles: &[C64]) -> Result<(), ApiError> {
     receptance::check_frequency_scale(plant).map_err(|e| at("/system", e))?;
     let frequency = poles
         .iter()
@@ -222,7 +222,7 @@ pub(super) fn frequency_grid_from_wire(
 /// Fill in a missing `max_frequency` with the default (10 x the largest pole modulus).
 pub(super) fn complete_grid(
     grid: Option<FrequencyGrid>,
-    plant: &Plant,
+    plant: &ReceptancePlant,
     poles: &[C64],
 ) -> Result<Option<FrequencyGrid>, ApiError> {
     let Some(mut g) = grid else { return Ok(None) };
