@@ -1,6 +1,7 @@
 //! Chapter 7 test 1 (circle, 8 s, Table 10 crane, beta 0.9999, RK4 at 1 ms, 16 ms output):
-//! the planner alone, the whole computation (plan, decimation, both verifications), and the same
-//! request end to end through the router.
+//! the planner alone, one verification, the whole computation (plan, decimation, both
+//! verifications), and the same request end to end through the router; `crane/compare` of test 1
+//! (plan, ZV, unshaped) and the feedforward crane circle example through `api::run`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use tiptrack::api::{Budget, Endpoint, Format};
@@ -10,12 +11,12 @@ use tiptrack::model::Crane;
 use tiptrack::motion::{Law, Path, PlanarTrajectory, Timing};
 use tower::ServiceExt;
 
+fn example(name: &str) -> String {
+    std::fs::read_to_string(format!("{}/examples/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
 fn request() -> String {
-    std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/examples/crane-plan-test1-circle-8s.json"
-    ))
-    .unwrap()
+    example("crane-plan-test1-circle-8s.json")
 }
 
 fn bench(c: &mut Criterion) {
@@ -63,6 +64,34 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             tiptrack::api::run::<PlanEndpoint>(body.as_bytes(), Format::Json, &Budget::unlimited())
                 .unwrap()
+        })
+    });
+    // Test 1 with the plan, ZV and the unshaped command (the example compares ZVD and EI too).
+    let compare = {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&example("crane-compare-test1-circle-8s.json")).unwrap();
+        v["shapers"] = serde_json::json!([{"kind": "zv"}]);
+        v.to_string()
+    };
+    c.bench_function("crane/compare test1 (plan, ZV, unshaped): api::run", |b| {
+        b.iter(|| {
+            let run = tiptrack::http::ENDPOINTS
+                .iter()
+                .find(|(n, _)| *n == "crane/compare")
+                .unwrap()
+                .1;
+            run(compare.as_bytes(), Format::Json, &Budget::unlimited()).unwrap()
+        })
+    });
+    let circle = example("feedforward-crane-circle.json");
+    c.bench_function("feedforward crane circle example: api::run", |b| {
+        b.iter(|| {
+            let run = tiptrack::http::ENDPOINTS
+                .iter()
+                .find(|(n, _)| *n == "feedforward")
+                .unwrap()
+                .1;
+            run(circle.as_bytes(), Format::Json, &Budget::unlimited()).unwrap()
         })
     });
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -9,11 +9,13 @@ mod law;
 mod moves;
 mod path;
 mod samples;
+mod table;
 
 pub use law::Law;
 pub use moves::{MotionError, Moves, PeriodicWave, Segment};
 pub use path::{Path, PathGeometry, PlanarTrajectory, Timing};
 pub use samples::{SampledReference, SampledSignal};
+pub use table::ReferenceTable;
 
 /// Position, velocity and acceleration of one scalar signal at one instant.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

@@ -13,10 +13,10 @@
 //! by five bisections. If no beta >= 0.9 does, beta = 0.9 is used and the response says which
 //! limits are exceeded (the tracking error grows roughly as `1 - beta`).
 
-use super::{internal_dynamics_poles, plan, CranePlan, PlanningError};
+use super::{internal_dynamics_poles, plan_on, CranePlan, PlanningError};
 use crate::cancel::Cancel;
 use crate::model::Crane;
-use crate::motion::Reference;
+use crate::motion::{Reference, ReferenceTable};
 
 /// Default bound on `step * |lambda|` for the automatic beta.
 pub const DEFAULT_RK4_MARGIN: f64 = 0.5;
@@ -125,10 +125,12 @@ pub fn integrator_bound(crane: &Crane, step: f64, margin: f64) -> Option<f64> {
     Some(1.0 - 10f64.powf(-lo))
 }
 
-/// Choose beta by the rule in the module docs and plan with it.
+/// Choose beta by the rule in the module docs and plan with it, on the reference tabulated by
+/// [`super::reference_table`] (once for every plan of the search).
 pub fn choose_beta(
     crane: &Crane,
     reference: &dyn Reference,
+    table: &ReferenceTable,
     step: f64,
     n_steps: usize,
     margin: f64,
@@ -136,7 +138,7 @@ pub fn choose_beta(
     cancel: &Cancel,
 ) -> Result<BetaChoice, PlanningError> {
     let bound = integrator_bound(crane, step, margin).ok_or(PlanningError::StepTooLarge)?;
-    let top = plan(crane, reference, bound, step, n_steps, cancel)?;
+    let top = plan_on(crane, reference, table, bound, step, n_steps, cancel)?;
     if limits.respected_by(&top) {
         return Ok(BetaChoice {
             plan: top,
@@ -157,14 +159,14 @@ pub fn choose_beta(
             break None;
         }
         s = (s - LIMIT_SCAN_STEP).max(s_floor);
-        let p = plan(crane, reference, beta_of(s), step, n_steps, cancel)?;
+        let p = plan_on(crane, reference, table, beta_of(s), step, n_steps, cancel)?;
         if limits.respected_by(&p) {
             break Some((s, p));
         }
         hi = s;
     };
     let Some((mut lo, mut best)) = found else {
-        let floor = plan(crane, reference, BETA_FLOOR, step, n_steps, cancel)?;
+        let floor = plan_on(crane, reference, table, BETA_FLOOR, step, n_steps, cancel)?;
         return Ok(BetaChoice {
             plan: floor,
             beta: BETA_FLOOR,
@@ -174,7 +176,7 @@ pub fn choose_beta(
     };
     for _ in 0..LIMIT_BISECTIONS {
         let mid = 0.5 * (lo + hi);
-        let p = plan(crane, reference, beta_of(mid), step, n_steps, cancel)?;
+        let p = plan_on(crane, reference, table, beta_of(mid), step, n_steps, cancel)?;
         if limits.respected_by(&p) {
             lo = mid;
             best = p;

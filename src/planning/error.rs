@@ -56,6 +56,9 @@ pub enum PlanningError {
     /// Deadline or cancellation.
     #[error(transparent)]
     Stopped(#[from] Stopped),
+    /// A reference table that does not cover the plan's half steps (a defect of the caller).
+    #[error("the reference table does not match the plan's step and length")]
+    TableMismatch,
 }
 
 impl PlanningError {

@@ -20,6 +20,7 @@
 
 mod beta;
 mod error;
+mod kernel;
 mod verify;
 
 pub use beta::{
@@ -35,8 +36,7 @@ use nalgebra::{Complex, Vector2, Vector4};
 
 use crate::cancel::Cancel;
 use crate::model::Crane;
-use crate::motion::{Kinematics, Reference};
-use crate::numeric::rk4_step;
+use crate::motion::{Kinematics, Reference, ReferenceTable};
 
 /// A platform motion at the integration step, every series with one entry per step (at
 /// `k * step`): what the planner returns, and what `shaping` returns for a shaped command, so
@@ -96,29 +96,58 @@ pub fn plan(
     n_steps: usize,
     cancel: &Cancel,
 ) -> Result<CranePlan, PlanningError> {
-    let yref = |t: f64| {
-        let mut r = [Kinematics::default(); 2];
-        reference.eval(t, &mut r);
-        r
+    let table = reference_table(reference, step, n_steps);
+    plan_on(crane, reference, &table, beta, step, n_steps, cancel)
+}
+
+/// The reference at every half step `j * step / 2`, `j = 0..=2 n_steps`: the instants at which
+/// the planner's RK4 evaluates it (and, at the default two substeps, the verification's).
+pub fn reference_table(reference: &dyn Reference, step: f64, n_steps: usize) -> ReferenceTable {
+    ReferenceTable::sample(reference, 0.5 * step, 2 * n_steps)
+}
+
+/// [`plan`] on a reference already tabulated by [`reference_table`] (shared by the plans of the
+/// automatic beta and by the verification).
+///
+/// RK4's stages read the table where it holds their instant bit for bit: the first at
+/// `t_k = k step` (shared with the outputs of Eq. 152, which need the same `q_U''`), the middle
+/// two at `t_k + step / 2` (one evaluation for both), the last at `t_k + step`; where the table's
+/// `j step / 2` rounds differently, `reference` is evaluated at the stage's own instant, so the
+/// plan is the one of the textbook loop to the last bit. The terms of Eq. 151 come from one sine
+/// and cosine per angle and a closed-form 2x2 solve (`kernel`).
+pub fn plan_on(
+    crane: &Crane,
+    reference: &dyn Reference,
+    table: &ReferenceTable,
+    beta: f64,
+    step: f64,
+    n_steps: usize,
+    cancel: &Cancel,
+) -> Result<CranePlan, PlanningError> {
+    let n = n_steps + 1;
+    let samples = table.samples();
+    if table.step() != 0.5 * step || samples.len() < 2 * n_steps + 1 {
+        return Err(PlanningError::TableMismatch);
+    }
+    let kern = kernel::SwingKernel::new(crane, beta);
+    let h = crane.cable_length;
+    let th = table.step();
+    // The reference acceleration at `t`, from table row `j` if the row is at `t` exactly.
+    let acc = |j: usize, t: f64| {
+        if (j as f64 * th).to_bits() == t.to_bits() {
+            [samples[j][0].a, samples[j][1].a]
+        } else {
+            let mut r = [Kinematics::default(); 2];
+            reference.eval(t, &mut r);
+            [r[0].a, r[1].a]
+        }
     };
-    // Eq. 151 solved for q_U''.
-    let swing_acc = |t: f64, q: &Vector2<f64>, w: &Vector2<f64>| -> Vector2<f64> {
-        let r = yref(t);
-        let ydd = Vector2::new(r[0].a, r[1].a);
-        let (M_AUt, M_UU, C_U, F_U, J, gamma) = crane.internal_dynamics_terms(q, w);
-        let lhs = M_UU - beta * M_AUt * J;
-        let rhs = F_U - M_AUt * ydd - C_U + beta * M_AUt * gamma;
-        lhs.lu()
-            .solve(&rhs)
-            .unwrap_or_else(|| Vector2::new(f64::NAN, f64::NAN))
-    };
-    let mut f = |t: f64, x: &Vector4<f64>| {
-        let (q, w) = (Vector2::new(x[0], x[1]), Vector2::new(x[2], x[3]));
-        let a = swing_acc(t, &q, &w);
-        Vector4::new(w[0], w[1], a[0], a[1])
+    // State [theta_x, theta_y, theta_x', theta_y'] and its derivative of Eq. 151.
+    let f = |x: &[f64; 4], ydd: [f64; 2]| -> [f64; 4] {
+        let a = kern.swing_acceleration_sc([x[0].sin_cos(), x[1].sin_cos()], [x[2], x[3]], ydd);
+        [x[2], x[3], a[0], a[1]]
     };
 
-    let n = n_steps + 1;
     let mut out = CranePlan {
         step,
         ..Default::default()
@@ -130,26 +159,41 @@ pub fn plan(
     }
     let platform = crane.platform;
     let mut forces = platform.map(|_| [Vec::with_capacity(n), Vec::with_capacity(n)]);
-    let mut x = Vector4::zeros();
+    let mut x = [0.0f64; 4];
     // Peak load-reference acceleration so far, for the diagnosis of a divergence.
     let mut peak_reference_acceleration = 0.0f64;
+    let (half, sixth) = (0.5 * step, step / 6.0);
     for k in 0..n {
         let t = k as f64 * step;
-        let (q, w) = (Vector2::new(x[0], x[1]), Vector2::new(x[2], x[3]));
-        let qdd_u = swing_acc(t, &q, &w);
-        let r = yref(t);
+        let mut own = [Kinematics::default(); 2];
+        let r = if ((2 * k) as f64 * th).to_bits() == t.to_bits() {
+            &samples[2 * k]
+        } else {
+            reference.eval(t, &mut own);
+            &own
+        };
+        let (sx, cx) = x[0].sin_cos();
+        let (sy, cy) = x[1].sin_cos();
+        let (wx, wy) = (x[2], x[3]);
+        // RK4's first stage is Eq. 151 at (t_k, x_k): the q_U'' that Eq. 152 needs.
+        let qdd_u = kern.swing_acceleration_sc([(sx, cx), (sy, cy)], [wx, wy], [r[0].a, r[1].a]);
         peak_reference_acceleration = peak_reference_acceleration.max(r[0].a.hypot(r[1].a));
-        // Eq. 152.
-        let q_a = Vector2::new(r[0].p, r[1].p) - crane.output_offset(&q);
-        let J = crane.output_jacobian(&q);
-        let qd_a = Vector2::new(r[0].v, r[1].v) - J * w;
-        let qdd_a = Vector2::new(r[0].a, r[1].a) - J * qdd_u - crane.output_centripetal(&q, &w);
-        if !(q_a
-            .iter()
-            .chain(qd_a.iter())
-            .chain(qdd_a.iter())
-            .all(|v| v.is_finite()))
-        {
+        // Eq. 152, with g, J_g and gamma_g of Eqs. 145-147.
+        let q_a = [r[0].p - h * (sx * cy), r[1].p - h * sy];
+        let (j00, j01, j10, j11) = (h * (cx * cy), h * (-sx * sy), h * 0.0, h * cy);
+        let gamma = [
+            h * (-sx * cy * wx * wx - 2.0 * cx * sy * wx * wy - sx * cy * wy * wy),
+            h * (-sy * wy * wy),
+        ];
+        let qd_a = [
+            r[0].v - (j00 * wx + j01 * wy),
+            r[1].v - (j10 * wx + j11 * wy),
+        ];
+        let qdd_a = [
+            r[0].a - (j00 * qdd_u[0] + j01 * qdd_u[1]) - gamma[0],
+            r[1].a - (j10 * qdd_u[0] + j11 * qdd_u[1]) - gamma[1],
+        ];
+        if !(q_a.iter().chain(&qd_a).chain(&qdd_a).all(|v| v.is_finite())) {
             return Err(diverged(crane, t, peak_reference_acceleration));
         }
         for i in 0..2 {
@@ -159,16 +203,20 @@ pub fn plan(
                 a: qdd_a[i],
             });
             out.load_reference[i].push(r[i].p);
-            out.swing[i].push(q[i]);
+            out.swing[i].push(x[i]);
         }
-        out.peak_speed = out.peak_speed.max(qd_a.norm());
-        out.peak_acceleration = out.peak_acceleration.max(qdd_a.norm());
+        out.peak_speed = out
+            .peak_speed
+            .max((qd_a[0] * qd_a[0] + qd_a[1] * qd_a[1]).sqrt());
+        out.peak_acceleration = out
+            .peak_acceleration
+            .max((qdd_a[0] * qdd_a[0] + qdd_a[1] * qdd_a[1]).sqrt());
         if let (Some(p), Some(fs)) = (platform.as_ref(), forces.as_mut()) {
             // Eq. 153.
             let u = crane.platform_forces(
                 p,
-                &q,
-                &Vector4::new(qd_a[0], qd_a[1], w[0], w[1]),
+                &Vector2::new(x[0], x[1]),
+                &Vector4::new(qd_a[0], qd_a[1], wx, wy),
                 &Vector4::new(qdd_a[0], qdd_a[1], qdd_u[0], qdd_u[1]),
             );
             fs[0].push(u[0]);
@@ -181,7 +229,16 @@ pub fn plan(
         if k % 8192 == 0 {
             cancel.check()?;
         }
-        x = rk4_step(&mut f, t, &x, step);
+        // RK4 (as `numeric::rk4_step`, operation for operation).
+        let k1 = [wx, wy, qdd_u[0], qdd_u[1]];
+        let mid = acc(2 * k + 1, t + 0.5 * step);
+        let x2: [f64; 4] = std::array::from_fn(|i| x[i] + k1[i] * half);
+        let k2 = f(&x2, mid);
+        let x3: [f64; 4] = std::array::from_fn(|i| x[i] + k2[i] * half);
+        let k3 = f(&x3, mid);
+        let x4: [f64; 4] = std::array::from_fn(|i| x[i] + k3[i] * step);
+        let k4 = f(&x4, acc(2 * k + 2, t + step));
+        x = std::array::from_fn(|i| x[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * sixth);
     }
     out.forces = forces;
     Ok(out)

@@ -2,13 +2,16 @@
 //! crane (Eq. 144, no beta) simulated under the platform positions twice, as planned (at `step`) and
 //! as a controller executes them from the points at `output_step`.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::OnceLock;
+
 use super::{
-    choose_beta, integrator_bound, internal_dynamics_poles, plan, BetaRule, CranePlan, Limits,
-    PlanningError, DEFAULT_RK4_MARGIN,
+    choose_beta, integrator_bound, internal_dynamics_poles, plan_on, reference_table, BetaRule,
+    CranePlan, Limits, PlanningError, DEFAULT_RK4_MARGIN,
 };
 use crate::cancel::Cancel;
 use crate::model::Crane;
-use crate::motion::Reference;
+use crate::motion::{Reference, ReferenceTable};
 use crate::numeric::rk4::rk4_amplification;
 use crate::sim::{self, CraneMetrics, PlatformSpline, SimError, SwingSimulation};
 
@@ -52,41 +55,83 @@ pub struct Verified {
     pub simulated: SwingSimulation,
 }
 
+/// Verifications running now in this process: a verification that is alone runs its two
+/// simulations on two threads, one that is not leaves the other cores to the other requests.
+static RUNNING: AtomicUsize = AtomicUsize::new(0);
+
+/// Counts a verification in [`RUNNING`] while it lives.
+struct Running;
+
+impl Running {
+    /// Register a verification; true if no other was running.
+    fn enter() -> (Running, bool) {
+        let before = RUNNING.fetch_add(1, Ordering::AcqRel);
+        (Running, before == 0)
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        RUNNING.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+/// Whether this machine has a second core for the second simulation.
+fn has_spare_core() -> bool {
+    static CORES: OnceLock<usize> = OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get())) > 1
+}
+
 /// Verify platform positions at `grid.step` (as planned) and decimated (as executed).
+///
+/// `table` is the reference tabulated at the half steps ([`super::reference_table`]), shared
+/// with the planner; without it the reference is evaluated where needed. The two simulations are
+/// independent: when no other verification is running, they run on two threads.
 pub fn verify_positions(
     crane: &Crane,
     reference: &dyn Reference,
+    table: Option<&ReferenceTable>,
     grid: &Grid,
     x: &[f64],
     y: &[f64],
     cancel: &Cancel,
 ) -> Result<Verified, SimError> {
     let h = grid.verification_step();
-    let index = sim::reference_path(reference, grid.step);
-    let fine = PlatformSpline::through(0.0, grid.step, x, y);
-    let (metrics_at_step, _) = sim::verify_crane(
-        crane,
-        reference,
-        &index,
-        &fine,
-        grid.end_time,
-        h,
-        grid.substeps,
-        cancel,
-    )?;
-    let xd: Vec<f64> = x.iter().step_by(grid.ratio).copied().collect();
-    let yd: Vec<f64> = y.iter().step_by(grid.ratio).copied().collect();
-    let coarse = PlatformSpline::through(0.0, grid.output_step, &xd, &yd);
-    let (metrics, simulated) = sim::verify_crane(
-        crane,
-        reference,
-        &index,
-        &coarse,
-        grid.end_time,
-        h,
-        grid.substeps,
-        cancel,
-    )?;
+    let index = sim::reference_path_on(reference, table, grid.step);
+    let run = |spline: &PlatformSpline| {
+        sim::verify_crane_on(
+            crane,
+            reference,
+            table,
+            &index,
+            spline,
+            grid.end_time,
+            h,
+            grid.substeps,
+            cancel,
+        )
+    };
+    let fine = || run(&PlatformSpline::through(0.0, grid.step, x, y));
+    let coarse = || {
+        let xd: Vec<f64> = x.iter().step_by(grid.ratio).copied().collect();
+        let yd: Vec<f64> = y.iter().step_by(grid.ratio).copied().collect();
+        run(&PlatformSpline::through(0.0, grid.output_step, &xd, &yd))
+    };
+    let (_running, alone) = Running::enter();
+    let (fine, coarse) = if alone && has_spare_core() {
+        std::thread::scope(|s| {
+            let fine = s.spawn(fine);
+            let coarse = coarse();
+            let fine = fine
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            (fine, coarse)
+        })
+    } else {
+        (fine(), coarse())
+    };
+    let (metrics_at_step, _) = fine?;
+    let (metrics, simulated) = coarse?;
     Ok(Verified {
         metrics,
         metrics_at_step,
@@ -162,10 +207,14 @@ pub fn plan_and_verify(
     cancel: &Cancel,
 ) -> Result<VerifiedPlan, PlanningError> {
     let grid = &spec.grid;
+    if let Some(beta) = spec.beta {
+        check_integrable(crane, beta, grid.step)?;
+    }
+    // The reference once, at the planner's half steps, for every plan and the verification.
+    let table = reference_table(reference, grid.step, grid.n_steps);
     let (plan, beta, rule, bound) = match spec.beta {
         Some(beta) => {
-            check_integrable(crane, beta, grid.step)?;
-            let p = plan(crane, reference, beta, grid.step, grid.n_steps, cancel)?;
+            let p = plan_on(crane, reference, &table, beta, grid.step, grid.n_steps, cancel)?;
             (
                 p,
                 beta,
@@ -177,6 +226,7 @@ pub fn plan_and_verify(
             let c = choose_beta(
                 crane,
                 reference,
+                &table,
                 grid.step,
                 grid.n_steps,
                 spec.rk4_margin,
@@ -188,7 +238,7 @@ pub fn plan_and_verify(
     };
     let x: Vec<f64> = plan.platform[0].iter().map(|k| k.p).collect();
     let y: Vec<f64> = plan.platform[1].iter().map(|k| k.p).collect();
-    let verified = verify_positions(crane, reference, grid, &x, &y, cancel)?;
+    let verified = verify_positions(crane, reference, Some(&table), grid, &x, &y, cancel)?;
     Ok(VerifiedPlan {
         plan,
         beta,

@@ -7,7 +7,7 @@ use nalgebra::{Vector2, Vector4};
 use super::ShapedReference;
 use crate::cancel::Cancel;
 use crate::model::Crane;
-use crate::motion::{Kinematics, Reference};
+use crate::motion::{Kinematics, Reference, ReferenceTable};
 use crate::planning::{verify_positions, CranePlan, Grid, Verified};
 use crate::sim::SimError;
 
@@ -51,18 +51,23 @@ pub fn shaped_plan(
         step: grid.step,
         ..Default::default()
     };
+    let measured = MotionUntil {
+        inner: shaped.inner(),
+        motion_end: shaped.motion_end(),
+    };
+    // The unshaped reference once at the half steps: the load reference of the response, and the
+    // verification's measurements and contour polyline.
+    let table = ReferenceTable::sample(&measured, 0.5 * grid.step, 2 * grid.n_steps);
     let mut k2 = [Kinematics::default(); 2];
-    let mut lr = [Kinematics::default(); 2];
     for i in 0..2 {
         plan.platform[i].reserve(n);
         plan.load_reference[i].reserve(n);
     }
-    for k in 0..n {
+    for (k, lr) in table.samples().iter().step_by(2).enumerate().take(n) {
         let t = k as f64 * grid.step;
         shaped.eval(t, &mut k2);
         plan.peak_speed = plan.peak_speed.max(k2[0].v.hypot(k2[1].v));
         plan.peak_acceleration = plan.peak_acceleration.max(k2[0].a.hypot(k2[1].a));
-        shaped.inner().eval(t, &mut lr);
         for i in 0..2 {
             plan.platform[i].push(k2[i]);
             plan.load_reference[i].push(lr[i].p);
@@ -70,11 +75,7 @@ pub fn shaped_plan(
     }
     let x: Vec<f64> = plan.platform[0].iter().map(|k| k.p).collect();
     let y: Vec<f64> = plan.platform[1].iter().map(|k| k.p).collect();
-    let measured = MotionUntil {
-        inner: shaped.inner(),
-        motion_end: shaped.motion_end(),
-    };
-    let v = verify_positions(crane, &measured, grid, &x, &y, cancel)?;
+    let v = verify_positions(crane, &measured, Some(&table), grid, &x, &y, cancel)?;
 
     let theta = &v.simulated.theta;
     let sub = grid.substeps;

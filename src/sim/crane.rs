@@ -6,13 +6,13 @@
 //! and acceleration are consistent with them (ERRATA item 10). A controller that receives points
 //! every `output_step` is modelled the same way, with the spline through the decimated points.
 
-use nalgebra::{Vector2, Vector4};
+use nalgebra::Vector2;
 
 use super::ContourIndex;
 use crate::cancel::{Cancel, Stopped};
 use crate::model::Crane;
-use crate::motion::{Kinematics, Reference};
-use crate::numeric::{rk4_step, CubicSpline};
+use crate::motion::{Kinematics, Reference, ReferenceTable};
+use crate::numeric::CubicSpline;
 
 /// Platform motion through uniformly sampled positions (x and y), as a controller would execute it.
 #[derive(Debug, Clone)]
@@ -76,6 +76,11 @@ pub struct SwingSimulation {
 }
 
 /// Simulate Eq. 144 under `platform` from rest, by RK4 at `h` over `[0, t_end]`.
+///
+/// The swing acceleration is `Crane::swing_acceleration` written out with one sine and cosine per
+/// angle, shared with the load position of the same step; the platform spline is evaluated once
+/// per RK4 stage time (the two middle stages share theirs). The arithmetic is the generic code's,
+/// operation for operation.
 pub fn simulate_swing(
     crane: &Crane,
     platform: &PlatformSpline,
@@ -89,32 +94,61 @@ pub fn simulate_swing(
         load: [Vec::with_capacity(n + 1), Vec::with_capacity(n + 1)],
         theta: [Vec::with_capacity(n + 1), Vec::with_capacity(n + 1)],
     };
-    // State [theta_x, theta_y, theta_x', theta_y'].
-    let mut x = Vector4::zeros();
-    let mut f = |t: f64, x: &Vector4<f64>| {
-        let a = platform.acceleration(t);
-        let q = Vector2::new(x[0], x[1]);
-        let w = Vector2::new(x[2], x[3]);
-        let acc = crane.swing_acceleration(&q, &w, &a);
-        Vector4::new(w[0], w[1], acc[0], acc[1])
+    let (m, l, g, c) = (
+        crane.load_mass,
+        crane.cable_length,
+        crane.gravity,
+        crane.swing_damping,
+    );
+    // Eq. 144 solved for q_U'' (M_UU is diagonal: m l^2 cos^2(theta_y) and m l^2).
+    let acc = |sc: [(f64, f64); 2], wx: f64, wy: f64, a: [f64; 2]| -> [f64; 2] {
+        let [(sx, cx), (sy, cy)] = sc;
+        let (m00, m01, m10, m11) = (m * l * cx * cy, 0.0, -m * l * sx * sy, m * l * cy);
+        let (u00, u11) = (m * l * l * cy * cy, m * l * l);
+        let c0 = -2.0 * m * l * l * wx * wy * sy * cy + c * wx;
+        let c1 = m * l * l * wx * wx * sy * cy + c * wy;
+        let (f0, f1) = (-m * l * g * sx * cy, -m * l * g * cx * sy);
+        let r0 = f0 - c0 - (m00 * a[0] + m01 * a[1]);
+        let r1 = f1 - c1 - (m10 * a[0] + m11 * a[1]);
+        [r0 / u00, r1 / u11]
     };
+    let f = |x: &[f64; 4], a: [f64; 2]| -> [f64; 4] {
+        let q = acc([x[0].sin_cos(), x[1].sin_cos()], x[2], x[3], a);
+        [x[2], x[3], q[0], q[1]]
+    };
+    let accel = |t: f64| [platform.axes[0].acceleration(t), platform.axes[1].acceleration(t)];
+    // State [theta_x, theta_y, theta_x', theta_y'].
+    let mut x = [0.0f64; 4];
+    let (half, sixth) = (0.5 * h, h / 6.0);
     for k in 0..=n {
         let t = k as f64 * h;
-        let q_u = Vector2::new(x[0], x[1]);
-        let (p, _, _) = platform.eval(t);
-        let load = crane.load_position(&p, &q_u);
+        let (px, _, ax) = platform.axes[0].eval(t);
+        let (py, _, ay) = platform.axes[1].eval(t);
+        let (sx, cx) = x[0].sin_cos();
+        let (sy, cy) = x[1].sin_cos();
         out.t.push(t);
-        for i in 0..2 {
-            out.load[i].push(load[i]);
-            out.theta[i].push(q_u[i]);
-        }
+        // The load position of Eq. 142.
+        out.load[0].push(px + l * (sx * cy));
+        out.load[1].push(py + l * sy);
+        out.theta[0].push(x[0]);
+        out.theta[1].push(x[1]);
         if k == n {
             break;
         }
         if k % 8192 == 0 {
             cancel.check()?;
         }
-        x = rk4_step(&mut f, t, &x, h);
+        // RK4 (as `numeric::rk4_step`, operation for operation).
+        let qdd = acc([(sx, cx), (sy, cy)], x[2], x[3], [ax, ay]);
+        let k1 = [x[2], x[3], qdd[0], qdd[1]];
+        let mid = accel(t + half);
+        let x2: [f64; 4] = std::array::from_fn(|i| x[i] + k1[i] * half);
+        let k2 = f(&x2, mid);
+        let x3: [f64; 4] = std::array::from_fn(|i| x[i] + k2[i] * half);
+        let k3 = f(&x3, mid);
+        let x4: [f64; 4] = std::array::from_fn(|i| x[i] + k3[i] * h);
+        let k4 = f(&x4, accel(t + h));
+        x = std::array::from_fn(|i| x[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * sixth);
         if !x.iter().all(|v| v.is_finite()) {
             return Err(SimError::Diverged { t });
         }
@@ -161,8 +195,36 @@ pub fn verify_crane(
     contour_stride: usize,
     cancel: &Cancel,
 ) -> Result<(CraneMetrics, SwingSimulation), SimError> {
+    verify_crane_on(
+        crane,
+        reference,
+        None,
+        path,
+        platform,
+        t_end,
+        h,
+        contour_stride,
+        cancel,
+    )
+}
+
+/// [`verify_crane`] reading the reference's positions from `table` where it holds the
+/// simulation's instants (see [`ReferenceTable::stride_for`]), else evaluating `reference`.
+#[allow(clippy::too_many_arguments)]
+pub fn verify_crane_on(
+    crane: &Crane,
+    reference: &dyn Reference,
+    table: Option<&ReferenceTable>,
+    path: &ContourIndex,
+    platform: &PlatformSpline,
+    t_end: f64,
+    h: f64,
+    contour_stride: usize,
+    cancel: &Cancel,
+) -> Result<(CraneMetrics, SwingSimulation), SimError> {
     let sim = simulate_swing(crane, platform, t_end, h, cancel)?;
-    let m = measure(reference, path, &sim, contour_stride);
+    let table = table.and_then(|t| Some((t, t.stride_for(h)?)));
+    let m = measure_on(reference, table, path, &sim, contour_stride);
     Ok((m, sim))
 }
 
@@ -170,6 +232,18 @@ pub fn verify_crane(
 /// at every `contour_stride`-th sample).
 pub fn measure(
     reference: &dyn Reference,
+    path: &ContourIndex,
+    sim: &SwingSimulation,
+    contour_stride: usize,
+) -> CraneMetrics {
+    measure_on(reference, None, path, sim, contour_stride)
+}
+
+/// [`measure`], with the reference at sample `k` read from `table` at `k * stride` where the
+/// table holds it.
+fn measure_on(
+    reference: &dyn Reference,
+    table: Option<(&ReferenceTable, usize)>,
     path: &ContourIndex,
     sim: &SwingSimulation,
     contour_stride: usize,
@@ -182,7 +256,10 @@ pub fn measure(
     let mut hint = 0;
     for k in 0..sim.t.len() {
         let t = sim.t[k];
-        reference.eval(t, &mut r);
+        match table.and_then(|(tab, stride)| tab.get(k * stride)) {
+            Some(row) => r = *row,
+            None => reference.eval(t, &mut r),
+        }
         let load = [sim.load[0][k], sim.load[1][k]];
         let e = [load[0] - r[0].p, load[1] - r[1].p];
         let en = (e[0] * e[0] + e[1] * e[1]).sqrt();
@@ -213,11 +290,24 @@ pub fn measure(
 
 /// The reference path as a polyline through the reference sampled at `h`, indexed for contour errors.
 pub fn reference_path(reference: &dyn Reference, h: f64) -> ContourIndex {
+    reference_path_on(reference, None, h)
+}
+
+/// [`reference_path`], reading the samples from `table` where it holds them.
+pub fn reference_path_on(
+    reference: &dyn Reference,
+    table: Option<&ReferenceTable>,
+    h: f64,
+) -> ContourIndex {
     let n = (reference.end_time() / h).ceil() as usize;
+    let table = table.and_then(|t| Some((t, t.stride_for(h)?)));
     let mut r = [Kinematics::default(); 2];
     let mut pts = Vec::with_capacity(n + 1);
     for k in 0..=n {
-        reference.eval(k as f64 * h, &mut r);
+        match table.and_then(|(tab, stride)| tab.get(k * stride)) {
+            Some(row) => r = *row,
+            None => reference.eval(k as f64 * h, &mut r),
+        }
         let p = [r[0].p, r[1].p];
         if pts.last() != Some(&p) {
             pts.push(p);

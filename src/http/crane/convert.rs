@@ -503,6 +503,7 @@ pub(crate) fn planning_error(e: PlanningError) -> ApiError {
         PlanningError::StepTooLarge => "/step",
         PlanningError::Simulation(s) => return sim_error(*s),
         PlanningError::Stopped(s) => return (*s).into(),
+        PlanningError::TableMismatch => return ApiError::Internal(e.to_string()),
     };
     ApiError::invalid(pointer, e.to_string())
 }
