@@ -127,6 +127,7 @@ pub fn integrator_bound(crane: &Crane, step: f64, margin: f64) -> Option<f64> {
 
 /// Choose beta by the rule in the module docs and plan with it, on the reference tabulated by
 /// [`super::reference_table`] (once for every plan of the search).
+#[allow(clippy::too_many_arguments)]
 pub fn choose_beta(
     crane: &Crane,
     reference: &dyn Reference,

@@ -150,7 +150,10 @@ mod tests {
             ([2e-2, 1e-6], [-0.1, 0.2], [-1.0, 2.0]),
         ] {
             for beta in [0.9, 0.9999, 0.99996] {
-                let (k, g) = (kernel(&crane, beta, q, w, a), generic(&crane, beta, q, w, a));
+                let (k, g) = (
+                    kernel(&crane, beta, q, w, a),
+                    generic(&crane, beta, q, w, a),
+                );
                 assert_eq!(k.map(f64::to_bits), g.map(f64::to_bits), "{q:?} {beta}");
             }
         }

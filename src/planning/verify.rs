@@ -214,7 +214,15 @@ pub fn plan_and_verify(
     let table = reference_table(reference, grid.step, grid.n_steps);
     let (plan, beta, rule, bound) = match spec.beta {
         Some(beta) => {
-            let p = plan_on(crane, reference, &table, beta, grid.step, grid.n_steps, cancel)?;
+            let p = plan_on(
+                crane,
+                reference,
+                &table,
+                beta,
+                grid.step,
+                grid.n_steps,
+                cancel,
+            )?;
             (
                 p,
                 beta,

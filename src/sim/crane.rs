@@ -116,7 +116,12 @@ pub fn simulate_swing(
         let q = acc([x[0].sin_cos(), x[1].sin_cos()], x[2], x[3], a);
         [x[2], x[3], q[0], q[1]]
     };
-    let accel = |t: f64| [platform.axes[0].acceleration(t), platform.axes[1].acceleration(t)];
+    let accel = |t: f64| {
+        [
+            platform.axes[0].acceleration(t),
+            platform.axes[1].acceleration(t),
+        ]
+    };
     // State [theta_x, theta_y, theta_x', theta_y'].
     let mut x = [0.0f64; 4];
     let (half, sixth) = (0.5 * h, h / 6.0);

@@ -11,6 +11,6 @@ pub mod crane;
 
 pub use contour::ContourIndex;
 pub use crane::{
-    reference_path, reference_path_on, simulate_swing, verify_crane, verify_crane_on,
-    CraneMetrics, PlatformSpline, SimError, SwingSimulation,
+    reference_path, reference_path_on, simulate_swing, verify_crane, verify_crane_on, CraneMetrics,
+    PlatformSpline, SimError, SwingSimulation,
 };
