@@ -4,7 +4,7 @@
 //! (plan, ZV, unshaped) and the feedforward crane circle example through `api::run`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use tiptrack::api::{Budget, Endpoint, Format};
+use tiptrack::contract::{Budget, Endpoint, Format};
 use tiptrack::http::crane::wire::PlanRequest;
 use tiptrack::http::crane::PlanEndpoint;
 use tiptrack::model::Crane;
@@ -62,8 +62,12 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("crane/plan test1: JSON in, JSON out (CLI path)", |b| {
         b.iter(|| {
-            tiptrack::api::run::<PlanEndpoint>(body.as_bytes(), Format::Json, &Budget::unlimited())
-                .unwrap()
+            tiptrack::contract::run::<PlanEndpoint>(
+                body.as_bytes(),
+                Format::Json,
+                &Budget::unlimited(),
+            )
+            .unwrap()
         })
     });
     // Test 1 with the plan, ZV and the unshaped command (the example compares ZVD and EI too).

@@ -14,7 +14,7 @@ use crate::numeric::{solve_in_place, Rk4};
 
 /// How the actuated references are computed from `y_des` and `q_U` (Eqs. 113-115).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
+pub enum InversionMode {
     /// The true output map, its Jacobian and rate term (the thesis's method).
     Exact,
     /// The redefined linear combination of Eq. 109 also in the algebraic part ("benchmark I").
@@ -37,7 +37,7 @@ pub struct Settings {
     /// Sampling of the returned series (s), a whole multiple of `step`.
     pub output_step: f64,
     /// Exact inversion or benchmark I.
-    pub mode: Mode,
+    pub mode: InversionMode,
 }
 
 impl Settings {
@@ -49,7 +49,7 @@ impl Settings {
             rk4_margin: 0.5,
             step,
             output_step,
-            mode: Mode::Exact,
+            mode: InversionMode::Exact,
         }
     }
 }
@@ -82,7 +82,7 @@ pub struct Feedforward {
     /// The output step.
     pub output_step: f64,
     /// The mode.
-    pub mode: Mode,
+    pub mode: InversionMode,
     /// Initial state `z(0)` (a static equilibrium with output `y_des(0)`; `z'(0) = 0`).
     pub initial_state: DVector<f64>,
     /// `u` at every step (`inputs` values per step), for the verification.
@@ -228,8 +228,12 @@ pub(crate) fn solve_with(
     let records = steps / ratio + 1;
     let mut out = Output::new(records, m, k, n);
     let mut samples = Vec::with_capacity((steps + 1) * m);
+    // The internal dynamics starts at its own equilibrium for `y(0)` (not at the plant's: with a
+    // redefined output they differ, and starting at the plant's rings the torque at the poles of
+    // the internal dynamics from the first sample); the true equilibrium `q0` is its first guess.
     let mut x = DVector::zeros(2 * k);
     x.rows_mut(0, k).copy_from(&q0.rows(m, k));
+    internal_equilibrium(&mut work, &mut x)?;
     work.q.rows_mut(0, m).copy_from(&q0.rows(0, m));
     let to_original = |work: &Work, z: &mut DVector<f64>| match &transformed {
         Some(_) => z.gemv(1.0, &partition.q, &work.q, 0.0),
@@ -430,12 +434,65 @@ pub(crate) fn equilibrium(
     }
 }
 
+/// The rest state `x = [q_U; 0]` of the stabilised internal dynamics (Eq. 112) at `t = 0`, where
+/// `q_U'' = 0` (Newton with a finite-difference Jacobian from the guess in `x`; one step for a
+/// linear plant).
+fn internal_equilibrium(work: &mut Work, x: &mut DVector<f64>) -> Result<(), InversionError> {
+    let k = work.k;
+    if k == 0 {
+        return Ok(());
+    }
+    x.rows_mut(k, k).fill(0.0);
+    let mut out = DVector::zeros(2 * k);
+    let mut probe = DVector::zeros(2 * k);
+    let mut jac = DMatrix::zeros(k, k);
+    let mut r = DVector::zeros(k);
+    let mut scale = 0.0f64;
+    for iteration in 0..50 {
+        if !work.rhs(0.0, x, &mut out) {
+            return Err(InversionError::NoEquilibrium);
+        }
+        r.copy_from(&out.rows(k, k));
+        if iteration == 0 {
+            // The size of the accelerations the equilibrium removes sets the tolerance.
+            scale = r.amax();
+        }
+        if r.amax() <= 1e-13 * (1.0 + scale) {
+            return Ok(());
+        }
+        for j in 0..k {
+            let eps = 1e-7 * (1.0 + x[j].abs());
+            probe.copy_from(x);
+            probe[j] += eps;
+            if !work.rhs(0.0, &probe, &mut out) {
+                return Err(InversionError::NoEquilibrium);
+            }
+            for i in 0..k {
+                jac[(i, j)] = (out[k + i] - r[i]) / eps;
+            }
+        }
+        if !solve_in_place(&mut jac, &mut r) {
+            return Err(InversionError::NoEquilibrium);
+        }
+        let mut head = x.rows_mut(0, k);
+        head -= &r;
+    }
+    if !work.rhs(0.0, x, &mut out) {
+        return Err(InversionError::NoEquilibrium);
+    }
+    if out.rows(k, k).amax() <= 1e-9 * (1.0 + scale) {
+        Ok(())
+    } else {
+        Err(InversionError::NoEquilibrium)
+    }
+}
+
 /// Buffers and the two halves of the method: the internal-dynamics right-hand side and the
 /// algebraic inversion.
 struct Work<'a> {
     pp: PartitionedPlant<'a>,
     reference: &'a dyn Reference,
-    mode: Mode,
+    mode: InversionMode,
     m: usize,
     k: usize,
     linear: Option<IdMatrices>,
@@ -471,7 +528,7 @@ impl<'a> Work<'a> {
         reference: &'a dyn Reference,
         internal: &InternalDynamics,
         alpha: f64,
-        mode: Mode,
+        mode: InversionMode,
     ) -> Self {
         let n = plant.dofs();
         let m = plant.inputs();
@@ -588,12 +645,12 @@ impl<'a> Work<'a> {
         self.qd.rows_mut(m, k).copy_from(qud);
         self.qdd.rows_mut(m, k).copy_from(acc);
         match self.mode {
-            Mode::Benchmark => {
+            InversionMode::Benchmark => {
                 Self::combine(&self.ga_inv, &self.g, &self.y, qu, m, &mut self.q);
                 Self::combine(&self.ga_inv, &self.g, &self.yd, qud, m, &mut self.qd);
                 Self::combine(&self.ga_inv, &self.g, &self.ydd, acc, m, &mut self.qdd);
             }
-            Mode::Exact => {
+            InversionMode::Exact => {
                 if !self.started {
                     // Initial guess: the exact linear combination (Eq. 108, alpha = 1).
                     self.tmp_m.copy_from(&self.y);

@@ -2,12 +2,12 @@
 //! [`Check`]), and the inversion's errors -> JSON pointers.
 
 use super::wire::*;
-use crate::api::{ApiError, Check, Violation};
+use crate::contract::{ApiError, Check, Violation};
 use crate::http::crane::reference_from_wire as planar_reference;
 use crate::http::crane::wire::LawWire;
 use crate::inversion::robustness::{unknown_parameter, StudySettings};
-use crate::inversion::{InversionError, Mode, Settings};
-use crate::model::{CranePlant, FlexibleArm, LinearPlant, ModelError, Plant};
+use crate::inversion::{InversionError, InversionMode, Settings};
+use crate::model::{Crane, CranePlant, FlexibleArm, LinearPlant, ModelError, Plant, Platform};
 use crate::motion::{Moves, PeriodicWave, Reference, SampledReference, SampledSignal, Segment};
 
 /// Most samples a response may hold (at `output_step`), per series.
@@ -31,7 +31,9 @@ pub(crate) fn matrix(
 pub(crate) fn model_pointer(e: &ModelError) -> String {
     match e {
         ModelError::Shape { name, .. } => format!("/plant/{name}"),
-        ModelError::NotSymmetric { name, .. } | ModelError::NotPositiveDefinite { name } => {
+        ModelError::NotSymmetric { name, .. }
+        | ModelError::NotPositiveDefinite { name }
+        | ModelError::NonFinite { name } => {
             format!("/plant/{name}")
         }
         ModelError::RankDeficientInput { .. } | ModelError::NotUnderactuated { .. } => {
@@ -101,16 +103,20 @@ pub(crate) fn plant_from_wire(w: &PlantWire, c: &mut Check) -> Option<Box<dyn Pl
             gravity,
         } => {
             let d = CranePlant::default();
-            let p = CranePlant {
-                cable_length: cable_length.unwrap_or(d.cable_length),
-                load_mass: load_mass.unwrap_or(d.load_mass),
-                platform_mass: platform_mass.unwrap_or(d.platform_mass),
-                platform_damping: platform_damping.unwrap_or(d.platform_damping),
-                swing_damping: swing_damping.unwrap_or(d.swing_damping),
-                gravity: gravity.unwrap_or(d.gravity),
+            let (dc, dp) = (d.crane(), d.platform());
+            let crane = Crane {
+                cable_length: cable_length.unwrap_or(dc.cable_length),
+                load_mass: load_mass.unwrap_or(dc.load_mass),
+                swing_damping: swing_damping.unwrap_or(dc.swing_damping),
+                gravity: gravity.unwrap_or(dc.gravity),
+                platform: None,
             };
-            match p.validate() {
-                Ok(()) => Some(Box::new(p)),
+            let platform = Platform {
+                mass: platform_mass.unwrap_or(dp.mass),
+                damping: platform_damping.unwrap_or(dp.damping),
+            };
+            match CranePlant::new(crane, platform) {
+                Ok(p) => Some(Box::new(p)),
                 Err(e) => {
                     c.fail(model_pointer(&e), e.to_string());
                     None
@@ -446,8 +452,8 @@ pub(super) fn validate(
     settings.alpha = alpha;
     settings.alpha_margin = alpha_margin.unwrap_or(0.01);
     settings.mode = match mode {
-        FeedforwardMode::Exact => Mode::Exact,
-        FeedforwardMode::Benchmark => Mode::Benchmark,
+        FeedforwardMode::Exact => InversionMode::Exact,
+        FeedforwardMode::Benchmark => InversionMode::Benchmark,
     };
     Some(Validated {
         plant: plant?,
@@ -496,8 +502,25 @@ pub(super) fn study_from_wire(
             );
         }
     }
+    let (mut first_run, mut runs) = (0, s.runs as usize);
+    if let Some(shard) = s.shard {
+        if c.require(
+            shard.count >= 1 && shard.count <= u64::from(s.runs),
+            "/study/shard/count",
+            "must be between 1 and `runs`",
+        ) && c.require(
+            shard.index < shard.count,
+            "/study/shard/index",
+            "must be below `count`",
+        ) {
+            let r = crate::http::studies::shard_runs(u64::from(s.runs), shard.index, shard.count);
+            first_run = r.start as usize;
+            runs = (r.end - r.start) as usize;
+        }
+    }
     StudySettings {
-        runs: s.runs as usize,
+        runs,
+        first_run,
         relative_std: s.relative_std,
         actuator_bandwidth: s.actuator_bandwidth.map(|[lo, hi]| (lo, hi)),
         seed: s.seed,
@@ -609,6 +632,7 @@ mod tests {
             actuator_bandwidth: Some([10.0, 1.0]),
             seed: 3,
             perturbed_parameters: None,
+            shard: None,
         };
         let settings = study_from_wire(&s, None, &mut c);
         assert_eq!(settings.seed, 3);

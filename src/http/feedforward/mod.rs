@@ -16,11 +16,11 @@ pub use wire::*;
 use convert::{inversion_error, study_from_wire, validate, Validated};
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::api::{ApiError, Budget, Check, Endpoint};
+use crate::contract::{ApiError, Budget, Check, Endpoint};
 use crate::http::common::ComplexWire;
 use crate::inversion::robustness::{monte_carlo, verification_refinement, Study};
 use crate::inversion::verify::{simulate, SimOptions, Verification};
-use crate::inversion::{solve, Feedforward, Mode, Settings};
+use crate::inversion::{solve, Feedforward, InversionMode, Settings};
 use crate::model::Plant;
 use crate::motion::Reference;
 
@@ -43,8 +43,8 @@ fn settings_wire(
         alpha_stability_limit: ff.alpha.stability_limit,
         alpha_integrator_limit: ff.alpha.integrator_limit,
         mode: match ff.mode {
-            Mode::Exact => FeedforwardMode::Exact,
-            Mode::Benchmark => FeedforwardMode::Benchmark,
+            InversionMode::Exact => FeedforwardMode::Exact,
+            InversionMode::Benchmark => FeedforwardMode::Benchmark,
         },
         step: ff.step,
         output_step: ff.output_step,
@@ -225,7 +225,7 @@ impl Endpoint for RobustnessEndpoint {
         let cancel = budget.cancel();
         let steps = reference.end_time() / settings.step;
         budget.admit(
-            steps * (1.0 + substeps as f64 * (1.0 + s.runs as f64)),
+            steps * (1.0 + substeps as f64 * (1.0 + study_settings.runs as f64)),
             "/study/runs",
             "integration steps",
         )?;
@@ -261,7 +261,25 @@ impl Endpoint for RobustnessEndpoint {
                 upper: trim(study.upper),
             },
             study: StudyResult {
-                runs: s.runs,
+                runs: study.rms.len() as u32,
+                shard: s.shard,
+                first_run: study_settings.first_run as u64,
+                statistics: {
+                    let mut summary = crate::http::studies::rms_summary();
+                    for &v in &study.rms {
+                        summary
+                            .add(v)
+                            .map_err(|e| ApiError::Internal(e.to_string()))?;
+                    }
+                    let (count, index) = s.shard.map_or((1, 0), |sh| (sh.count, sh.index));
+                    crate::http::studies::StudyStatistics::from_summary(
+                        &summary,
+                        u64::from(s.runs),
+                        s.seed,
+                        count,
+                        vec![index],
+                    )
+                },
                 nominal_rms_error: study.nominal_rms,
                 mean_rms_error: study.mean_rms,
                 max_rms_error: study.max_rms,
