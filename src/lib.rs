@@ -11,6 +11,7 @@
 //! - [`motion`]: motion laws and references.
 //! - [`model`]: plant models behind one trait: linear, the overhead crane of Eq. 126, the flexible arm of Eq. 131.
 //! - [`numeric`]: integrators and interpolation.
+//! - [`cspr`]: the cable-suspended parallel robot and its collocated MPC on the tensions (Ch. 4-5).
 //! - [`inversion`]: stable-inversion feedforward for any underactuated plant (Chapter 6).
 //! - [`planning`]: crane motion planning by stable inversion (Chapter 7).
 //! - [`shaping`]: input shapers (ZV, ZVD, MZV, EI family), their sensitivity, shaped references.
@@ -22,6 +23,7 @@
 
 pub mod api;
 pub mod cancel;
+pub mod cspr;
 pub mod http;
 pub mod inversion;
 pub mod model;

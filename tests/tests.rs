@@ -23,3 +23,6 @@ mod shaping;
 
 /// The `tiptrack` command: `run`, `endpoints`, `openapi`, and serving with no arguments.
 mod cli;
+
+/// The cable-suspended robot (Chapters 4-5): golden cases of Section 4.4, formulations, bad input.
+mod cspr;
