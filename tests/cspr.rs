@@ -3,8 +3,8 @@
 
 use tiptrack::cancel::Cancel;
 use tiptrack::cspr::{
-    simulate, CableModel, Formulation, MpcSettings, Path3, Robot, RunResult, Scenario, Sensors,
-    Trajectory3,
+    simulate, CableModel, CsprError, Formulation, MotorEnvelope, MpcSettings, Path3, Robot,
+    RunResult, Scenario, Sensors, Trajectory3,
 };
 use tiptrack::motion::{Law, Timing};
 
@@ -66,8 +66,8 @@ pub fn spiral_path() -> (Path3, Timing) {
     )
 }
 
-pub fn run(path: (Path3, Timing), model: CableModel, formulation: Formulation) -> RunResult {
-    let scenario = Scenario {
+pub fn scenario(path: (Path3, Timing), model: CableModel, formulation: Formulation) -> Scenario {
+    Scenario {
         robot: Robot::default(),
         model,
         unilateral: true,
@@ -78,8 +78,256 @@ pub fn run(path: (Path3, Timing), model: CableModel, formulation: Formulation) -
         },
         sensors: Sensors::default(),
         substeps: 8,
-    };
-    simulate(&scenario, &Cancel::never()).unwrap()
+    }
+}
+
+pub fn run(path: (Path3, Timing), model: CableModel, formulation: Formulation) -> RunResult {
+    simulate(&scenario(path, model, formulation), &Cancel::never()).unwrap()
+}
+
+/// Every run: commanded tensions within their bounds to 1e-6 N (and the QP's own solution too,
+/// so the final clamp hides nothing), no QP failure.
+fn assert_feasible(name: &str, r: &RunResult) {
+    let m = &r.metrics;
+    assert!(
+        m.worst_bound_violation <= 1e-6,
+        "{name}: violation {}",
+        m.worst_bound_violation
+    );
+    assert!(
+        m.qp_bound_residual <= 1e-6,
+        "{name}: QP residual {}",
+        m.qp_bound_residual
+    );
+    assert_eq!(m.qp_failures, 0, "{name}");
+    for i in 0..3 {
+        for (k, &u) in r.tension_command[i].iter().enumerate() {
+            assert!(
+                u >= r.tension_lower[i][k] - 1e-6 && u <= r.tension_upper[i][k] + 1e-6,
+                "{name}"
+            );
+            assert!(u >= 10.0 - 1e-6 && u <= 200.0 + 1e-6, "{name}");
+        }
+    }
+}
+
+fn within(name: &str, got: f64, thesis: f64, lo: f64, hi: f64) {
+    assert!(
+        got >= lo && got <= hi,
+        "{name}: {:.2} mm, thesis {thesis} mm, accepted [{lo}, {hi}]",
+        got * 1e3
+    );
+}
+
+/// Test 1 (Section 4.4.2.1): the descending step drives the tensions to their lower bound, which
+/// holds; the rigid model settles on the target (no static error), EI beats classic.
+#[test]
+fn thesis_test1_step_lower_bound_active_and_respected() {
+    for model in [CableModel::Rigid, CableModel::Flexible] {
+        let ei = run(step_path(), model, Formulation::Ei);
+        let classic = run(step_path(), model, Formulation::Classic);
+        show(&format!("step {}", model.name()), &ei);
+        assert_feasible("step ei", &ei);
+        assert_feasible("step classic", &classic);
+        assert!(
+            ei.metrics.lower_bound_active_time >= 0.02,
+            "{model:?}: lower bound never active"
+        );
+        assert!(ei.metrics.rms_contour_error < classic.metrics.rms_contour_error);
+        assert!(ei.metrics.max_contour_error < classic.metrics.max_contour_error);
+        let n = ei.t.len() - 1;
+        let final_err =
+            ((ei.position[2][n] - (-1.2)).powi(2) + (ei.position[1][n] - 0.3).powi(2)).sqrt();
+        match model {
+            CableModel::Rigid => assert!(final_err < 2e-4, "rigid final error {final_err}"),
+            // The static sag of the flexible cables stays: the encoders cannot see it.
+            CableModel::Flexible => {
+                assert!(final_err < 1e-2 && ei.metrics.static_deflection > 1e-3)
+            }
+        }
+    }
+}
+
+/// Test 2 (Section 4.4.2.3): the triangle. Thesis: rigid 3.7 / 1.0 mm, flexible 4.1 / 1.4 mm
+/// (max / RMS), static deflection 0.6 mm; our geometry (documented in docs/cspr.md) gives the
+/// same magnitudes.
+#[test]
+fn thesis_test2_triangle_contour_errors() {
+    let rigid = run(triangle_path(), CableModel::Rigid, Formulation::Ei);
+    let flexible = run(triangle_path(), CableModel::Flexible, Formulation::Ei);
+    let classic = run(triangle_path(), CableModel::Rigid, Formulation::Classic);
+    show("triangle rigid", &rigid);
+    show("triangle flexible", &flexible);
+    for r in [&rigid, &flexible, &classic] {
+        assert_feasible("triangle", r);
+        assert!(r.metrics.planar_contour);
+    }
+    within(
+        "rigid max",
+        rigid.metrics.max_contour_error,
+        3.7,
+        1.5e-3,
+        5.5e-3,
+    );
+    within(
+        "rigid rms",
+        rigid.metrics.rms_contour_error,
+        1.0,
+        0.3e-3,
+        1.5e-3,
+    );
+    within(
+        "flexible max",
+        flexible.metrics.max_contour_error,
+        4.1,
+        2.0e-3,
+        6.2e-3,
+    );
+    within(
+        "flexible rms",
+        flexible.metrics.rms_contour_error,
+        1.4,
+        0.7e-3,
+        2.1e-3,
+    );
+    assert!(flexible.metrics.rms_contour_error > rigid.metrics.rms_contour_error);
+    assert!(flexible.metrics.max_contour_error > rigid.metrics.max_contour_error);
+    assert!(flexible.metrics.static_deflection < 1e-3 && rigid.metrics.static_deflection < 1e-5);
+    assert!(rigid.metrics.rms_contour_error < classic.metrics.rms_contour_error);
+    assert!(rigid.metrics.max_contour_error < classic.metrics.max_contour_error);
+}
+
+/// Test 3 (Section 4.4.2.4): the rising spiral, 3-D contour error. Thesis: rigid 8.2 / 2.8 mm,
+/// flexible 12.6 / 7.2 mm; classic MPC much worse.
+#[test]
+fn thesis_test3_spiral_contour_errors() {
+    let rigid = run(spiral_path(), CableModel::Rigid, Formulation::Ei);
+    let flexible = run(spiral_path(), CableModel::Flexible, Formulation::Ei);
+    show("spiral rigid", &rigid);
+    show("spiral flexible", &flexible);
+    for r in [&rigid, &flexible] {
+        assert_feasible("spiral", r);
+        assert!(!r.metrics.planar_contour);
+    }
+    within(
+        "rigid max",
+        rigid.metrics.max_contour_error,
+        8.2,
+        4.0e-3,
+        12.3e-3,
+    );
+    within(
+        "rigid rms",
+        rigid.metrics.rms_contour_error,
+        2.8,
+        1.4e-3,
+        4.2e-3,
+    );
+    within(
+        "flexible max",
+        flexible.metrics.max_contour_error,
+        12.6,
+        6.3e-3,
+        19.0e-3,
+    );
+    within(
+        "flexible rms",
+        flexible.metrics.rms_contour_error,
+        7.2,
+        3.6e-3,
+        10.8e-3,
+    );
+    for model in [CableModel::Rigid, CableModel::Flexible] {
+        let classic = run(spiral_path(), model, Formulation::Classic);
+        assert_feasible("spiral classic", &classic);
+        let ei = if model == CableModel::Rigid {
+            &rigid
+        } else {
+            &flexible
+        };
+        assert!(ei.metrics.rms_contour_error < 0.5 * classic.metrics.rms_contour_error);
+        assert!(ei.metrics.max_contour_error < classic.metrics.max_contour_error);
+    }
+}
+
+/// Chapter 5: the reference model (DMD on `[p; p'; p'']`) cuts the contour error of the step and
+/// of the triangle against EI (rigid cables).
+#[test]
+fn chapter5_erd_cuts_the_contour_error_of_step_and_triangle() {
+    for path in [step_path(), triangle_path()] {
+        let ei = run(path.clone(), CableModel::Rigid, Formulation::Ei);
+        let erd = run(path, CableModel::Rigid, Formulation::Erd);
+        assert_feasible("erd", &erd);
+        assert!(erd.metrics.rms_contour_error < 0.7 * ei.metrics.rms_contour_error);
+        assert!(erd.metrics.max_contour_error < ei.metrics.max_contour_error);
+    }
+}
+
+/// Chapter 5: with a motor envelope that binds on the spiral (peak 3 N m up to 20 rad/s, zero at
+/// 60 rad/s), the time-varying bound is active and every commanded tension respects it.
+#[test]
+fn chapter5_motor_envelope_bound_is_active_and_respected() {
+    let mut s = scenario(spiral_path(), CableModel::Rigid, Formulation::Ei);
+    s.mpc.motor_envelope = Some(MotorEnvelope {
+        peak_torque: 3.0,
+        base_speed: 20.0,
+        max_speed: 60.0,
+    });
+    let r = simulate(&s, &Cancel::never()).unwrap();
+    show("spiral envelope", &r);
+    assert_feasible("envelope", &r);
+    assert!(
+        r.metrics.envelope_active_time > 0.05,
+        "envelope never binds"
+    );
+    let tight = (0..3).any(|i| r.tension_upper[i].iter().any(|&u| u < 199.0));
+    assert!(tight);
+    // Torque within the envelope where it binds: tau = J a + f_v w + r T <= tau_env(w).
+}
+
+#[test]
+fn bad_geometry_and_infeasible_paths_are_errors() {
+    let mut s = scenario(triangle_path(), CableModel::Rigid, Formulation::Ei);
+    s.robot.anchors[2] = nalgebra::Vector3::new(0.0, 0.845, 0.0);
+    assert!(matches!(
+        simulate(&s, &Cancel::never()),
+        Err(CsprError::Anchors { .. })
+    ));
+    // A step that leaves the frame (below the floor).
+    let s = scenario(
+        (
+            Path3::Step {
+                from: [0.0, 0.3, -0.8],
+                to: [0.0, 0.3, -2.5],
+            },
+            timing(0.5, 0.0, 1.0),
+        ),
+        CableModel::Rigid,
+        Formulation::Ei,
+    );
+    assert!(
+        matches!(simulate(&s, &Cancel::never()), Err(CsprError::Workspace { time }) if (time - 0.5).abs() < 1e-9)
+    );
+    // Holding the end effector near the top edge needs more than 200 N.
+    let s = scenario(
+        (
+            Path3::Step {
+                from: [0.0, 0.3, -0.8],
+                to: [0.0, 0.8, -0.02],
+            },
+            timing(0.5, 0.0, 1.0),
+        ),
+        CableModel::Rigid,
+        Formulation::Ei,
+    );
+    assert!(
+        matches!(
+            simulate(&s, &Cancel::never()),
+            Err(CsprError::Tension { .. })
+        ),
+        "{:?}",
+        simulate(&s, &Cancel::never()).err()
+    );
 }
 
 fn show(name: &str, r: &RunResult) {
@@ -131,7 +379,7 @@ fn explore() {
                     tension_rate: env("CSPR_RATE", 1000.0),
                     rate_weight: env("CSPR_RDU", 1e-3),
                     input_weight: env("CSPR_RU", 5e-6),
-                    erd_window: env("CSPR_WIN", 120.0) as usize,
+                    erd_window: env("CSPR_WIN", 0.0) as usize,
                     ..MpcSettings::default()
                 };
                 let sensors = Sensors {

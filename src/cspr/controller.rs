@@ -20,8 +20,9 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-use super::qp::{self, QpProblem};
 use super::robot::Robot;
+use crate::mpc::Dmd;
+use crate::numeric::qp::{Active, QpMethod, QpProblem, QpSolver};
 
 /// MPC formulation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -96,6 +97,8 @@ pub struct MpcSettings {
     /// erd: samples of the reference each DMD fit sees, from the current step on (0: the whole
     /// path, one model).
     pub erd_window: usize,
+    /// QP solver: the dense active-set method (warm-started) or Clarabel.
+    pub qp_method: QpMethod,
 }
 
 impl Default for MpcSettings {
@@ -111,7 +114,8 @@ impl Default for MpcSettings {
             rate_weight: 1e-3,
             input_weight: 5e-6,
             motor_envelope: None,
-            erd_window: 120,
+            erd_window: 0,
+            qp_method: QpMethod::ActiveSet,
         }
     }
 }
@@ -125,9 +129,7 @@ pub struct ReferenceModel {
     pub mean: [f64; 3],
 }
 
-/// DMD fit `A_r = X_1 X^+` (Eq. 25, pseudo-inverse by SVD as Eq. 32) of the snapshots `x_r(k)`.
-///
-/// Interim: the crate's DMD (`mpc` module) replaces this when it lands; same statement.
+/// DMD fit of the snapshots `x_r(k)` (Eqs. 22-32, by the mpc core's [`Dmd`]).
 ///
 /// The positions are fitted as deviations from their mean (mean-subtracted DMD): a linear map
 /// cannot carry the constant offset of a path that is not centred on the origin.
@@ -142,15 +144,11 @@ pub fn fit_dmd(snapshots: &[[f64; 9]]) -> Option<ReferenceModel> {
             mean[i] += s[i] / n as f64;
         }
     }
-    let dev = |c: usize, r: usize| snapshots[c][r] - if r < 3 { mean[r] } else { 0.0 };
-    let x = DMatrix::from_fn(9, n - 1, |r, c| dev(c, r));
-    let x1 = DMatrix::from_fn(9, n - 1, |r, c| dev(c + 1, r));
-    // Singular values below 1e-10 of the largest are dropped (Eq. 32): a reference at rest has
-    // zero speed and acceleration rows.
-    let svd = x.svd(true, true);
-    let smax = svd.singular_values.max();
-    let pinv = svd.pseudo_inverse(1e-10 * smax.max(1e-300)).ok()?;
-    let a = x1 * pinv;
+    let x = DMatrix::from_fn(9, n, |r, c| {
+        snapshots[c][r] - if r < 3 { mean[r] } else { 0.0 }
+    });
+    let dmd = Dmd::fit(&x, 3, None).ok()?;
+    let a = dmd.a_r;
     a.iter()
         .all(|v| v.is_finite())
         .then_some(ReferenceModel { a, mean })
@@ -169,7 +167,7 @@ fn erd_matrix(model: &ReferenceModel, np: usize) -> DMatrix<f64> {
 }
 
 /// Precomputed prediction matrices and the per-step QP.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct TensionMpc {
     settings: MpcSettings,
     /// `Theta_0^T Theta_0` (3 N_c square).
@@ -188,6 +186,10 @@ pub struct TensionMpc {
     tdes: DMatrix<f64>,
     /// erd: the model's mean position.
     mean: [f64; 3],
+    /// The QP solver, its workspace and the last active set (warm start).
+    solver: QpSolver,
+    warm: Vec<Active>,
+    qp: QpProblem,
 }
 
 /// What one control step needs.
@@ -375,6 +377,7 @@ impl TensionMpc {
                 }
             }
         }
+        let method = settings.qp_method;
         TensionMpc {
             settings,
             g0,
@@ -385,6 +388,9 @@ impl TensionMpc {
             theta0t: t0t,
             tdes,
             mean,
+            solver: QpSolver::new(method, 3 * nc, 6 * nc),
+            warm: Vec::new(),
+            qp: QpProblem::new(3 * nc, 6 * nc),
         }
     }
 
@@ -471,27 +477,36 @@ impl TensionMpc {
             h,
             g,
             a: self.a.clone(),
-            lower,
-            upper,
+            l: lower,
+            u: upper,
         }
     }
 
     /// One control step: solve the QP for the estimated pose and apply the first move.
-    pub fn step(&self, v_mat: &Matrix3<f64>, input: &StepInput<'_>) -> StepOutput {
-        let qp = self.build_qp(v_mat, input);
-        let sol = qp::solve(&qp);
+    pub fn step(&mut self, v_mat: &Matrix3<f64>, input: &StepInput<'_>) -> StepOutput {
+        self.qp = self.build_qp(v_mat, input);
+        let (solved, x) = match self.solver.solve(&self.qp, &self.warm) {
+            Ok(sol) => {
+                self.warm.clone_from(&sol.active);
+                (true, sol.x.clone())
+            }
+            Err(_) => {
+                self.warm.clear();
+                (false, DVector::zeros(3 * self.settings.control_horizon))
+            }
+        };
         let (lo, hi) = input.bounds[0];
         let du = self.settings.tension_rate * self.settings.sample_time;
         let classic = self.settings.formulation == Formulation::Classic;
         let mut raw = Vector3::zeros();
         for k in 0..3 {
             raw[k] = if classic {
-                sol.x[k]
+                x[k]
             } else {
-                input.u_prev[k] + sol.x[k]
+                input.u_prev[k] + x[k]
             };
         }
-        let ok = sol.solved && raw.iter().all(|v| v.is_finite());
+        let ok = solved && raw.iter().all(|v| v.is_finite());
         let mut out = Vector3::zeros();
         let mut violation: f64 = 0.0;
         for k in 0..3 {

@@ -19,7 +19,6 @@
 pub mod controller;
 pub mod path;
 pub mod plant;
-pub mod qp;
 pub mod robot;
 pub mod simulate;
 

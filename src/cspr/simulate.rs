@@ -262,6 +262,28 @@ pub fn simulate(s: &Scenario, cancel: &Cancel) -> Result<RunResult, CsprError> {
     } else {
         Vec::new()
     };
+    // The reference must stay in the workspace, and every rest point must be holdable statically
+    // within the tension bounds.
+    if let Some(k) = refs[..steps].iter().position(|r| !rb.in_workspace(&r[0])) {
+        return Err(CsprError::Workspace {
+            time: k as f64 * dt,
+        });
+    }
+    let [tmin_b, tmax_b] = s.mpc.tension_bounds;
+    for (time, p) in s.trajectory.rest_points() {
+        let t = rb
+            .tensions_for(&p, &Vector3::zeros())
+            .ok_or(CsprError::Workspace { time })?;
+        if let Some(i) = (0..3).find(|&i| !(t[i] >= tmin_b && t[i] <= tmax_b)) {
+            return Err(CsprError::Tension {
+                time,
+                cable: i + 1,
+                tension: t[i],
+                min: tmin_b,
+                max: tmax_b,
+            });
+        }
+    }
     let reference_model = if erd {
         let fit = if window == 0 {
             &snaps[..steps]
