@@ -21,8 +21,17 @@ mod receptance;
 /// the Chapter 7 comparison (Tables 11-14, computed), bad input.
 mod shaping;
 
+/// Snapshot of every metric of the crane examples, to compare before and after a change.
+mod crane_metrics;
+
 /// The `tiptrack` command: `run`, `endpoints`, `openapi`, and serving with no arguments.
 mod cli;
+
+/// Every request in `examples/` through `tiptrack run`, the endpoint named by the file's prefix.
+mod examples_cli;
+
+/// The documents hold together: "ERRATA item N" citations and relative links in README.md and docs/.
+mod docs_links;
 
 /// The cable-suspended robot (Chapters 4-5): golden cases of Section 4.4, formulations, bad input.
 mod cspr;
