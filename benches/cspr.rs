@@ -1,0 +1,75 @@
+//! Cable-suspended robot (thesis Chapter 4): one control step (condensing `Theta_0 (I ⊗ V)` and
+//! the 9-variable QP) with the dense active-set solver and with Clarabel, and the whole flexible
+//! spiral of Test 3 (14 s, 7000 control steps, 56 000 RK4 steps).
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use nalgebra::Vector3;
+use tiptrack::cancel::Cancel;
+use tiptrack::cspr::controller::StepInput;
+use tiptrack::cspr::{
+    simulate, CableModel, Formulation, MpcSettings, Path3, Robot, Scenario, Sensors, TensionMpc,
+    Trajectory3,
+};
+use tiptrack::motion::{Law, Timing};
+use tiptrack::numeric::qp::QpMethod;
+
+fn spiral() -> Scenario {
+    Scenario {
+        robot: Robot::default(),
+        model: CableModel::Flexible,
+        unilateral: true,
+        trajectory: Trajectory3::new(
+            &Path3::Spiral {
+                center: [0.0, 0.3],
+                radius_start: 0.05,
+                radius_end: 0.4,
+                start_angle: 1.57,
+                turns: 4.0,
+                z_start: -1.5,
+                z_end: -0.5,
+                clockwise: false,
+            },
+            Timing { law: Law::Poly5, start: 1.0, duration: 12.0, hold: 1.0 },
+        ),
+        mpc: MpcSettings::default(),
+        sensors: Sensors::default(),
+        substeps: 8,
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let robot = Robot::default();
+    let p = Vector3::new(0.05, 0.32, -0.9);
+    let u = robot.tensions_for(&p, &Vector3::zeros()).unwrap();
+    // A step that moves the reference 5 mm down: some rate bounds become active.
+    let bounds = vec![([10.0; 3], [200.0; 3]); 3];
+    let input = StepInput {
+        p,
+        v: Vector3::new(0.2, -0.1, 0.05),
+        p_prev: p - Vector3::new(0.2, -0.1, 0.05) * 2e-3,
+        v_prev: Vector3::new(0.19, -0.1, 0.05),
+        u_prev: u,
+        reference: [0.05, 0.32, -0.905, 0.2, -0.1, 0.05, 0.0, 0.0, 0.0],
+        bounds: &bounds,
+    };
+    for (name, method) in [("dense active set", QpMethod::ActiveSet), ("Clarabel", QpMethod::Clarabel)] {
+        let mut mpc = TensionMpc::new(&robot, MpcSettings { qp_method: method, ..MpcSettings::default() }, None);
+        c.bench_function(&format!("cspr control step ({name}): V(p), condensing, QP"), |b| {
+            b.iter(|| {
+                let v = robot.cables(&input.p).v;
+                mpc.step(&v, &input)
+            })
+        });
+    }
+    let _ = Formulation::Ei;
+    let s = spiral();
+    let mut group = c.benchmark_group("cspr simulation");
+    group.sample_size(10);
+    group.bench_function("flexible spiral, 14 s (Test 3)", |b| {
+        b.iter(|| simulate(&s, &Cancel::never()).unwrap())
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
