@@ -16,6 +16,9 @@
 //!    speeds, the MPC, motor torques (Eq. 95) and currents (Eq. 96), a first-order current loop,
 //!    RK4 on the plant; the contour error and the tension metrics.
 
+// Index loops over the three cables and the horizon blocks read like the equations.
+#![allow(clippy::needless_range_loop)]
+
 pub mod controller;
 pub mod path;
 pub mod plant;

@@ -71,6 +71,9 @@ pub struct Evaluation {
     pub slack: [bool; 3],
 }
 
+/// `(phi, phi', kappa, V, free lengths)` of the three cables at one state.
+type Constraint = ([f64; 3], [f64; 3], [f64; 3], Matrix3<f64>, [f64; 3]);
+
 /// Split a state into its four 3-vectors.
 pub fn parts(x: &State) -> [Vector3<f64>; 4] {
     std::array::from_fn(|k| Vector3::new(x[3 * k], x[3 * k + 1], x[3 * k + 2]))
@@ -91,7 +94,7 @@ pub fn assemble(p: &Vector3<f64>, v: &Vector3<f64>, th: &Vector3<f64>, w: &Vecto
 impl CablePlant {
     /// Constraint values `phi_i`, their rates `phi_i'` and the velocity terms
     /// `kappa_i = (|p'|² - (u_i . p')²) / |p - a_i|` of `phi_i'' = u_i . p'' + kappa_i + r theta_i''`.
-    fn constraint(&self, x: &State) -> ([f64; 3], [f64; 3], [f64; 3], Matrix3<f64>, [f64; 3]) {
+    fn constraint(&self, x: &State) -> Constraint {
         let [p, v, th, w] = parts(x);
         let geo = self.robot.cables(&p);
         let r = self.robot.drum_radius;

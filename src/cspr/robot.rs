@@ -164,7 +164,7 @@ impl Robot {
         let x = (r1 - r2 + d * d) / (2.0 * d);
         let y = (r1 - r3 + i * i + j * j) / (2.0 * j) - i / j * x;
         let zz = r1 - x * x - y * y;
-        if !(zz >= 0.0) {
+        if zz.is_nan() || zz < 0.0 {
             return None;
         }
         Some(a1 + ex * x + ey * y + ez * zz.sqrt())
@@ -177,7 +177,7 @@ impl Robot {
         let x = (r1 - r2) / (2.0 * l);
         let y = (-2.0 * r1 - 2.0 * r2 + 4.0 * r3 + l * l) / (8.0 * w);
         let zz = r3 - x * x - (y + w / 2.0).powi(2);
-        if !(zz >= 0.0) {
+        if zz.is_nan() || zz < 0.0 {
             return None;
         }
         Some(Vector3::new(x, y, -zz.sqrt()))
@@ -262,12 +262,14 @@ mod tests {
             ax in -1.0f64..-0.3, bx in 0.3f64..1.0, cy in -1.0f64..-0.3, tilt in -0.1f64..0.1,
             x in -0.2f64..0.2, y in -0.2f64..0.2, z in -1.5f64..-0.3,
         ) {
-            let mut robot = Robot::default();
-            robot.anchors = [
-                Vector3::new(ax, 0.6, 0.0),
-                Vector3::new(bx, 0.5, tilt),
-                Vector3::new(0.1, cy, -tilt),
-            ];
+            let robot = Robot {
+                anchors: [
+                    Vector3::new(ax, 0.6, 0.0),
+                    Vector3::new(bx, 0.5, tilt),
+                    Vector3::new(0.1, cy, -tilt),
+                ],
+                ..Robot::default()
+            };
             let p = Vector3::new(x, y, z);
             let q = robot.forward_kinematics(&robot.cables(&p).lengths).unwrap();
             prop_assert!((q - p).norm() < 1e-8);
