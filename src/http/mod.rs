@@ -47,6 +47,7 @@ macro_rules! post_endpoint {
 
 pub mod common;
 pub mod crane;
+pub mod cspr;
 pub mod feedforward;
 pub mod problem;
 pub mod receptance;
@@ -87,6 +88,7 @@ pub const ENDPOINTS: &[(&str, RunFn)] = &[
     (feedforward::RobustnessEndpoint::NAME, api::run::<feedforward::RobustnessEndpoint>),
     (receptance::DesignEndpoint::NAME, api::run::<receptance::DesignEndpoint>),
     (receptance::AnalyzeEndpoint::NAME, api::run::<receptance::AnalyzeEndpoint>),
+    (cspr::CsprSimulateEndpoint::NAME, api::run::<cspr::CsprSimulateEndpoint>),
 ];
 
 /// Service limits.
@@ -134,6 +136,7 @@ pub struct AppState {
         (name = "shaping", description = "Input shapers (ZV, ZVD, MZV, EI family) and their sensitivity"),
         (name = "feedforward", description = "Stable-inversion feedforward for underactuated plants (thesis Chapter 6)"),
         (name = "receptance", description = "Receptance-designed feedback gains for systems with time delay (thesis Chapter 3)"),
+        (name = "cspr", description = "Cable-suspended parallel robot under MPC on the cable tensions (thesis Chapters 4-5)"),
         (name = "service", description = "Health and documentation")
     ),
     components(schemas(Problem, FieldError))
@@ -151,6 +154,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(feedforward::robustness))
         .routes(routes!(receptance::design))
         .routes(routes!(receptance::analyze))
+        .routes(routes!(cspr::simulate_cspr))
 }
 
 /// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).

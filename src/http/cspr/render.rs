@@ -1,0 +1,141 @@
+//! `POST /v1/cspr/simulate` as CSV (one row per sample and run) and SVG (the path in three
+//! projections and the commanded tensions against their bounds).
+
+use std::fmt::Write;
+
+use super::wire::CsprResponse;
+use crate::plot::{self, Chart, Series, Style};
+
+/// One row per sample of every run: run columns, reference, true and estimated position,
+/// commanded and actual tensions, torques, contour error.
+pub(crate) fn cspr_csv(r: &CsprResponse) -> String {
+    let mut out = String::new();
+    out.push_str("cable_model,formulation,t,ref_x,ref_y,ref_z,x,y,z,est_x,est_y,est_z,");
+    out.push_str(
+        "tension_command_1,tension_command_2,tension_command_3,tension_1,tension_2,tension_3,",
+    );
+    out.push_str("torque_1,torque_2,torque_3,contour_error\n");
+    for run in &r.runs {
+        let model = serde_json::to_value(run.cable_model)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default();
+        let form = serde_json::to_value(run.formulation)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default();
+        for k in 0..run.t.len() {
+            let _ = write!(
+                out,
+                "{model},{form},{},{},{},{},{},{},{},{},{},{}",
+                run.t[k],
+                run.reference.x[k],
+                run.reference.y[k],
+                run.reference.z[k],
+                run.position.x[k],
+                run.position.y[k],
+                run.position.z[k],
+                run.estimated_position.x[k],
+                run.estimated_position.y[k],
+                run.estimated_position.z[k],
+            );
+            for series in [&run.tension_command, &run.tension, &run.torque] {
+                for cable in series.iter() {
+                    let _ = write!(out, ",{}", cable.get(k).copied().unwrap_or(f64::NAN));
+                }
+            }
+            let _ = writeln!(
+                out,
+                ",{}",
+                run.contour_error.get(k).copied().unwrap_or(f64::NAN)
+            );
+        }
+    }
+    out
+}
+
+/// Every `n`-th point, so that a plot stays small.
+fn thin(v: &[f64], n: usize) -> Vec<f64> {
+    v.iter().step_by(n.max(1)).copied().collect()
+}
+
+/// The path in the xy, xz and yz planes (reference and each run) and the commanded tensions of
+/// the first run against their bounds.
+pub(crate) fn cspr_svg(r: &CsprResponse) -> String {
+    let Some(first) = r.runs.first() else {
+        return plot::render(&[], 720.0, 360.0);
+    };
+    let n = (first.t.len() / 1500).max(1);
+    let projection =
+        |title: &str,
+         xl: &str,
+         yl: &str,
+         pick: &dyn Fn(&super::wire::CsprXyz) -> (Vec<f64>, Vec<f64>)| {
+            let (rx, ry) = pick(&first.reference);
+            let mut series = vec![Series::new(
+                "reference",
+                thin(&rx, n),
+                thin(&ry, n),
+                Style::Line,
+            )];
+            for run in &r.runs {
+                let (x, y) = pick(&run.position);
+                let name = format!("{:?} {:?}", run.cable_model, run.formulation).to_lowercase();
+                series.push(Series::new(name, thin(&x, n), thin(&y, n), Style::Line));
+            }
+            Chart {
+                title: title.into(),
+                x_label: xl.into(),
+                y_label: yl.into(),
+                series,
+                circles: vec![],
+                equal_aspect: true,
+            }
+        };
+    let mut charts = vec![
+        projection("Path, top view", "x (m)", "y (m)", &|p| {
+            (p.x.clone(), p.y.clone())
+        }),
+        projection("Path, front view", "x (m)", "z (m)", &|p| {
+            (p.x.clone(), p.z.clone())
+        }),
+        projection("Path, side view", "y (m)", "z (m)", &|p| {
+            (p.y.clone(), p.z.clone())
+        }),
+    ];
+    let t = thin(&first.t, n);
+    let mut series = Vec::new();
+    for i in 0..first.tension_command.len() {
+        series.push(Series::new(
+            format!("T{} command", i + 1),
+            t.clone(),
+            thin(&first.tension_command[i], n),
+            Style::Line,
+        ));
+        series.push(Series::new(
+            format!("T{} lower bound", i + 1),
+            t.clone(),
+            thin(&first.tension_lower[i], n),
+            Style::Line,
+        ));
+        series.push(Series::new(
+            format!("T{} upper bound", i + 1),
+            t.clone(),
+            thin(&first.tension_upper[i], n),
+            Style::Line,
+        ));
+    }
+    charts.push(Chart {
+        title: format!(
+            "Commanded tensions and bounds ({:?}, {:?})",
+            first.cable_model, first.formulation
+        )
+        .to_lowercase(),
+        x_label: "t (s)".into(),
+        y_label: "tension (N)".into(),
+        series,
+        circles: vec![],
+        equal_aspect: false,
+    });
+    plot::render(&charts, 720.0, 360.0)
+}
