@@ -29,7 +29,12 @@ fn spiral() -> Scenario {
                 z_end: -0.5,
                 clockwise: false,
             },
-            Timing { law: Law::Poly5, start: 1.0, duration: 12.0, hold: 1.0 },
+            Timing {
+                law: Law::Poly5,
+                start: 1.0,
+                duration: 12.0,
+                hold: 1.0,
+            },
         ),
         mpc: MpcSettings::default(),
         sensors: Sensors::default(),
@@ -52,14 +57,27 @@ fn bench(c: &mut Criterion) {
         reference: [0.05, 0.32, -0.905, 0.2, -0.1, 0.05, 0.0, 0.0, 0.0],
         bounds: &bounds,
     };
-    for (name, method) in [("dense active set", QpMethod::ActiveSet), ("Clarabel", QpMethod::Clarabel)] {
-        let mut mpc = TensionMpc::new(&robot, MpcSettings { qp_method: method, ..MpcSettings::default() }, None);
-        c.bench_function(&format!("cspr control step ({name}): V(p), condensing, QP"), |b| {
-            b.iter(|| {
-                let v = robot.cables(&input.p).v;
-                mpc.step(&v, &input)
-            })
-        });
+    for (name, method) in [
+        ("dense active set", QpMethod::ActiveSet),
+        ("Clarabel", QpMethod::Clarabel),
+    ] {
+        let mut mpc = TensionMpc::new(
+            &robot,
+            MpcSettings {
+                qp_method: method,
+                ..MpcSettings::default()
+            },
+            None,
+        );
+        c.bench_function(
+            &format!("cspr control step ({name}): V(p), condensing, QP"),
+            |b| {
+                b.iter(|| {
+                    let v = robot.cables(&input.p).v;
+                    mpc.step(&v, &input)
+                })
+            },
+        );
     }
     let _ = Formulation::Ei;
     let s = spiral();

@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::verify::{simulate, SimOptions, Verification};
-use super::{solve, Feedforward, InversionError, Mode, Settings};
+use super::{solve, Feedforward, InversionError, InversionMode, Settings};
 use crate::cancel::Cancel;
 use crate::model::{CranePlant, FlexibleArm, LinearPlant, Plant, VibratoryFeeder};
 use crate::motion::{Kinematics, Law, Moves, PeriodicWave, Reference, Segment};
@@ -71,7 +71,8 @@ fn feeder_section_6_3_alpha_0_99_tracks_within_about_one_percent() {
     );
     // NOT THE THESIS'S NUMBER: the thesis reports 5.2e-2 mm = 1.0 % of the amplitude; this model
     // and wave give about 28 % (1.4 mm). The test below shows why (the reaction masses travel
-    // about 130 mm); README, "The vibratory feeder". This bound only guards against regressions.
+    // about 130 mm); docs/validation/chapter6-feedforward.md, "The vibratory feeder". This bound
+    // only guards against regressions.
     assert!(max < 0.35 * amplitude, "max error {max}");
     assert!(
         max > 1e-4 * amplitude,
@@ -145,17 +146,33 @@ fn crane_section_6_4_circle() {
     }
     let max = v.max_tracking_error.iter().cloned().fold(0.0, f64::max);
     let contour = v.contour.unwrap();
+    // The window search this crate used before the exact contour index, for the record.
+    let windowed = |v: &Verification| {
+        let mut kin = [Kinematics::default(); 2];
+        let refs: Vec<Vec<f64>> = (0..2)
+            .map(|j| {
+                v.t.iter()
+                    .map(|&t| {
+                        circle.eval(t, &mut kin);
+                        kin[j].p
+                    })
+                    .collect()
+            })
+            .collect();
+        super::verify::tests::windowed(&v.outputs, &refs)
+    };
     eprintln!(
-        "crane exact: max tracking {max:e} m, max contour {:e} m, rms contour {:e} m; thesis 1.1e-4, 1.2e-4, 4e-5",
-        contour.max, contour.rms
+        "crane exact: max tracking {max:e} m, max contour {:e} m (window search: {:e} m), rms contour {:e} m; thesis 1.1e-4, 1.2e-4, 4e-5",
+        contour.max, windowed(&v), contour.rms
     );
-    settings.mode = Mode::Benchmark;
+    settings.mode = InversionMode::Benchmark;
     let (_, vb) = run(&crane, &circle, &settings);
     let max_b = vb.max_tracking_error.iter().cloned().fold(0.0, f64::max);
     let contour_b = vb.contour.unwrap();
     eprintln!(
-        "crane benchmark: max tracking {max_b:e} m, max contour {:e} m; thesis 3.5e-4, 3.5e-4",
-        contour_b.max
+        "crane benchmark: max tracking {max_b:e} m, max contour {:e} m (window search: {:e} m); thesis 3.5e-4, 3.5e-4",
+        contour_b.max,
+        windowed(&vb)
     );
     // Thesis: 0.11 mm tracking and 0.12 mm contour; the benchmark [3] 0.35 mm for both.
     assert!(max < 0.15e-3, "max tracking error {max}");
@@ -199,7 +216,7 @@ fn flexible_arm_section_6_5_pick_and_place() {
         let expected = (0.99 * found).min(ff.alpha.integrator_limit.unwrap_or(1.0));
         assert!((ff.alpha.alpha - expected).abs() < 1e-6, "{:?}", ff.alpha);
         let mut bench = settings.clone();
-        bench.mode = Mode::Benchmark;
+        bench.mode = InversionMode::Benchmark;
         let (_, vb) = run(&arm, &reference, &bench);
         eprintln!(
             "arm {opening} deg: exact max {:e} rms {:e}; benchmark I max {:e} rms {:e}; thesis {thesis_max:e} / {thesis_rms:e}",
@@ -435,10 +452,10 @@ fn nonlinear_newton_path_matches_closed_form() {
     }
 }
 
-/// Why the feeder misses the thesis's 1 % (README, "The vibratory feeder"): in benchmark mode the
-/// plan of a linear plant is dynamically consistent, so the verified error is exactly the
-/// redefinition error `(1 - alpha) Gamma_U q_U` (Eqs. 108, 111), here `(1 - alpha) (eta_i +
-/// eta_ai) / 2` at each actuator node; it is large because the reaction masses must travel far
+/// Why the feeder misses the thesis's 1 % (docs/validation/chapter6-feedforward.md, "The vibratory
+/// feeder"): in benchmark mode the plan of a linear plant is dynamically consistent, so the
+/// verified error is exactly the redefinition error `(1 - alpha) Gamma_U q_U` (Eqs. 108, 111),
+/// here `(1 - alpha) (eta_i + eta_ai) / 2` at each actuator node; it is large because the reaction masses must travel far
 /// more than the beam to bend it through the phase-shifted wave. The exact inversion (the thesis's
 /// method) tracks the output in the plan but makes it dynamically inconsistent, and the open-loop
 /// plant's lightly damped modes roughly double the error.
@@ -448,7 +465,7 @@ fn feeder_error_is_the_redefinition_error_and_the_reaction_masses_explain_its_si
     let wave = feeder_wave(6);
     let mut settings = Settings::new(1e-5, 1e-4);
     settings.alpha = Some(0.99);
-    settings.mode = Mode::Benchmark;
+    settings.mode = InversionMode::Benchmark;
     let (ff, v) = run(&plant, &wave, &settings);
     let mut reference = vec![Kinematics::default(); 3];
     let (mut worst, mut predicted_max, mut reaction, mut beam) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
@@ -481,7 +498,7 @@ fn feeder_error_is_the_redefinition_error_and_the_reaction_masses_explain_its_si
     // to stay within about the beam's amplitude.
     assert!(reaction > 20.0 * 5e-3 && beam < 6e-3, "{reaction} {beam}");
     // The exact inversion is worse here.
-    settings.mode = Mode::Exact;
+    settings.mode = InversionMode::Exact;
     let (_, exact) = run(&plant, &wave, &settings);
     let exact_max = exact.max_tracking_error.iter().cloned().fold(0.0, f64::max);
     assert!(exact_max > 1.5 * max, "exact {exact_max}, benchmark {max}");

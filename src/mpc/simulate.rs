@@ -8,6 +8,9 @@
 //! `u(k) = u(k−1) + Δu(k)` goes through the optional delay (samples) and first-order actuator lag,
 //! plus the input disturbances, into the plant until `k + 1`.
 
+// Dense numerical kernels index several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
 use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
@@ -495,11 +498,11 @@ pub fn run(
             }
             Err(f) => {
                 if !sim.hold_on_failure {
-                    return Err(match f.row {
-                        Some(row) => MpcError::Infeasible {
+                    return Err(match f.describe() {
+                        Some(constraint) => MpcError::Infeasible {
                             step: k,
                             time: t,
-                            constraint: row.to_string(),
+                            constraint,
                         },
                         None => MpcError::Qp {
                             step: k,

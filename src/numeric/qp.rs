@@ -39,6 +39,9 @@
 //! infeasible. Sizes here are tens of variables, so the small Gram system `Vᵀ V` is refactorised
 //! at each step instead of updating a QR factorisation.
 
+// Dense numerical kernels index several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -351,6 +354,8 @@ pub struct ActiveSetSolver {
     z: Vec<f64>,
     t: Vec<f64>,
     rownorm: Vec<f64>,
+    /// The active set when the last solve proved infeasibility.
+    conflict: Vec<Active>,
     solution: QpSolution,
 }
 
@@ -435,6 +440,12 @@ impl ActiveSetSolver {
     /// The last solution.
     pub fn solution(&self) -> &QpSolution {
         &self.solution
+    }
+
+    /// When the last solve returned [`QpError::Infeasible`]: the active constraints that, with the
+    /// reported one, cannot hold together (empty otherwise).
+    pub fn conflict(&self) -> &[Active] {
+        &self.conflict
     }
 
     /// Normal `n_c` of constraint `c` (written as `n_cᵀ x ≥ b_c`) into `out`, returns `b_c`.
@@ -563,6 +574,7 @@ impl ActiveSetSolver {
         let m = p.rows();
         self.reserve(n, m);
         self.set.clear();
+        self.conflict.clear();
         // H = L Lᵀ (symmetric part)
         for i in 0..n {
             for j in 0..n {
@@ -694,6 +706,7 @@ impl ActiveSetSolver {
                 if qq <= 1e-12 * vv {
                     // n_p depends on the active normals
                     let Some(d) = drop else {
+                        self.conflict.extend_from_slice(&self.set);
                         return Err(QpError::Infeasible {
                             constraint: Some(c),
                         });
@@ -1004,8 +1017,9 @@ pub enum QpMethod {
     Clarabel,
 }
 
-/// Either solver behind one call.
+/// Either solver behind one call (the active-set workspace is inline: it is the hot path).
 #[derive(Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum QpSolver {
     /// The dual active-set method.
     ActiveSet(ActiveSetSolver),
@@ -1018,7 +1032,7 @@ impl QpSolver {
     pub fn new(method: QpMethod, n: usize, m: usize) -> Self {
         match method {
             QpMethod::ActiveSet => QpSolver::ActiveSet(ActiveSetSolver::new(n, m)),
-            QpMethod::Clarabel => QpSolver::Clarabel(Box::new(ClarabelQp::new())),
+            QpMethod::Clarabel => QpSolver::Clarabel(Box::default()),
         }
     }
 
@@ -1027,6 +1041,14 @@ impl QpSolver {
         match self {
             QpSolver::ActiveSet(_) => QpMethod::ActiveSet,
             QpSolver::Clarabel(_) => QpMethod::Clarabel,
+        }
+    }
+
+    /// See [`ActiveSetSolver::conflict`] (always empty for Clarabel).
+    pub fn conflict(&self) -> &[Active] {
+        match self {
+            QpSolver::ActiveSet(s) => s.conflict(),
+            QpSolver::Clarabel(_) => &[],
         }
     }
 

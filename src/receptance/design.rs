@@ -1,7 +1,7 @@
 //! The two computations offered: a robust design (placement, search, verification) and the
 //! analysis of given gains (roots, Ms, Nyquist, impulse response).
 
-use super::model::Plant;
+use super::model::ReceptancePlant;
 use super::nyquist::{encirclements, max_sensitivity, FrequencyGrid, LoopGain, NyquistCurve};
 use super::placement::{characteristic_value, ReceptancePlacement};
 use super::search::{robust_search, SearchOutcome, SearchSettings};
@@ -131,7 +131,7 @@ pub struct Design {
     pub assigned_residuals: Vec<f64>,
 }
 
-fn default_grid(plant: &Plant, extra: &[C64]) -> FrequencyGrid {
+fn default_grid(plant: &ReceptancePlant, extra: &[C64]) -> FrequencyGrid {
     let scale = extra
         .iter()
         .map(|p| p.norm())
@@ -145,7 +145,7 @@ fn default_grid(plant: &Plant, extra: &[C64]) -> FrequencyGrid {
 
 /// Analyse the closed loop of `plant` under `gains`; `cancel` stops the impulse response.
 pub fn analyze(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     gains: &Gains,
     delays: Delays,
     settings: &AnalysisSettings,
@@ -177,7 +177,7 @@ pub fn analyze(
 }
 
 fn analyze_on(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     gains: &Gains,
     delays: Delays,
     grid: FrequencyGrid,
@@ -186,12 +186,20 @@ fn analyze_on(
 ) -> Result<Analysis, ReceptanceError> {
     let lg = LoopGain::new(plant, delays, grid.frequencies());
     let values = lg.eval(&gains.stacked());
+    if let Some((w, _)) = lg
+        .frequencies
+        .iter()
+        .zip(&values)
+        .find(|(_, v)| !(v.re.is_finite() && v.im.is_finite()))
+    {
+        return Err(ReceptanceError::ReceptanceNotFinite { frequency: *w });
+    }
     let nyquist = NyquistCurve {
         frequencies: lg.frequencies,
         values,
     };
     let (ms, peak) = max_sensitivity(plant, gains, delays, &nyquist);
-    let (n_enc, tail) = encirclements(plant, gains, delays, grid.max_frequency);
+    let (n_enc, tail) = encirclements(plant, gains, delays, grid.max_frequency, cancel)?;
     let p = plant.unstable_open_loop_poles();
     let roots =
         DelayEquation::closed_loop(plant, gains, delays).rightmost_roots(&settings.spectrum);
@@ -221,7 +229,7 @@ fn analyze_on(
 /// `cancel` is checked during the search (the design ends with [`ReceptanceError::Stopped`] once
 /// it says stop) and told the search's progress.
 pub fn design(
-    plant: &Plant,
+    plant: &ReceptancePlant,
     poles: &[C64],
     delays: Delays,
     settings: &DesignSettings,
@@ -256,7 +264,13 @@ pub fn design(
 
     // Search grid: the Ms grid merged with a log grid out to where |L| is small for k0, times 4,
     // which decides the encirclement count.
-    let (_, tail) = encirclements(plant, &placement.k0_gains(), delays, grid.max_frequency);
+    let (_, tail) = encirclements(
+        plant,
+        &placement.k0_gains(),
+        delays,
+        grid.max_frequency,
+        cancel,
+    )?;
     let winding = FrequencyGrid {
         min_frequency: 0.0,
         max_frequency: 4.0 * tail,

@@ -8,7 +8,7 @@ use super::wire::{
     CsprMotorEnvelopeWire, CsprPathWire, CsprQpSolverWire, CsprRequest, CsprRobotWire,
     CsprSensorsWire,
 };
-use crate::api::{ApiError, Check};
+use crate::contract::{ApiError, Check};
 use crate::cspr::{
     CableModel, CsprError, Formulation, MotorEnvelope, MpcSettings, Path3, Robot, Sensors,
     Trajectory3,

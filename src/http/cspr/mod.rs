@@ -6,7 +6,7 @@ mod render;
 pub mod wire;
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::api::{ApiError, Budget, Endpoint};
+use crate::contract::{ApiError, Budget, Endpoint};
 use crate::cspr::{simulate, RunResult, Scenario};
 use convert::{cspr_error, formulation_wire, inputs_from_wire, model_wire, MAX_STEPS};
 use wire::{

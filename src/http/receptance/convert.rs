@@ -4,10 +4,10 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::wire::*;
-use crate::api::{ApiError, Check};
+use crate::contract::{ApiError, Check};
 use crate::receptance::{
-    self, Delays, FrequencyGrid, Gains, ImpulseSettings, ModalSystem, Objective, Plant,
-    ReceptanceError, SearchSettings, SecondOrderSystem, SpectrumSettings, C64,
+    self, Delays, FrequencyGrid, Gains, ImpulseSettings, ModalSystem, Objective, ReceptanceError,
+    ReceptancePlant, SearchSettings, SecondOrderSystem, SpectrumSettings, C64,
 };
 
 /// Most coordinates a system may have (the spectrum's matrices grow as `(2N (n + 1))^2`).
@@ -41,6 +41,9 @@ pub(super) fn at(prefix: &str, e: ReceptanceError) -> ApiError {
         E::InvalidMaxSensitivity { .. } => "/max_sensitivity".into(),
         E::GainLength { which, .. } => format!("/gains/{which}"),
         E::Setting { setting, .. } => format!("{prefix}/{setting}"),
+        E::DelayTooLong { which, .. } => format!("/delays/{which}"),
+        E::FrequencyOutOfScale { .. } | E::ReceptanceNotFinite { .. } => "/system".into(),
+        E::NyquistUnresolved { .. } => "/delays".into(),
         E::Stopped(s) => return ApiError::from(*s),
     };
     ApiError::invalid(p, e.to_string())
@@ -53,7 +56,7 @@ fn matrix(rows: &[Vec<f64>]) -> DMatrix<f64> {
 }
 
 /// Validate the plant at `/system`.
-pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
+pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<ReceptancePlant, ApiError> {
     let mut c = Check::new();
     let matrices =
         w.mass.is_some() || w.damping.is_some() || w.stiffness.is_some() || w.input.is_some();
@@ -120,7 +123,7 @@ pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
                 .collect(),
         )
         .map_err(|e| at("/system", e))?;
-        return Plant::modal(sys).map_err(|e| at("/system", e));
+        return ReceptancePlant::modal(sys).map_err(|e| at("/system", e));
     }
     let Some(input) = &w.input else {
         return Err(ApiError::invalid(
@@ -147,6 +150,26 @@ pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
             None => c.fail(format!("/system/{name}"), "is required"),
         }
     }
+    // Entries beyond this scale overflow `s^2 M + s C + K` at the frequencies the method
+    // samples: refuse them before any work, at the entry.
+    for (i, v) in input.iter().enumerate() {
+        if v.abs() > MAX_ENTRY {
+            c.fail(format!("/system/input/{i}"), out_of_scale(*v));
+        }
+    }
+    for (name, m) in [
+        ("mass", &w.mass),
+        ("damping", &w.damping),
+        ("stiffness", &w.stiffness),
+    ] {
+        for (i, row) in m.iter().flatten().enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                if v.abs() > MAX_ENTRY {
+                    c.fail(format!("/system/{name}/{i}/{j}"), out_of_scale(*v));
+                }
+            }
+        }
+    }
     c.finish()?;
     let sys = SecondOrderSystem::new(
         matrix(w.mass.as_ref().unwrap()),
@@ -155,7 +178,34 @@ pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<Plant, ApiError> {
         DVector::from_column_slice(input),
     )
     .map_err(|e| at("/system", e))?;
-    Plant::second_order(sys).map_err(|e| at("/system", e))
+    ReceptancePlant::second_order(sys).map_err(|e| at("/system", e))
+}
+
+/// Largest magnitude of an entry of the system's matrices and input (SI units).
+pub const MAX_ENTRY: f64 = 1e12;
+
+fn out_of_scale(v: f64) -> String {
+    format!(
+        "{v:e} is beyond the {MAX_ENTRY:e} that the receptance method is computed at (the \
+         frequency response would overflow); express the system in other units"
+    )
+}
+
+/// Refuse, before any work, a problem whose scale makes the method meaningless: modes faster
+/// than [`receptance::MAX_FREQUENCY`], or delays whose phase over the problem's fastest
+/// frequency (the plant's modes and the requested poles) exceeds
+/// [`receptance::MAX_DELAY_PHASE`].
+pub(super) fn check_scale(
+    plant: &ReceptancePlant,
+    delays: Delays,
+    poles: &[C64],
+) -> Result<(), ApiError> {
+    receptance::check_frequency_scale(plant).map_err(|e| at("/system", e))?;
+    let frequency = poles
+        .iter()
+        .map(|p| p.norm())
+        .fold(plant.frequency_scale(), f64::max);
+    delays.check_scale(frequency).map_err(|e| at("/delays", e))
 }
 
 pub(super) fn delays_from_wire(w: &DelaysWire) -> Result<Delays, ApiError> {
@@ -176,7 +226,7 @@ pub(super) fn frequency_grid_from_wire(
 /// Fill in a missing `max_frequency` with the default (10 x the largest pole modulus).
 pub(super) fn complete_grid(
     grid: Option<FrequencyGrid>,
-    plant: &Plant,
+    plant: &ReceptancePlant,
     poles: &[C64],
 ) -> Result<Option<FrequencyGrid>, ApiError> {
     let Some(mut g) = grid else { return Ok(None) };
