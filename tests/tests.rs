@@ -54,3 +54,6 @@ mod mpc_http;
 
 /// Sharded robustness studies merge to exactly the unsharded statistics.
 mod studies;
+
+/// The cable-suspended robot (Chapters 4-5): golden cases of Section 4.4, formulations, bad input.
+mod cspr;

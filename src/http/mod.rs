@@ -49,6 +49,7 @@ macro_rules! post_endpoint {
 
 pub mod common;
 pub mod crane;
+pub mod cspr;
 pub mod feedforward;
 pub mod metrics;
 pub mod middleware;
@@ -101,6 +102,7 @@ pub const ENDPOINTS: &[(&str, RunFn)] = &[
     (receptance::AnalyzeEndpoint::NAME, contract::run::<receptance::AnalyzeEndpoint>),
     (mpc::DesignEndpoint::NAME, contract::run::<mpc::DesignEndpoint>),
     (mpc::SimulateEndpoint::NAME, contract::run::<mpc::SimulateEndpoint>),
+    (cspr::CsprSimulateEndpoint::NAME, contract::run::<cspr::CsprSimulateEndpoint>),
 ];
 
 /// Service limits.
@@ -196,6 +198,7 @@ pub const ANSWER_MARGIN: Duration = Duration::from_millis(500);
         (name = "feedforward", description = "Stable-inversion feedforward for underactuated plants (thesis Chapter 6)"),
         (name = "receptance", description = "Receptance-designed feedback gains for systems with time delay (thesis Chapter 3)"),
         (name = "mpc", description = "Model predictive control with embedded reference dynamics (thesis Chapter 2)"),
+        (name = "cspr", description = "Cable-suspended parallel robot under MPC on the cable tensions (thesis Chapters 4-5)"),
         (name = "service", description = "Health and documentation")
     ),
     components(schemas(Problem, FieldError, Readiness))
@@ -218,6 +221,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(receptance::analyze))
         .routes(routes!(mpc::design_handler))
         .routes(routes!(mpc::simulate_handler))
+        .routes(routes!(cspr::simulate_cspr))
 }
 
 /// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).
