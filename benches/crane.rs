@@ -1,7 +1,7 @@
 //! Chapter 7 test 1 (circle, 8 s, Table 10 crane, beta 0.9999, RK4 at 1 ms, 16 ms output):
 //! the planner alone, one verification, the whole computation (plan, decimation, both
 //! verifications), and the same request end to end through the router; `crane/compare` of test 1
-//! (plan, ZV, unshaped) and the feedforward crane circle example through `api::run`.
+//! (plan, ZV, unshaped) and the feedforward crane circle example through `contract::run`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use tiptrack::contract::{Budget, Endpoint, Format};
@@ -77,7 +77,7 @@ fn bench(c: &mut Criterion) {
         v["shapers"] = serde_json::json!([{"kind": "zv"}]);
         v.to_string()
     };
-    c.bench_function("crane/compare test1 (plan, ZV, unshaped): api::run", |b| {
+    c.bench_function("crane/compare test1 (plan, ZV, unshaped): contract::run", |b| {
         b.iter(|| {
             let run = tiptrack::http::ENDPOINTS
                 .iter()
@@ -88,7 +88,7 @@ fn bench(c: &mut Criterion) {
         })
     });
     let circle = example("feedforward-crane-circle.json");
-    c.bench_function("feedforward crane circle example: api::run", |b| {
+    c.bench_function("feedforward crane circle example: contract::run", |b| {
         b.iter(|| {
             let run = tiptrack::http::ENDPOINTS
                 .iter()
