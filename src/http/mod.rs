@@ -46,6 +46,7 @@ macro_rules! post_endpoint {
 }
 
 pub mod crane;
+pub mod csv;
 pub mod feedforward;
 pub mod problem;
 pub mod receptance;
