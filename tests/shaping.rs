@@ -133,7 +133,7 @@ async fn bad_shaper_requests_are_422_with_pointers() {
     .await;
     assert_422(
         "/v1/shapers",
-        json!({"kind": "ei", "modes": mode(0.5, 0.35)}),
+        json!({"kind": "ei", "modes": mode(0.5, 0.45)}),
         "/modes/0/damping_ratio",
     )
     .await;

@@ -18,26 +18,33 @@
 //!
 //! Shapers ([`ShaperKind`], designed by [`Shaper::design`]):
 //!
-//! | kind | impulses | source |
+//! | kind (wire name) | impulses | source |
 //! |---|---|---|
-//! | ZV | 2, `[1, K] / (1 + K)` at `[0, T_d/2]`, `K = exp(-zeta pi / sqrt(1 - zeta^2))` | Singer, Seering, *Preshaping command inputs to reduce system vibration*, J. Dyn. Sys. Meas. Control 112 (1990) 76-82 |
-//! | ZVD | 3, `[1, 2K, K^2] / (1 + K)^2` at `[0, T_d/2, T_d]` | same |
-//! | MZV | 3, `[1, M, M^2] / (1 + M + M^2)` at `[0, T_d/3, 2 T_d/3]`, `M = exp(-2 pi zeta / (3 sqrt(1 - zeta^2)))` | Singhose's modified ZV (equal impulses at a third of the period when undamped) |
-//! | EI | 3, Singhose's fits in `V` and `zeta` | Singhose, Seering, Singer, *Input shaping for vibration reduction with specified insensitivity to modeling errors*, Japan-USA Symp. Flexible Automation (1996); Singhose, Porter, Tuttle, Singer, *Vibration reduction using multi-hump input shapers*, J. Dyn. Sys. Meas. Control 119 (1997) 320-326 |
-//! | EI2 | 4 (two-hump EI) | Singhose et al. 1997, undamped closed form and damped fits for `V` = 5 % |
-//! | EI3 | 5 (three-hump EI) | same |
+//! | ZV (`zv`) | 2, `[1, K] / (1 + K)` at `[0, T_d/2]`, `K = exp(-zeta pi / sqrt(1 - zeta^2))` | Singer, Seering, *Preshaping command inputs to reduce system vibration*, J. Dyn. Sys. Meas. Control 112 (1990) 76-82 |
+//! | ZVD (`zvd`) | 3, `[1, 2K, K^2] / (1 + K)^2` at `[0, T_d/2, T_d]` | same |
+//! | MZV (`mzv`) | 3, `[a, (sqrt 2 - 1) K, a K^2]`, `a = 1 - 1/sqrt 2`, at `[0, 3 T_d/8, 3 T_d/4]`, `K = exp(-0.75 zeta pi / sqrt(1 - zeta^2))` | Klipper's `mzv` (`klippy/extras/shaper_defs.py`) |
+//! | ZV3 (`zv3`) | 3, `[1, M, M^2] / (1 + M + M^2)` at `[0, T_d/3, 2 T_d/3]`, `M = exp(-2 pi zeta / (3 sqrt(1 - zeta^2)))` | three equal impulses 120 degrees apart when undamped (tiptrack's `mzv` before 0.2) |
+//! | EI (`ei`) | 3, Singhose's fits in `V` and `zeta` | Singhose, Seering, Singer, *Input shaping for vibration reduction with specified insensitivity to modeling errors*, Japan-USA Symp. Flexible Automation (1996) |
+//! | 2-hump EI (`2hump_ei`, alias `ei2`) | 4 | Singhose, Porter, Tuttle, Singer, *Vibration reduction using multi-hump input shapers*, J. Dyn. Sys. Meas. Control 119 (1997) 320-326: undamped closed form, damped fits for `V` = 5 % |
+//! | 3-hump EI (`3hump_ei`, alias `ei3`) | 5 | same |
 //!
-//! `T_d = 2 pi / omega_d` is the damped period. The MZV shaper here is the one named in the issue:
-//! three impulses a third of a period apart (equal amplitudes when undamped); its damped form
-//! follows from requiring the three damped impulse vectors `A_i exp(zeta omega_n t_i)` to be equal,
-//! which is the only way three vectors 120 degrees apart sum to zero. (Other libraries call a
-//! different shaper "MZV", with impulses at `0, 3T/8, 3T/4`; that one is not provided.)
+//! `T_d = 2 pi / omega_d` is the damped period. The names, formulas and damping ranges are
+//! Klipper's, and for `V` = 5 % (Klipper's only tolerance) every shaper equals Klipper's to
+//! rounding (tested against the output of its `shaper_defs.py`): a shaper tuned for a 3D printer
+//! is the same shaper here. ZV3 follows from requiring the three damped impulse vectors
+//! `A_i exp(zeta omega_n t_i)` 120 degrees apart to be equal, the only way they sum to zero.
+//!
+//! Klipper assumes a damping ratio of 0.1 ([`KLIPPER_DAMPING_RATIO`]) when none is measured;
+//! tiptrack's endpoints say which damping they default to (the crane endpoints: the crane's
+//! linearised pendulum).
 //!
 //! The EI family trades a small residual vibration at the design frequency for a much wider band of
 //! frequencies with vibration below a tolerance `V` ([`DEFAULT_TOLERANCE`] = 5 %). With damping,
 //! their impulses come from curve fits published by Singhose et al.; the fits hold only over a
 //! damping range, and the hump fits only for `V` = 5 %, so a design outside them is rejected
-//! ([`ShapingError`]) rather than extrapolated.
+//! ([`ShapingError`]) rather than extrapolated. At zero damping and `V` = 5 % the fits are used as
+//! Klipper uses them (within 1e-3 of the exact undamped shapers); at zero damping and another `V`
+//! the exact undamped closed forms are used.
 //!
 //! Multi-mode shaping convolves one shaper per mode ([`Shaper::convolve`]); the residual vibration
 //! of the product at each mode is the product of the factors' ([`MAX_MODES`] modes at most).
@@ -48,7 +55,10 @@ mod shaper;
 
 pub use sensitivity::{residual_vibration, sensitivity_curve, SensitivityCurve};
 pub use shaped::ShapedReference;
-pub use shaper::{Impulse, Mode, Shaper, ShaperKind, DEFAULT_TOLERANCE, MAX_MODES, MAX_TOLERANCE};
+pub use shaper::{
+    Impulse, Mode, Shaper, ShaperKind, DEFAULT_TOLERANCE, KLIPPER_DAMPING_RATIO, MAX_MODES,
+    MAX_TOLERANCE,
+};
 
 /// Why a shaper cannot be designed or applied. Every variant says which value is wrong and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -90,6 +90,7 @@ mod tests {
             ShaperKind::Zv,
             ShaperKind::Zvd,
             ShaperKind::Mzv,
+            ShaperKind::Zv3,
             ShaperKind::Ei,
             ShaperKind::Ei2,
             ShaperKind::Ei3,
@@ -131,6 +132,7 @@ mod tests {
         assert!(v(ShaperKind::Ei) < v(ShaperKind::Zvd));
         assert!(v(ShaperKind::Zvd) < v(ShaperKind::Mzv));
         assert!(v(ShaperKind::Mzv) < v(ShaperKind::Zv));
+        assert!(v(ShaperKind::Zv3) < v(ShaperKind::Zv));
         assert!(sensitivity_curve(&zv, -1.0, 0.0, 0.5, 1.5, 10).is_err());
         assert!(sensitivity_curve(&zv, 1.0, 1.0, 0.5, 1.5, 10).is_err());
     }

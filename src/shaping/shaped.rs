@@ -183,7 +183,12 @@ mod tests {
             (x[0] * x[0] + (x[1] / w).powi(2)).sqrt()
         };
         let plain = residual(&sample_move());
-        for kind in [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Mzv] {
+        for kind in [
+            ShaperKind::Zv,
+            ShaperKind::Zvd,
+            ShaperKind::Mzv,
+            ShaperKind::Zv3,
+        ] {
             let shaper = Shaper::design(kind, Mode::new(w, z), 0.05).unwrap();
             let shaped = residual(&ShapedReference::new(Box::new(sample_move()), shaper));
             assert!(

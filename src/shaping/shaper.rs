@@ -6,6 +6,9 @@ use super::ShapingError;
 
 /// Default vibration tolerance of the EI family: 5 % of the unshaped residual vibration.
 pub const DEFAULT_TOLERANCE: f64 = 0.05;
+/// The damping ratio Klipper assumes for a printer's resonance when none is given
+/// (`DEFAULT_DAMPING_RATIO` in its `shaper_defs.py`).
+pub const KLIPPER_DAMPING_RATIO: f64 = 0.1;
 /// Largest vibration tolerance the EI fits are used for (Singhose's fits cover 0 < V <= 0.15).
 pub const MAX_TOLERANCE: f64 = 0.15;
 /// Most modes a convolved multi-mode shaper may cancel.
@@ -58,38 +61,53 @@ pub enum ShaperKind {
     Zv,
     /// Zero Vibration and Derivative (Singer and Seering 1990).
     Zvd,
-    /// Modified ZV: three impulses a third of the damped period apart.
+    /// Modified ZV as Klipper defines it: three impulses at `0, 3 T_d/8, 3 T_d/4`, amplitudes
+    /// `[1 - 1/sqrt 2, (sqrt 2 - 1) K, (1 - 1/sqrt 2) K^2]`, `K = exp(-0.75 zeta pi / sqrt(1 - zeta^2))`.
     Mzv,
+    /// Three-impulse ZV: three impulses a third of the damped period apart (equal amplitudes
+    /// when undamped). tiptrack called this shaper `mzv` before it adopted Klipper's names.
+    Zv3,
     /// Extra-Insensitive, one hump (Singhose et al.).
     Ei,
-    /// Two-hump Extra-Insensitive.
+    /// Two-hump Extra-Insensitive (`2hump_ei`, alias `ei2`).
     Ei2,
-    /// Three-hump Extra-Insensitive.
+    /// Three-hump Extra-Insensitive (`3hump_ei`, alias `ei3`).
     Ei3,
 }
 
 impl ShaperKind {
     /// Every kind, in the order of the wire enum.
-    pub const ALL: [ShaperKind; 7] = [
+    pub const ALL: [ShaperKind; 8] = [
         ShaperKind::Zv,
         ShaperKind::Zvd,
         ShaperKind::Mzv,
+        ShaperKind::Zv3,
         ShaperKind::Ei,
         ShaperKind::Ei2,
         ShaperKind::Ei3,
         ShaperKind::Unshaped,
     ];
 
-    /// Lower-case name (`zv`, `ei2`, ...), as on the wire.
+    /// Name as Klipper spells it (`zv`, `mzv`, `2hump_ei`, ...), as on the wire.
     pub fn name(self) -> &'static str {
         match self {
             ShaperKind::Unshaped => "unshaped",
             ShaperKind::Zv => "zv",
             ShaperKind::Zvd => "zvd",
             ShaperKind::Mzv => "mzv",
+            ShaperKind::Zv3 => "zv3",
             ShaperKind::Ei => "ei",
-            ShaperKind::Ei2 => "ei2",
-            ShaperKind::Ei3 => "ei3",
+            ShaperKind::Ei2 => "2hump_ei",
+            ShaperKind::Ei3 => "3hump_ei",
+        }
+    }
+
+    /// Other names accepted for the kind (`ei2`, `ei3`: tiptrack's names before Klipper's).
+    pub fn aliases(self) -> &'static [&'static str] {
+        match self {
+            ShaperKind::Ei2 => &["ei2"],
+            ShaperKind::Ei3 => &["ei3"],
+            _ => &[],
         }
     }
 
@@ -98,14 +116,19 @@ impl ShaperKind {
         matches!(self, ShaperKind::Ei | ShaperKind::Ei2 | ShaperKind::Ei3)
     }
 
-    /// Damping ratios `[min, max]` for which the design holds. ZV, ZVD and MZV are exact for any
-    /// underdamped mode (`max` = 1 is exclusive); the EI family's fits were made for the ranges
-    /// given by Singhose et al. (0.3 for EI and EI2); for EI3 the fit exceeds its tolerance inside
-    /// the band above zeta = 0.2 (checked in the tests), so tiptrack stops there.
+    /// Damping ratios `[min, max]` for which the design holds. ZV, ZVD, MZV and ZV3 are exact
+    /// for any underdamped mode (`max` = 1 is exclusive); the EI family's fits hold over Klipper's
+    /// ranges (`max_damping_ratio` in its `shaper_defs.py`): 0.4 for EI, 0.3 for 2-hump EI, 0.2
+    /// for 3-hump EI, where the fit exceeds its tolerance inside the band above (checked in the tests).
     pub fn damping_range(self) -> (f64, f64) {
         match self {
-            ShaperKind::Unshaped | ShaperKind::Zv | ShaperKind::Zvd | ShaperKind::Mzv => (0.0, 1.0),
-            ShaperKind::Ei | ShaperKind::Ei2 => (0.0, 0.3),
+            ShaperKind::Unshaped
+            | ShaperKind::Zv
+            | ShaperKind::Zvd
+            | ShaperKind::Mzv
+            | ShaperKind::Zv3 => (0.0, 1.0),
+            ShaperKind::Ei => (0.0, 0.4),
+            ShaperKind::Ei2 => (0.0, 0.3),
             ShaperKind::Ei3 => (0.0, 0.2),
         }
     }
@@ -116,11 +139,10 @@ impl std::str::FromStr for ShaperKind {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         ShaperKind::ALL
             .into_iter()
-            .find(|k| k.name() == s)
+            .find(|k| k.name() == s || k.aliases().contains(&s))
             .ok_or_else(|| {
-                format!(
-                    "unknown shaper `{s}`; expected one of zv, zvd, mzv, ei, ei2, ei3, unshaped"
-                )
+                let names: Vec<&str> = ShaperKind::ALL.iter().map(|k| k.name()).collect();
+                format!("unknown shaper `{s}`; expected one of {}", names.join(", "))
             })
     }
 }
@@ -222,13 +244,26 @@ impl Shaper {
                 vec![(0.0, 1.0), (0.5 * td, 2.0 * k), (td, k * k)]
             }
             ShaperKind::Mzv => {
+                // Klipper's `get_mzv_shaper`: undamped, the vectors at 0, 135 and 270 degrees
+                // cancel with a1 = a3 = 1 - 1/sqrt 2, a2 = sqrt 2 - 1; each impulse is scaled
+                // by exp(-zeta w t_i) of its time, K per 3/8 of a damped period.
+                let k = (-0.75 * z * PI / root).exp();
+                let a1 = 1.0 - std::f64::consts::FRAC_1_SQRT_2;
+                let a2 = std::f64::consts::SQRT_2 - 1.0;
+                vec![(0.0, a1), (0.375 * td, a2 * k), (0.75 * td, a1 * k * k)]
+            }
+            ShaperKind::Zv3 => {
                 // Damped impulse vectors A_i exp(zeta w t_i) equal and 120 degrees apart.
                 let m = (-2.0 * PI * z / (3.0 * root)).exp();
                 vec![(0.0, 1.0), (td / 3.0, m), (2.0 * td / 3.0, m * m)]
             }
             ShaperKind::Ei => {
-                // Singhose et al.: fits in V and zeta, times in damped periods.
+                // Singhose et al.'s fits in V and zeta, times in damped periods, used as Klipper
+                // uses them (`get_ei_shaper`). At zero damping and V = 5 % they are within 7e-4
+                // of the exact undamped shaper and kept (Klipper's shaper); for another V the
+                // exact undamped closed form is used there.
                 let v = tolerance;
+                let fitted = (v - DEFAULT_TOLERANCE).abs() <= 1e-12;
                 let a1 = 0.24968
                     + 0.24961 * v
                     + (0.80008 + 1.23328 * v) * z
@@ -240,8 +275,7 @@ impl Shaper {
                 let t2 = 0.4999
                     + z * ((0.46159 + 8.57843 * v) * v
                         + z * ((4.26169 - 108.644 * v) * v + z * (1.75601 + 336.989 * v) * v));
-                if z == 0.0 {
-                    // Exact undamped closed form (Singhose et al. 1997).
+                if z == 0.0 && !fitted {
                     vec![
                         (0.0, (1.0 + v) / 4.0),
                         (0.5 * td, (1.0 - v) / 2.0),
@@ -252,10 +286,13 @@ impl Shaper {
                 }
             }
             ShaperKind::Ei2 | ShaperKind::Ei3 => {
+                // For V = 5 % the damped fits, as Klipper uses them (also at zero damping); for
+                // another V the exact undamped closed form, which exists for zero damping only.
                 let v = tolerance;
-                if z == 0.0 {
+                let fitted = (v - DEFAULT_TOLERANCE).abs() <= 1e-12;
+                if !fitted && z == 0.0 {
                     hump_undamped(kind, v, tn)
-                } else if (v - DEFAULT_TOLERANCE).abs() > 1e-12 {
+                } else if !fitted {
                     return Err(ShapingError::ToleranceNeedsUndamped {
                         kind: kind.name(),
                         tolerance: v,
@@ -390,7 +427,7 @@ mod tests {
 
     /// Values worked out by hand from the closed forms (omega_n = 1, so T_d/2 = pi / sqrt(1 - zeta^2)).
     #[test]
-    fn zv_zvd_mzv_match_closed_forms_at_several_dampings() {
+    fn zv_zvd_zv3_match_closed_forms_at_several_dampings() {
         let cases = [
             (
                 0.0,
@@ -421,7 +458,7 @@ mod tests {
                 3.293283941915154,
             ),
         ];
-        for (z, zv, zvd, mzv, half) in cases {
+        for (z, zv, zvd, zv3, half) in cases {
             let m = Mode::new(1.0, z);
             let s = Shaper::design(ShaperKind::Zv, m, 0.05).unwrap();
             assert_impulses(&s, &[(0.0, zv[0]), (half, zv[1])], 1e-12);
@@ -431,13 +468,13 @@ mod tests {
                 &[(0.0, zvd[0]), (half, zvd[1]), (2.0 * half, zvd[2])],
                 1e-12,
             );
-            let s = Shaper::design(ShaperKind::Mzv, m, 0.05).unwrap();
+            let s = Shaper::design(ShaperKind::Zv3, m, 0.05).unwrap();
             assert_impulses(
                 &s,
                 &[
-                    (0.0, mzv[0]),
-                    (2.0 * half / 3.0, mzv[1]),
-                    (4.0 * half / 3.0, mzv[2]),
+                    (0.0, zv3[0]),
+                    (2.0 * half / 3.0, zv3[1]),
+                    (4.0 * half / 3.0, zv3[2]),
                 ],
                 1e-12,
             );
@@ -445,9 +482,9 @@ mod tests {
     }
 
     #[test]
-    fn mzv_undamped_is_three_equal_impulses_a_third_period_apart() {
+    fn zv3_undamped_is_three_equal_impulses_a_third_period_apart() {
         let t = 2.0 * std::f64::consts::PI / W;
-        let s = Shaper::design(ShaperKind::Mzv, Mode::new(W, 0.0), 0.05).unwrap();
+        let s = Shaper::design(ShaperKind::Zv3, Mode::new(W, 0.0), 0.05).unwrap();
         assert_impulses(
             &s,
             &[
@@ -462,13 +499,22 @@ mod tests {
     #[test]
     fn ei_family_undamped_matches_exact_closed_forms() {
         let t = 2.0 * std::f64::consts::PI / W;
-        let v = 0.05;
-        let s = Shaper::design(ShaperKind::Ei, Mode::new(W, 0.0), v).unwrap();
-        assert_impulses(&s, &[(0.0, 0.2625), (0.5 * t, 0.475), (t, 0.2625)], 1e-14);
-        // 2-hump: X = (V^2 (sqrt(1 - V^2) + 1))^(1/3) = 0.170998..., A1 = (3X^2 + 2X + 3V^2) / (16 X).
-        let x: f64 = (0.0025f64 * (0.9975f64.sqrt() + 1.0)).cbrt();
-        let a1 = (3.0 * x * x + 2.0 * x + 0.0075) / (16.0 * x);
-        assert!((a1 - 0.15982).abs() < 1e-4, "{a1}");
+        // EI at zero damping: the exact [(1+V)/4, (1-V)/2, (1+V)/4] for V != 5 %; for V = 5 %
+        // Klipper's fit, within 7e-4 of it.
+        for (v, tol) in [(0.02, 1e-14), (0.05, 7e-4), (0.1, 1e-14)] {
+            let s = Shaper::design(ShaperKind::Ei, Mode::new(W, 0.0), v).unwrap();
+            let exact = [
+                (0.0, (1.0 + v) / 4.0),
+                (0.5 * t, (1.0 - v) / 2.0),
+                (t, (1.0 + v) / 4.0),
+            ];
+            assert_impulses(&s, &exact, tol);
+        }
+        // The humps for V != 5 % at zero damping are the exact closed forms (V = 0.1 here).
+        let v: f64 = 0.1;
+        // 2-hump: X = (V^2 (sqrt(1 - V^2) + 1))^(1/3), A1 = (3X^2 + 2X + 3V^2) / (16 X).
+        let x: f64 = (v * v * ((1.0 - v * v).sqrt() + 1.0)).cbrt();
+        let a1 = (3.0 * x * x + 2.0 * x + 3.0 * v * v) / (16.0 * x);
         let s = Shaper::design(ShaperKind::Ei2, Mode::new(W, 0.0), v).unwrap();
         assert_impulses(
             &s,
@@ -476,19 +522,76 @@ mod tests {
             1e-14,
         );
         let s = Shaper::design(ShaperKind::Ei3, Mode::new(W, 0.0), v).unwrap();
-        let a1 = (1.15 + 2.0 * 0.105f64.sqrt()) / 16.0;
-        let a3 = 1.0 - 2.0 * (a1 + 0.2375);
+        let a1 = (1.3 + 2.0 * 0.22f64.sqrt()) / 16.0;
+        let a3 = 1.0 - 2.0 * (a1 + 0.225);
         assert_impulses(
             &s,
             &[
                 (0.0, a1),
-                (0.5 * t, 0.2375),
+                (0.5 * t, 0.225),
                 (t, a3),
-                (1.5 * t, 0.2375),
+                (1.5 * t, 0.225),
                 (2.0 * t, a1),
             ],
             1e-14,
         );
+    }
+
+    /// Klipper's own output (`klippy/extras/shaper_defs.py` at commit 84104bb, run with Python 3;
+    /// amplitudes divided by their sum as Klipper's `input_shaper` does): times (s) and amplitudes
+    /// for shaper frequencies in Hz and damping ratios. tiptrack's `Mode` takes rad/s.
+    #[test]
+    fn shapers_equal_klippers_at_its_names() {
+        type Case = (&'static str, f64, f64, &'static [(f64, f64)]);
+        #[rustfmt::skip]
+        let cases: &[Case] = &[
+            ("zv", 40.0, 0.1, &[(0.0, 0.5782861816535916), (0.012562972690740151, 0.42171381834640836)]),
+            ("zvd", 2.3, 0.2, &[(0.0, 0.4290794977491987), (0.2218740709042734, 0.45192420453005683), (0.4437481418085468, 0.11899629772074448)]),
+            ("mzv", 40.0, 0.1, &[(0.0, 0.3651278882926408), (0.009422229518055113, 0.4074893531511666), (0.018844459036110227, 0.2273827585561927)]),
+            ("mzv", 0.5081, 0.0, &[(0.0, 0.2928932188134525), (0.7380436921865775, 0.4142135623730951), (1.476087384373155, 0.2928932188134525)]),
+            ("mzv", 2.3, 0.2, &[(0.0, 0.4431805200487007), (0.16640555317820505, 0.3874530133140962), (0.3328111063564101, 0.16936646663720312)]),
+            ("ei", 40.0, 0.1, &[(0.0, 0.35488138), (0.012681003716178533, 0.45299809), (0.025125945381480302, 0.19212052999999998)]),
+            ("ei", 0.5081, 0.0, &[(0.0, 0.2621605), (0.9838614445975202, 0.4756125), (1.96811651249754, 0.262227)]),
+            ("ei", 2.3, 0.2, &[(0.0, 0.46069522000000007), (0.2280449563699946, 0.4051554599999999), (0.4437481418085468, 0.13414932)]),
+            ("2hump_ei", 40.0, 0.1, &[(0.0, 0.25853547627368606), (0.01289764, 0.3599356952378699), (0.025205155000000003, 0.2727638204274605), (0.037223157500000006, 0.10876500806098358)]),
+            ("2hump_ei", 0.5081, 0.0, &[(0.0, 0.16045816633516904), (0.9818933280850227, 0.33893714205755066), (1.9631568588860462, 0.34071623472029267), (2.950600275536312, 0.15988845688698763)]),
+            ("2hump_ei", 2.3, 0.2, &[(0.0, 0.39454027944592485), (0.24305634782608698, 0.3397582883823159), (0.45056765217391304, 0.19359989624504784), (0.6452728695652175, 0.07210153592671138)]),
+            ("3hump_ei", 40.0, 0.1, &[(0.0, 0.22085441202023554), (0.0135125475, 0.27721146612300746), (0.025701275000000003, 0.25969968931170173), (0.037647475, 0.16705516037295395), (0.0495731775, 0.07517927217210128)]),
+            ("3hump_ei", 0.5081, 0.0, &[(0.0, 0.11275), (0.9835465459555206, 0.23698), (1.9651446565636685, 0.30008), (2.949616217280063, 0.23775), (3.935445778390081, 0.11244)]),
+            ("3hump_ei", 2.3, 0.2, &[(0.0, 0.3861285575988228), (0.28913373913043483, 0.2949863315661022), (0.5003104347826087, 0.17723195953525966), (0.6847878260869565, 0.09321823118121332), (0.8743427826086957, 0.04843492011860188)]),
+        ];
+        for &(name, hz, z, expected) in cases {
+            let kind: ShaperKind = name.parse().unwrap();
+            assert_eq!(kind.name(), name);
+            let s = Shaper::design(kind, Mode::new(2.0 * PI * hz, z), DEFAULT_TOLERANCE).unwrap();
+            // Same formulas, different order of operations: equal to a few ulps.
+            let tol = 1e-13 * expected.last().unwrap().0.max(1.0);
+            assert_impulses(&s, expected, tol);
+        }
+        assert_eq!("ei2".parse::<ShaperKind>(), Ok(ShaperKind::Ei2));
+        assert_eq!("ei3".parse::<ShaperKind>(), Ok(ShaperKind::Ei3));
+    }
+
+    /// Klipper's MZV in its general form (`get_mzv_coeffs` with n = 3, t = 3/4): the amplitudes
+    /// that put the shaper's zeros at the design frequency and at 5/3 of it, by least squares.
+    #[test]
+    fn mzv_is_klippers_least_squares_shaper() {
+        use nalgebra::{DMatrix, DVector};
+        let t = [0.0, 0.375, 0.75];
+        let mut rows = vec![vec![1.0; 3]];
+        let mut rhs = vec![1.0];
+        for f in [1.0, 1.0 + 1.0 / 1.5] {
+            rows.push(t.iter().map(|tj| (2.0 * PI * f * tj).cos()).collect());
+            rows.push(t.iter().map(|tj| (2.0 * PI * f * tj).sin()).collect());
+            rhs.extend([0.0, 0.0]);
+        }
+        let m = DMatrix::from_fn(rows.len(), 3, |i, j| rows[i][j]);
+        let a = m
+            .svd(true, true)
+            .solve(&DVector::from_vec(rhs), 1e-12)
+            .unwrap();
+        let s = Shaper::design(ShaperKind::Mzv, Mode::new(2.0 * PI, 0.0), 0.05).unwrap();
+        assert_impulses(&s, &[(0.0, a[0]), (0.375, a[1]), (0.75, a[2])], 1e-14);
     }
 
     #[test]
@@ -496,9 +599,9 @@ mod tests {
         // The fits evaluated at zeta = 0 (i.e. their constant terms) must agree with the exact
         // undamped shapers to the fits' own precision (~1e-3): a check on the transcribed coefficients.
         let w = 1.0;
-        let exact2 = Shaper::design(ShaperKind::Ei2, Mode::new(w, 0.0), 0.05).unwrap();
-        let exact3 = Shaper::design(ShaperKind::Ei3, Mode::new(w, 0.0), 0.05).unwrap();
-        let tn = 2.0 * std::f64::consts::PI;
+        let tn = 2.0 * std::f64::consts::PI / w;
+        let exact2 = Shaper::normalised(hump_undamped(ShaperKind::Ei2, 0.05, tn));
+        let exact3 = Shaper::normalised(hump_undamped(ShaperKind::Ei3, 0.05, tn));
         let total2: f64 = EI2_AMPLITUDES.iter().map(|r| r[0]).sum();
         for (i, imp) in exact2.impulses().iter().enumerate() {
             assert!(
@@ -543,7 +646,12 @@ mod tests {
     /// The defining property, by simulation of the damped oscillator under a shaped step.
     #[test]
     fn zero_vibration_shapers_cancel_the_design_mode_in_simulation() {
-        for kind in [ShaperKind::Zv, ShaperKind::Zvd, ShaperKind::Mzv] {
+        for kind in [
+            ShaperKind::Zv,
+            ShaperKind::Zvd,
+            ShaperKind::Mzv,
+            ShaperKind::Zv3,
+        ] {
             for z in [0.0, 0.02, 0.1, 0.3, 0.6] {
                 let s = Shaper::design(kind, Mode::new(W, z), 0.05).unwrap();
                 let v = simulated_residual(&s, W, z, 4000);
@@ -658,7 +766,7 @@ mod tests {
             ShapingError::DampingOutOfRange { .. }
         ));
         assert!(matches!(
-            bad(ShaperKind::Ei, 1.0, 0.31, 0.05),
+            bad(ShaperKind::Ei, 1.0, 0.41, 0.05),
             ShapingError::DampingOutOfRange { .. }
         ));
         assert!(matches!(
@@ -681,6 +789,10 @@ mod tests {
         // A tolerance is irrelevant to ZV and not checked.
         assert!(Shaper::design(ShaperKind::Zv, Mode::new(1.0, 0.1), f64::NAN).is_ok());
         assert_eq!("ei2".parse::<ShaperKind>(), Ok(ShaperKind::Ei2));
+        assert_eq!("2hump_ei".parse::<ShaperKind>(), Ok(ShaperKind::Ei2));
         assert!("zvdd".parse::<ShaperKind>().is_err());
+        assert!(bad(ShaperKind::Ei2, 1.0, 0.31, 0.05)
+            .to_string()
+            .contains("2hump_ei"));
     }
 }
