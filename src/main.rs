@@ -27,15 +27,13 @@ fn main() -> ExitCode {
         "serve" => serve(args.get(1..).unwrap_or(&[])),
         "--addr" => serve(&args),
         "run" => run(&args[1..]),
-        "openapi" => {
-            println!("{}", openapi_json());
-            ExitCode::SUCCESS
-        }
+        "openapi" => print_out(&format!("{}\n", openapi_json())),
         "endpoints" => {
-            for (name, _) in http::ENDPOINTS {
-                println!("{name}");
-            }
-            ExitCode::SUCCESS
+            let names: String = http::ENDPOINTS
+                .iter()
+                .map(|(name, _)| format!("{name}\n"))
+                .collect();
+            print_out(&names)
         }
         "-h" | "--help" | "help" => {
             print!("{USAGE}");
@@ -214,13 +212,8 @@ fn run(args: &[String]) -> ExitCode {
         Ok((text, _)) => {
             let written = match &output {
                 Some(path) => std::fs::write(path, text.as_bytes()),
-                None => std::io::stdout().write_all(text.as_bytes()).and_then(|_| {
-                    if text.ends_with('\n') {
-                        Ok(())
-                    } else {
-                        std::io::stdout().write_all(b"\n")
-                    }
-                }),
+                None if text.ends_with('\n') => return print_out(&text),
+                None => return print_out(&format!("{text}\n")),
             };
             match written {
                 Ok(()) => ExitCode::SUCCESS,
@@ -237,6 +230,20 @@ fn run(args: &[String]) -> ExitCode {
                 serde_json::to_string_pretty(&problem).unwrap_or_default()
             );
             ExitCode::from(if problem.status < 500 { 2 } else { 1 })
+        }
+    }
+}
+
+/// Write `text` to standard output. A reader that closes the pipe early (`tiptrack openapi | head`)
+/// has taken what it wanted: that is a normal end, not an error.
+fn print_out(text: &str) -> ExitCode {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("tiptrack: cannot write the result: {e}");
+            ExitCode::FAILURE
         }
     }
 }

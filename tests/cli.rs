@@ -98,3 +98,36 @@ fn no_arguments_serves_healthz() {
         "{body:?}"
     );
 }
+
+/// Read the first bytes of a command's output, close the pipe (as `| head` does) and return how
+/// the command ended and what it wrote to stderr.
+fn closed_early(args: &[&str]) -> (std::process::ExitStatus, String) {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = child.stdout.take().unwrap();
+    let mut head = [0u8; 64];
+    stdout.read_exact(&mut head).unwrap();
+    drop(stdout);
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Issue 11: `tiptrack openapi | head` and `tiptrack run ... | head` end quietly with success.
+/// Both outputs (143 kB, 180 kB) are larger than a pipe's buffer, so the write meets the closed pipe.
+#[test]
+fn a_closed_pipe_is_a_normal_end() {
+    let (status, stderr) = closed_early(&["openapi"]);
+    assert!(status.success(), "{status:?}: {stderr}");
+    assert_eq!(stderr, "");
+    let plan = example("crane-plan-test1-circle-8s.json");
+    let (status, stderr) = closed_early(&["run", "crane/plan", &plan, "--format", "csv"]);
+    assert!(status.success(), "{status:?}: {stderr}");
+    assert_eq!(stderr, "");
+}
