@@ -7,10 +7,12 @@
 mod budget;
 mod check;
 mod error;
+mod parse;
 
 pub use budget::{Budget, DEFAULT_MAX_STEPS, DEFAULT_TIME_LIMIT};
 pub use check::Check;
 pub use error::{ApiError, Violation};
+pub use parse::{parse_request, MAX_REPAIRS};
 
 use serde::{de::DeserializeOwned, Serialize};
 
@@ -27,6 +29,14 @@ pub trait Endpoint: 'static {
 
     /// Validate the request, run the solver within `budget`, and build the response.
     fn compute(request: Self::Request, budget: &Budget) -> Result<Self::Response, ApiError>;
+
+    /// The value checks of [`Endpoint::compute`] alone, for a request that needed repair to
+    /// deserialise (see [`parse_request`]): every violation it finds. The default finds none; an
+    /// endpoint whose validation is cheap and separate from its solve returns its violations here,
+    /// so that a client learns of the missing fields and the bad values in one answer.
+    fn validate(_request: &Self::Request) -> Vec<Violation> {
+        Vec::new()
+    }
 
     /// The response as CSV (header row, one row per time sample), where the endpoint has one.
     fn csv(_response: &Self::Response) -> Option<String> {
@@ -71,41 +81,6 @@ impl Format {
     }
 }
 
-/// Parse a JSON request body into `E::Request`, with a pointer to the offending field on failure.
-///
-/// Syntax errors (malformed JSON, numbers out of the f64 range such as `1e999`) are
-/// [`ApiError::Malformed`] (400); well-formed JSON of the wrong shape (unknown fields, wrong types,
-/// missing fields) is [`ApiError::Invalid`] (422).
-pub fn parse_request<E: Endpoint>(body: &[u8]) -> Result<E::Request, ApiError> {
-    let mut de = serde_json::Deserializer::from_slice(body);
-    let result: Result<E::Request, _> = serde_path_to_error::deserialize(&mut de);
-    let value = match result {
-        Ok(v) => v,
-        Err(err) => {
-            let pointer = path_to_pointer(err.path());
-            let inner = err.into_inner();
-            let message = strip_position(&inner.to_string());
-            return Err(match inner.classify() {
-                serde_json::error::Category::Data => {
-                    // A type error can come before a syntax error later in the body: a body that
-                    // is not JSON at all is malformed (400), whatever its first field holds.
-                    if let Err(syntax) = serde_json::from_slice::<serde::de::IgnoredAny>(body) {
-                        return Err(ApiError::Malformed(Violation::new(
-                            "",
-                            strip_position(&syntax.to_string()),
-                        )));
-                    }
-                    ApiError::Invalid(vec![Violation::new(pointer, message)])
-                }
-                _ => ApiError::Malformed(Violation::new(pointer, message)),
-            });
-        }
-    };
-    de.end()
-        .map_err(|e| ApiError::Malformed(Violation::new("", strip_position(&e.to_string()))))?;
-    Ok(value)
-}
-
 /// Run an endpoint on a raw JSON body and render the result in `format`.
 ///
 /// Returns the rendered body and its media type; used by the CLI and the HTTP handler alike.
@@ -132,25 +107,4 @@ pub fn render<E: Endpoint>(
         Format::Svg => E::svg(response).ok_or(ApiError::NotAcceptable { format: "svg" })?,
     };
     Ok((body, format.media_type()))
-}
-
-fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
-    use serde_path_to_error::Segment;
-    let mut pointer = String::new();
-    for seg in path.iter() {
-        match seg {
-            Segment::Seq { index } => pointer.push_str(&format!("/{index}")),
-            Segment::Map { key } | Segment::Enum { variant: key } => {
-                pointer.push('/');
-                pointer.push_str(&key.replace('~', "~0").replace('/', "~1"));
-            }
-            Segment::Unknown => {}
-        }
-    }
-    pointer
-}
-
-/// serde_json appends " at line L column C"; keep it only where it helps (syntax errors keep it).
-fn strip_position(message: &str) -> String {
-    message.to_string()
 }
