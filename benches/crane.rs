@@ -61,8 +61,12 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("crane/plan test1: JSON in, JSON out (CLI path)", |b| {
         b.iter(|| {
-            tiptrack::api::run::<PlanEndpoint>(body.as_bytes(), Format::Json, &Budget::unlimited())
-                .unwrap()
+            tiptrack::api::run::<PlanEndpoint>(
+                body.as_bytes(),
+                &Format::Json.into(),
+                &Budget::unlimited(),
+            )
+            .unwrap()
         })
     });
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -46,7 +46,7 @@ fn feeder(c: &mut Criterion) {
             b.iter(|| {
                 tiptrack::api::run::<FeedforwardEndpoint>(
                     body.as_bytes(),
-                    Format::Json,
+                    &Format::Json.into(),
                     &Budget::unlimited(),
                 )
                 .unwrap()

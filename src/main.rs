@@ -4,7 +4,7 @@ use std::io::{Read, Write};
 use std::net::SocketAddr;
 use std::process::ExitCode;
 
-use tiptrack::api::{Budget, Format};
+use tiptrack::api::{Budget, Format, Output};
 use tiptrack::http;
 
 const USAGE: &str = "\
@@ -12,8 +12,10 @@ tiptrack: offline trajectory planning for underactuated machines
 
 USAGE:
     tiptrack [serve] [--addr ADDR]      start the HTTP service (default 127.0.0.1:8080, or $TIPTRACK_ADDR)
-    tiptrack run NAME REQUEST.json [--format json|csv|svg] [-o FILE]
-                                        compute NAME (e.g. crane/plan) without a server; REQUEST.json may be -
+    tiptrack run NAME REQUEST.json [--format json|csv|svg] [-o FILE] [--strict]
+                 [--columns all|command] [--units si|mm] [--precision N]
+                                        compute NAME (e.g. crane/plan) without a server; REQUEST.json may be -;
+                                        --strict exits 2 when the result misses its limits
     tiptrack endpoints                  list the endpoint names
     tiptrack openapi                    print the OpenAPI document
     tiptrack --help | --version
@@ -168,9 +170,17 @@ async fn shutdown_signal() {
 
 fn run(args: &[String]) -> ExitCode {
     let (mut name, mut input, mut format, mut output) = (None, None, Format::Json, None);
+    let (mut columns, mut units, mut precision, mut strict) = (None, None, None, None);
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
+            "--strict" => strict = Some("true".to_string()),
+            "--columns" | "--units" | "--precision" => match it.next() {
+                Some(v) if a == "--columns" => columns = Some(v.clone()),
+                Some(v) if a == "--units" => units = Some(v.clone()),
+                Some(v) => precision = Some(v.clone()),
+                None => return usage_error(&format!("{a} needs a value")),
+            },
             "--format" | "-f" => match it.next().and_then(|f| Format::parse(f)) {
                 Some(f) => format = f,
                 None => return usage_error("--format takes json, csv or svg"),
@@ -208,8 +218,25 @@ fn run(args: &[String]) -> ExitCode {
         eprintln!("tiptrack: cannot read {input}: {e}");
         return ExitCode::FAILURE;
     }
-    match f(&body, format, &Budget::default()) {
-        Ok((text, _)) => {
+    let options = match Output::parse(
+        format,
+        columns.as_deref(),
+        units.as_deref(),
+        precision.as_deref(),
+        strict.as_deref(),
+    ) {
+        Ok(o) => o,
+        Err(e) => return usage_error(&e),
+    };
+    match f(&body, &options, &Budget::default()) {
+        Ok(rendered) => {
+            if let Some(v) = rendered.verdict.as_ref().filter(|v| !v.within_limits) {
+                eprintln!(
+                    "tiptrack: warning: the result misses its limits ({}); --strict refuses it",
+                    v.violations.join(", ")
+                );
+            }
+            let text = rendered.body;
             let written = match &output {
                 Some(path) => std::fs::write(path, text.as_bytes()),
                 None if text.ends_with('\n') => return print_out(&text),

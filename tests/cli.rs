@@ -26,7 +26,7 @@ fn run_computes_the_same_plan_as_the_service_and_bad_input_exits_2() {
         String::from_utf8_lossy(&out.stderr)
     );
     let csv = String::from_utf8(out.stdout).unwrap();
-    assert!(csv.starts_with("t,platform_x"));
+    assert!(csv.starts_with("t_s,platform_x_m"));
     assert_eq!(csv.lines().count(), 1 + 876);
     let mut child = Command::new(BIN)
         .args(["run", "crane/plan", "-"])

@@ -70,7 +70,9 @@ fn snapshot() -> BTreeMap<String, f64> {
             .find(|(n, _)| *n == name)
             .unwrap()
             .1;
-        let (text, _) = run(&body, Format::Json, &Budget::unlimited()).unwrap();
+        let text = run(&body, &Format::Json.into(), &Budget::unlimited())
+            .unwrap()
+            .body;
         let v: Value = serde_json::from_str(&text).unwrap();
         collect(&v, &file, false, &mut out);
     }

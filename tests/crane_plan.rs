@@ -143,7 +143,7 @@ async fn csv_has_a_header_and_one_row_per_sample() {
         assert_eq!(r.status, StatusCode::OK);
         assert!(r.content_type.starts_with("text/csv"));
         let lines: Vec<&str> = r.body.lines().collect();
-        assert!(lines[0].starts_with("t,platform_x,platform_y"));
+        assert!(lines[0].starts_with("t_s,platform_x_m,platform_y_m"));
         assert_eq!(lines.len(), 1 + 876);
         let cols = lines[0].split(',').count();
         assert!(lines[1..].iter().all(|l| l.split(',').count() == cols));
@@ -399,4 +399,115 @@ async fn many_problems_are_reported_together() {
     for want in ["/crane/cable_length", "/crane/load_mass", "/beta"] {
         assert!(p.iter().any(|x| x == want), "{p:?}");
     }
+}
+
+/// Issue 11: the CSV is a point table a controller takes as it is: exact times, short numbers,
+/// units in the header, the command alone on request, millimetres, a fixed precision.
+#[tokio::test]
+async fn csv_point_table_conventions() {
+    let body = test1().to_string();
+    let all = send("POST", &format!("{PLAN}?format=csv"), body.clone(), None).await;
+    let json = send("POST", PLAN, body.clone(), None).await.json();
+    let lines: Vec<&str> = all.body.lines().collect();
+    let header: Vec<&str> = lines[0].split(',').collect();
+    assert_eq!(&header[..3], ["t_s", "platform_x_m", "platform_y_m"]);
+    assert!(header.contains(&"load_reference_x_m") && header.contains(&"swing_theta_x_rad"));
+    // Times are exact multiples of the 16 ms step, every number round-trips and none is long.
+    assert!(lines[10].starts_with("0.144,"), "{}", lines[10]);
+    for (i, line) in lines[1..].iter().enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        assert!(cells.iter().all(|c| c.len() <= 24), "{line}");
+        let x: f64 = cells[1].parse().unwrap();
+        assert_eq!(x, json["platform"]["x"][i].as_f64().unwrap());
+    }
+    let cmd = send(
+        "POST",
+        &format!("{PLAN}?format=csv&columns=command&units=mm&precision=3"),
+        body.clone(),
+        None,
+    )
+    .await;
+    assert_eq!(cmd.status, StatusCode::OK, "{}", cmd.body);
+    let lines: Vec<&str> = cmd.body.lines().collect();
+    assert_eq!(
+        lines[0],
+        "t_s,platform_x_mm,platform_y_mm,platform_vx_mm_s,platform_vy_mm_s"
+    );
+    let row: Vec<&str> = lines[500].split(',').collect();
+    let x_mm: f64 = row[1].parse().unwrap();
+    let x_m = json["platform"]["x"][499].as_f64().unwrap();
+    assert!((x_mm - 1e3 * x_m).abs() <= 5e-4, "{x_mm} vs {x_m}");
+    assert_eq!(
+        row[1].split('.').nth(1).map(str::len),
+        Some(3),
+        "{}",
+        lines[500]
+    );
+    for bad in [
+        "units=inch",
+        "columns=cmd",
+        "precision=40",
+        "format=xml",
+        "strict=maybe",
+    ] {
+        let r = send(
+            "POST",
+            &format!("{PLAN}?format=csv&{bad}"),
+            body.clone(),
+            None,
+        )
+        .await;
+        assert!(r.status.is_client_error(), "{bad}: {}", r.status);
+        assert_eq!(r.content_type, "application/problem+json", "{bad}");
+    }
+}
+
+/// Issue 11: the verdict travels with every format, and `strict=true` refuses a plan that misses
+/// its limits (422 with the limits at fault).
+#[tokio::test]
+async fn verdict_headers_and_strict() {
+    let ok = send(
+        "POST",
+        &format!("{PLAN}?format=csv"),
+        test1().to_string(),
+        None,
+    )
+    .await;
+    assert_eq!(ok.headers["tiptrack-within-limits"], "true");
+    let err: f64 = ok.headers["tiptrack-max-tracking-error"]
+        .to_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(err > 0.0 && err < 1e-5, "{err}");
+    let mut slow = test1();
+    slow["limits"] = serde_json::json!({"platform_speed": 0.05});
+    let body = slow.to_string();
+    for fmt in ["json", "csv", "svg"] {
+        let r = send("POST", &format!("{PLAN}?format={fmt}"), body.clone(), None).await;
+        assert_eq!(r.status, StatusCode::OK);
+        assert_eq!(r.headers["tiptrack-within-limits"], "false", "{fmt}");
+        assert!(r.headers["tiptrack-violations"]
+            .to_str()
+            .unwrap()
+            .contains("platform_speed"));
+    }
+    let r = send(
+        "POST",
+        &format!("{PLAN}?format=csv&strict=true"),
+        body,
+        None,
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+    assert_eq!(r.pointers(), ["/limits/platform_speed"]);
+    assert!(r.json()["errors"][0]["detail"].is_string());
+    let r = send(
+        "POST",
+        &format!("{PLAN}?strict=true"),
+        test1().to_string(),
+        None,
+    )
+    .await;
+    assert_eq!(r.status, StatusCode::OK);
 }

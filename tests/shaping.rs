@@ -302,7 +302,11 @@ async fn shape_with_platform_masses_reports_forces_and_renders_csv_svg() {
     let (s, ct, csv) = post("/v1/crane/shape", &body, Some("text/csv")).await;
     assert_eq!(s, StatusCode::OK);
     assert!(ct.starts_with("text/csv"));
-    assert!(csv.lines().next().unwrap().ends_with("force_x,force_y"));
+    assert!(csv
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with("forces_x_n,forces_y_n"));
     let (s, _, svg) = post("/v1/crane/shape?format=svg", &body, None).await;
     assert_eq!(s, StatusCode::OK);
     assert!(svg.contains("<svg"));

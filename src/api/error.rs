@@ -41,6 +41,9 @@ pub enum ApiError {
     /// 422: the request asks for more work than a request may (integration steps, samples, runs).
     #[error("request too large to compute: {0}")]
     TooLarge(Violation),
+    /// 422: `strict` was asked for and the result misses its limits (the verdict says which).
+    #[error("the result misses its limits: {}", .0.violations.join(", "))]
+    OutsideLimits(super::Verdict),
     /// 406: the endpoint has no representation in the requested format.
     #[error("this endpoint has no {format} representation")]
     NotAcceptable {

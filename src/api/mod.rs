@@ -7,11 +7,13 @@
 mod budget;
 mod check;
 mod error;
+mod output;
 mod parse;
 
 pub use budget::{Budget, DEFAULT_MAX_STEPS, DEFAULT_TIME_LIMIT};
 pub use check::Check;
 pub use error::{ApiError, Violation};
+pub use output::{Columns, CsvOptions, Output, Rendered, Units, Verdict, MAX_PRECISION};
 pub use parse::{parse_request, MAX_REPAIRS};
 
 use serde::{de::DeserializeOwned, Serialize};
@@ -40,6 +42,18 @@ pub trait Endpoint: 'static {
 
     /// The response as CSV (header row, one row per time sample), where the endpoint has one.
     fn csv(_response: &Self::Response) -> Option<String> {
+        None
+    }
+
+    /// The response as CSV with the requested conventions (units, columns, precision); the
+    /// default ignores them and calls [`Endpoint::csv`]. Write it with `http::csv::Table`.
+    fn csv_with(response: &Self::Response, _options: &CsvOptions) -> Option<String> {
+        Self::csv(response)
+    }
+
+    /// What the response's verification says of it (sent as headers with every format, and
+    /// enforced by `strict`); `None` for an endpoint without limits.
+    fn verdict(_response: &Self::Response) -> Option<Verdict> {
         None
     }
 
@@ -81,29 +95,45 @@ impl Format {
     }
 }
 
-/// Run an endpoint on a raw JSON body and render the result in `format`.
+/// Run an endpoint on a raw JSON body and render the result as `output` asks.
 ///
-/// Returns the rendered body and its media type; used by the CLI and the HTTP handler alike.
+/// Used by the CLI and the HTTP handler alike. With `output.strict`, a result whose verdict says
+/// it misses its limits is refused with [`ApiError::OutsideLimits`] (422).
 pub fn run<E: Endpoint>(
     body: &[u8],
-    format: Format,
+    output: &Output,
     budget: &Budget,
-) -> Result<(String, &'static str), ApiError> {
+) -> Result<Rendered, ApiError> {
     let request = parse_request::<E>(body)?;
     let response = E::compute(request, budget)?;
-    render::<E>(&response, format)
+    let verdict = E::verdict(&response);
+    if let Some(v) = verdict
+        .as_ref()
+        .filter(|v| output.strict && !v.within_limits)
+    {
+        return Err(ApiError::OutsideLimits(v.clone()));
+    }
+    let (body, media_type) = render::<E>(&response, output)?;
+    Ok(Rendered {
+        body,
+        media_type,
+        verdict,
+    })
 }
 
-/// Render a computed response in `format`.
+/// Render a computed response as `output` asks.
 pub fn render<E: Endpoint>(
     response: &E::Response,
-    format: Format,
+    output: &Output,
 ) -> Result<(String, &'static str), ApiError> {
+    let format = output.format;
     let body = match format {
         Format::Json => {
             serde_json::to_string(response).map_err(|e| ApiError::Internal(e.to_string()))?
         }
-        Format::Csv => E::csv(response).ok_or(ApiError::NotAcceptable { format: "csv" })?,
+        Format::Csv => {
+            E::csv_with(response, &output.csv).ok_or(ApiError::NotAcceptable { format: "csv" })?
+        }
         Format::Svg => E::svg(response).ok_or(ApiError::NotAcceptable { format: "svg" })?,
     };
     Ok((body, format.media_type()))

@@ -24,6 +24,8 @@
 
 use std::fmt::Write;
 
+pub use crate::api::{Columns, CsvOptions, Units, MAX_PRECISION};
+
 /// The physical quantity of a column: it fixes the unit suffix of the header and the scaling
 /// under [`Units::Millimetre`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -59,27 +61,6 @@ pub enum Quantity {
     Dimensionless,
 }
 
-/// Length and angle units of a table.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Units {
-    /// SI: m, rad (default).
-    #[default]
-    Si,
-    /// Millimetres and degrees (`units=mm`).
-    Millimetre,
-}
-
-impl Units {
-    /// Parse `si` or `mm` (the `units` query parameter).
-    pub fn parse(s: &str) -> Option<Units> {
-        match s.to_ascii_lowercase().as_str() {
-            "si" | "m" => Some(Units::Si),
-            "mm" => Some(Units::Millimetre),
-            _ => None,
-        }
-    }
-}
-
 impl Quantity {
     /// Header suffix and value scale in `units`.
     pub fn unit(self, units: Units) -> (&'static str, f64) {
@@ -109,42 +90,6 @@ impl Quantity {
             Quantity::Dimensionless => ("", 1.0),
         }
     }
-}
-
-/// Which columns a table holds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Columns {
-    /// Every column (default).
-    #[default]
-    All,
-    /// Only what a controller executes (`columns=command`).
-    Command,
-}
-
-impl Columns {
-    /// Parse `all` or `command` (the `columns` query parameter).
-    pub fn parse(s: &str) -> Option<Columns> {
-        match s.to_ascii_lowercase().as_str() {
-            "all" => Some(Columns::All),
-            "command" => Some(Columns::Command),
-            _ => None,
-        }
-    }
-}
-
-/// Largest `precision` accepted: 17 significant digits round-trip any `f64`.
-pub const MAX_PRECISION: usize = 17;
-
-/// How a table is written: the CSV query parameters `precision`, `units`, `columns`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct CsvOptions {
-    /// Fixed number of digits after the decimal point; `None` (default) writes the shortest
-    /// round-trip representation.
-    pub precision: Option<usize>,
-    /// Length and angle units.
-    pub units: Units,
-    /// All columns or the command only.
-    pub columns: Columns,
 }
 
 /// Write `x` as the shortest decimal that parses back to `x`, with an exponent when

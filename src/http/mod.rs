@@ -71,11 +71,11 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 use utoipa_swagger_ui::SwaggerUi;
 
-use crate::api::{self, ApiError, Budget, Endpoint, Format};
+use crate::api::{self, ApiError, Budget, Endpoint, Format, Output};
 pub use problem::{FieldError, Problem};
 
 /// Run an endpoint on a raw JSON body: what the CLI calls for `tiptrack run NAME`.
-pub type RunFn = fn(&[u8], Format, &Budget) -> Result<(String, &'static str), ApiError>;
+pub type RunFn = fn(&[u8], &Output, &Budget) -> Result<api::Rendered, ApiError>;
 
 /// Every endpoint by name, for the CLI (`tiptrack run crane/plan REQUEST.json`).
 #[rustfmt::skip]
@@ -201,18 +201,44 @@ async fn not_found() -> Response {
     .into_response()
 }
 
-/// Output format by query parameter (it wins over the `Accept` header).
+/// A response format named by the `format` query parameter.
+#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum FormatParam {
+    /// `application/json`.
+    Json,
+    /// `text/csv`: the point table.
+    Csv,
+    /// `image/svg+xml`: the plot.
+    Svg,
+}
+
+/// Output options by query parameter (`format` wins over the `Accept` header). See
+/// `docs/api.md` for the CSV conventions and the verdict headers.
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct FormatQuery {
     /// `json` (default), `csv` or `svg`; the `Accept` header (`text/csv`, `image/svg+xml`) works too.
-    pub format: Option<String>,
+    #[param(inline)]
+    pub format: Option<FormatParam>,
+    /// `true`: refuse (422 `outside-limits`) a result that misses its limits instead of answering
+    /// 200 with `Tiptrack-Within-Limits: false`.
+    pub strict: Option<String>,
+    /// CSV: `all` (default) or `command` (only what a controller executes: time and platform
+    /// position, velocity, acceleration).
+    pub columns: Option<String>,
+    /// CSV: `si` (default: m, rad) or `mm` (millimetres and degrees); the header names the unit.
+    pub units: Option<String>,
+    /// CSV: digits after the decimal point, 0 to 17; default the shortest round-trip form.
+    pub precision: Option<String>,
 }
 
 fn negotiate(query: &FormatQuery, headers: &HeaderMap) -> Result<Format, ApiError> {
-    if let Some(f) = &query.format {
-        return Format::parse(f).ok_or_else(|| {
-            ApiError::invalid("", format!("unknown format `{f}`: use json, csv or svg"))
+    if let Some(f) = query.format {
+        return Ok(match f {
+            FormatParam::Json => Format::Json,
+            FormatParam::Csv => Format::Csv,
+            FormatParam::Svg => Format::Svg,
         });
     }
     let accept = headers
@@ -227,6 +253,51 @@ fn negotiate(query: &FormatQuery, headers: &HeaderMap) -> Result<Format, ApiErro
         Format::Json
     })
 }
+
+/// The verdict as response headers: `Tiptrack-Within-Limits`, `Tiptrack-Max-Tracking-Error` (m),
+/// `Tiptrack-Violations` and `Tiptrack-Warnings` (comma-separated; absent when empty).
+pub fn verdict_headers(headers: &mut HeaderMap, v: &api::Verdict) {
+    let mut put = |name: &'static str, value: String| {
+        if let Ok(value) = axum::http::HeaderValue::from_str(&value) {
+            headers.insert(name, value);
+        }
+    };
+    put(WITHIN_LIMITS, v.within_limits.to_string());
+    if let Some(e) = v.max_tracking_error {
+        put(MAX_TRACKING_ERROR, csv::number(e));
+    }
+    if !v.violations.is_empty() {
+        put(VIOLATIONS, v.violations.join(", "));
+    }
+    if !v.warnings.is_empty() {
+        // Header values are visible ASCII: keep each warning to that.
+        let ascii: Vec<String> = v
+            .warnings
+            .iter()
+            .map(|w| {
+                w.chars()
+                    .map(|c| {
+                        if c.is_ascii_graphic() || c == ' ' {
+                            c
+                        } else {
+                            '?'
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        put(WARNINGS, ascii.join("; "));
+    }
+}
+
+/// Verdict header: `true` or `false`.
+pub const WITHIN_LIMITS: &str = "tiptrack-within-limits";
+/// Verdict header: the largest tracking error measured (m).
+pub const MAX_TRACKING_ERROR: &str = "tiptrack-max-tracking-error";
+/// Verdict header: the limits missed.
+pub const VIOLATIONS: &str = "tiptrack-violations";
+/// Verdict header: warnings (aliasing at the output step, ...).
+pub const WARNINGS: &str = "tiptrack-warnings";
 
 /// The generic handler: body limit, format, concurrency limit, computation off the async runtime.
 pub async fn compute<E: Endpoint>(
@@ -262,11 +333,20 @@ pub async fn compute<E: Endpoint>(
             return problem.into_response();
         }
     };
-    let format = match query
+    let output = match query
         .map_err(|e| ApiError::invalid("", e.body_text()))
-        .and_then(|Query(q)| negotiate(&q, &headers))
-    {
-        Ok(f) => f,
+        .and_then(|Query(q)| {
+            let format = negotiate(&q, &headers)?;
+            Output::parse(
+                format,
+                q.columns.as_deref(),
+                q.units.as_deref(),
+                q.precision.as_deref(),
+                q.strict.as_deref(),
+            )
+            .map_err(|e| ApiError::invalid("", e))
+        }) {
+        Ok(o) => o,
         Err(e) => return e.into_response(),
     };
     let Ok(permit) = state.slots.clone().try_acquire_owned() else {
@@ -282,11 +362,18 @@ pub async fn compute<E: Endpoint>(
     let budget = Budget::new(state.config.max_steps, state.config.time_limit);
     let result = tokio::task::spawn_blocking(move || {
         let _permit = permit;
-        api::run::<E>(&body, format, &budget)
+        api::run::<E>(&body, &output, &budget)
     })
     .await;
     match result {
-        Ok(Ok((body, media_type))) => ([(header::CONTENT_TYPE, media_type)], body).into_response(),
+        Ok(Ok(rendered)) => {
+            let mut response =
+                ([(header::CONTENT_TYPE, rendered.media_type)], rendered.body).into_response();
+            if let Some(v) = &rendered.verdict {
+                verdict_headers(response.headers_mut(), v);
+            }
+            response
+        }
         Ok(Err(e)) => e.into_response(),
         Err(join) => {
             ApiError::Internal(format!("{} computation failed: {join}", E::NAME)).into_response()

@@ -13,9 +13,24 @@ pub struct FieldError {
     /// JSON pointer (RFC 6901) into the request body; empty for the body as a whole.
     #[schema(example = "/crane/cable_length")]
     pub pointer: String,
-    /// What is wrong.
+    /// What is wrong (RFC 9457's name for it).
+    #[schema(example = "must be positive")]
+    pub detail: String,
+    /// The same text as `detail`, kept for clients written before `detail` was added.
     #[schema(example = "must be positive")]
     pub message: String,
+}
+
+impl FieldError {
+    /// A field error at `pointer`.
+    pub fn new(pointer: impl Into<String>, detail: impl Into<String>) -> Self {
+        let detail = detail.into();
+        FieldError {
+            pointer: pointer.into(),
+            message: detail.clone(),
+            detail,
+        }
+    }
 }
 
 /// An RFC 9457 problem (`application/problem+json`).
@@ -59,10 +74,7 @@ impl Problem {
     pub fn from_error(err: &ApiError) -> Self {
         let fields = |v: &[crate::api::Violation]| {
             v.iter()
-                .map(|v| FieldError {
-                    pointer: v.pointer.clone(),
-                    message: v.message.clone(),
-                })
+                .map(|v| FieldError::new(v.pointer.clone(), v.message.clone()))
                 .collect::<Vec<_>>()
         };
         match err {
@@ -90,6 +102,23 @@ impl Problem {
                 "Request too large to compute",
                 v.to_string(),
                 fields(std::slice::from_ref(v)),
+            ),
+            ApiError::OutsideLimits(v) => Problem::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "outside-limits",
+                "Result outside its limits",
+                format!(
+                    "strict: the verified result misses its limits ({}); without strict it is answered with Tiptrack-Within-Limits: false",
+                    v.violations.join(", ")
+                ),
+                v.violations
+                    .iter()
+                    .enumerate()
+                    .map(|(i, name)| {
+                        let detail = v.violation_details.get(i).cloned();
+                        FieldError::new(format!("/limits/{name}"), detail.unwrap_or_else(|| format!("{name} exceeded")))
+                    })
+                    .collect(),
             ),
             ApiError::NotAcceptable { .. } => Problem::new(
                 StatusCode::NOT_ACCEPTABLE,

@@ -14,6 +14,7 @@ pub struct Reply {
     pub status: StatusCode,
     pub content_type: String,
     pub body: String,
+    pub headers: axum::http::HeaderMap,
 }
 
 impl Reply {
@@ -67,10 +68,12 @@ pub async fn send_to(
         .get("content-type")
         .map(|v| v.to_str().unwrap().to_string())
         .unwrap_or_default();
+    let headers = res.headers().clone();
     let bytes = res.into_body().collect().await.unwrap().to_bytes();
     Reply {
         status,
         content_type,
+        headers,
         body: String::from_utf8_lossy(&bytes).into_owned(),
     }
 }

@@ -16,7 +16,7 @@ pub(crate) use convert::reference_from_wire;
 use std::f64::consts::PI;
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::api::{ApiError, Budget, Endpoint};
+use crate::api::{ApiError, Budget, CsvOptions, Endpoint, Verdict};
 use crate::http::shapers::impulses_wire;
 use crate::http::shapers::wire::ShaperKindWire;
 use crate::planning::{self, BetaRule};
@@ -102,14 +102,24 @@ impl Endpoint for PlanEndpoint {
     }
 
     fn csv(r: &PlanResponse) -> Option<String> {
-        Some(render::series_csv(CsvColumns {
+        Self::csv_with(r, &CsvOptions::default())
+    }
+
+    fn csv_with(r: &PlanResponse, options: &CsvOptions) -> Option<String> {
+        let columns = CsvColumns {
             t: &r.t,
             platform: &r.platform,
             load_reference: &r.load_reference,
             load_simulated: &r.load_simulated,
             swing: &r.swing,
             forces: r.forces.as_ref(),
-        }))
+            output_step: r.settings.output_step,
+        };
+        Some(render::series_csv(columns, options))
+    }
+
+    fn verdict(r: &PlanResponse) -> Option<Verdict> {
+        Some(render::verdict(&r.metrics))
     }
 
     fn svg(r: &PlanResponse) -> Option<String> {
@@ -194,14 +204,24 @@ impl Endpoint for ShapeEndpoint {
     }
 
     fn csv(r: &ShapeResponse) -> Option<String> {
-        Some(render::series_csv(CsvColumns {
+        Self::csv_with(r, &CsvOptions::default())
+    }
+
+    fn csv_with(r: &ShapeResponse, options: &CsvOptions) -> Option<String> {
+        let columns = CsvColumns {
             t: &r.t,
             platform: &r.platform,
             load_reference: &r.load_reference,
             load_simulated: &r.load_simulated,
             swing: &r.swing,
             forces: r.forces.as_ref(),
-        }))
+            output_step: r.settings.output_step,
+        };
+        Some(render::series_csv(columns, options))
+    }
+
+    fn verdict(r: &ShapeResponse) -> Option<Verdict> {
+        Some(render::verdict(&r.metrics))
     }
 
     fn svg(r: &ShapeResponse) -> Option<String> {

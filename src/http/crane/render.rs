@@ -4,6 +4,8 @@
 use super::wire::{
     CompareResponse, ForceSeries, MetricsWire, PlatformSeries, SwingSeries, XySeries,
 };
+use crate::api::{CsvOptions, Verdict};
+use crate::http::csv::{Quantity, Table};
 use crate::planning::{CranePlan, Grid, Limits, Verified};
 use crate::plot::{self, Chart, Series, Style};
 use crate::sim::{CraneMetrics, SwingSimulation};
@@ -96,6 +98,7 @@ pub(crate) fn crane_series(
 }
 
 /// The columns of a crane response's CSV, borrowed from a plan or a shaped response.
+#[derive(Clone, Copy)]
 pub(crate) struct CsvColumns<'a> {
     pub t: &'a [f64],
     pub platform: &'a PlatformSeries,
@@ -103,42 +106,58 @@ pub(crate) struct CsvColumns<'a> {
     pub load_simulated: &'a XySeries,
     pub swing: &'a SwingSeries,
     pub forces: Option<&'a ForceSeries>,
+    /// Sampling step of `t` (s).
+    pub output_step: f64,
 }
 
 /// CSV of a crane response: one row per output sample, ready for a controller's point table.
-pub(crate) fn series_csv(r: CsvColumns<'_>) -> String {
-    use std::fmt::Write;
-    let mut s = String::with_capacity(r.t.len() * 160);
-    s.push_str("t,platform_x,platform_y,platform_vx,platform_vy,platform_ax,platform_ay,load_ref_x,load_ref_y,load_sim_x,load_sim_y,theta_x,theta_y");
-    if r.forces.is_some() {
-        s.push_str(",force_x,force_y");
-    }
-    s.push('\n');
+/// Header names are the JSON fields joined by `_` with their unit (`platform_x_m`, `swing_theta_x_rad`);
+/// `columns=command` keeps the time and the platform positions and velocities.
+pub(crate) fn series_csv(r: CsvColumns<'_>, options: &CsvOptions) -> String {
     let p = r.platform;
-    for i in 0..r.t.len() {
-        let _ = write!(
-            s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            r.t[i],
-            p.x[i],
-            p.y[i],
-            p.vx[i],
-            p.vy[i],
-            p.ax[i],
-            p.ay[i],
-            r.load_reference.x[i],
-            r.load_reference.y[i],
-            r.load_simulated.x[i],
-            r.load_simulated.y[i],
-            r.swing.theta_x[i],
-            r.swing.theta_y[i]
-        );
-        if let Some(f) = r.forces {
-            let _ = write!(s, ",{},{}", f.x[i], f.y[i]);
-        }
-        s.push('\n');
+    let mut t = Table::new(*options, "t", r.t, Some(r.output_step));
+    t.command("platform_x", Quantity::Length, &p.x)
+        .command("platform_y", Quantity::Length, &p.y)
+        .command("platform_vx", Quantity::Speed, &p.vx)
+        .command("platform_vy", Quantity::Speed, &p.vy)
+        .column("platform_ax", Quantity::Acceleration, &p.ax)
+        .column("platform_ay", Quantity::Acceleration, &p.ay)
+        .column("load_reference_x", Quantity::Length, &r.load_reference.x)
+        .column("load_reference_y", Quantity::Length, &r.load_reference.y)
+        .column("load_simulated_x", Quantity::Length, &r.load_simulated.x)
+        .column("load_simulated_y", Quantity::Length, &r.load_simulated.y)
+        .column("swing_theta_x", Quantity::Angle, &r.swing.theta_x)
+        .column("swing_theta_y", Quantity::Angle, &r.swing.theta_y);
+    if let Some(f) = r.forces {
+        t.column("forces_x", Quantity::Force, &f.x)
+            .column("forces_y", Quantity::Force, &f.y);
     }
-    s
+    t.finish()
+}
+
+/// The verdict of a crane response: its limit check and tracking error, for the headers.
+pub(crate) fn verdict(m: &MetricsWire) -> Verdict {
+    Verdict {
+        within_limits: m.within_limits,
+        max_tracking_error: Some(m.max_tracking_error),
+        // The limit's field name, from the sentence `Limits::violations` writes.
+        violations: m
+            .limit_violations
+            .iter()
+            .map(|s| {
+                let name = if s.contains("platform speed") {
+                    "platform_speed"
+                } else if s.contains("platform acceleration") {
+                    "platform_acceleration"
+                } else {
+                    "limits"
+                };
+                name.to_string()
+            })
+            .collect(),
+        violation_details: m.limit_violations.clone(),
+        warnings: Vec::new(),
+    }
 }
 
 /// The crane chart every crane endpoint draws: reference, platform and simulated load in the
@@ -306,17 +325,32 @@ mod tests {
         assert_eq!(s.platform.x, [0.0, 2.0, 4.0]);
         assert_eq!(s.load_simulated.x, [0.0, 4.0, 8.0]);
         assert!(!s.metrics.within_limits && s.metrics.limit_violations.len() == 1);
-        let csv = series_csv(CsvColumns {
+        let columns = CsvColumns {
             t: &s.t,
             platform: &s.platform,
             load_reference: &s.load_reference,
             load_simulated: &s.load_simulated,
             swing: &s.swing,
             forces: s.forces.as_ref(),
-        });
+            output_step: grid.output_step,
+        };
+        let csv = series_csv(columns, &CsvOptions::default());
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines.len(), 4);
-        assert!(lines[0].ends_with("theta_y,force_x,force_y"));
+        assert_eq!(lines[0], "t_s,platform_x_m,platform_y_m,platform_vx_m_s,platform_vy_m_s,platform_ax_m_s2,platform_ay_m_s2,load_reference_x_m,load_reference_y_m,load_simulated_x_m,load_simulated_y_m,swing_theta_x_rad,swing_theta_y_rad,forces_x_n,forces_y_n");
         assert_eq!(lines[2], "1,2,2,0.5,0.5,-0.5,-0.5,2,0,4,0,0,0,1,2");
+        // The command alone, in millimetres: what a controller's point table takes.
+        let command = CsvOptions {
+            columns: crate::api::Columns::Command,
+            units: crate::api::Units::Millimetre,
+            precision: None,
+        };
+        let csv = series_csv(columns, &command);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(
+            lines[0],
+            "t_s,platform_x_mm,platform_y_mm,platform_vx_mm_s,platform_vy_mm_s"
+        );
+        assert_eq!(lines[2], "1,2000,2000,500,500");
     }
 }

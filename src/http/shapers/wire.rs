@@ -6,7 +6,8 @@ use utoipa::ToSchema;
 
 use crate::shaping::ShaperKind;
 
-/// Input shaper family.
+/// Input shaper family, as Klipper names them (`klippy/extras/shaper_defs.py`); the impulses of
+/// every kind equal Klipper's at a 5 % tolerance.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum ShaperKindWire {
@@ -14,13 +15,19 @@ pub enum ShaperKindWire {
     Zv,
     /// Zero Vibration and Derivative: 3 impulses, one damped period.
     Zvd,
-    /// Modified ZV: 3 impulses a third of a damped period apart.
+    /// Klipper's modified ZV: 3 impulses at 0, 3/8 and 3/4 of a damped period,
+    /// `K = exp(-0.75 zeta pi / sqrt(1 - zeta^2))`.
     Mzv,
+    /// Three-impulse ZV: 3 impulses a third of a damped period apart (equal when undamped);
+    /// this shaper was called `mzv` before.
+    Zv3,
     /// Extra-Insensitive (Singhose): 3 impulses, vibration at most `tolerance` near the design frequency.
     Ei,
-    /// Two-hump EI: 4 impulses, 1.5 periods.
+    /// Two-hump EI: 4 impulses, 1.5 periods (`ei2` is accepted too).
+    #[serde(rename = "2hump_ei", alias = "ei2")]
     Ei2,
-    /// Three-hump EI: 5 impulses, 2 periods.
+    /// Three-hump EI: 5 impulses, 2 periods (`ei3` is accepted too).
+    #[serde(rename = "3hump_ei", alias = "ei3")]
     Ei3,
     /// No shaping: the command itself.
     Unshaped,
@@ -32,6 +39,7 @@ impl From<ShaperKindWire> for ShaperKind {
             ShaperKindWire::Zv => ShaperKind::Zv,
             ShaperKindWire::Zvd => ShaperKind::Zvd,
             ShaperKindWire::Mzv => ShaperKind::Mzv,
+            ShaperKindWire::Zv3 => ShaperKind::Zv3,
             ShaperKindWire::Ei => ShaperKind::Ei,
             ShaperKindWire::Ei2 => ShaperKind::Ei2,
             ShaperKindWire::Ei3 => ShaperKind::Ei3,
@@ -47,7 +55,8 @@ impl From<ShaperKindWire> for ShaperKind {
 pub struct ModeWire {
     /// Undamped natural frequency (Hz).
     pub frequency: f64,
-    /// Damping ratio in [0, 1) (the EI family: [0, 0.3], EI3 [0, 0.2]); default 0.
+    /// Damping ratio in [0, 1) (EI: [0, 0.4], 2-hump EI [0, 0.3], 3-hump EI [0, 0.2], Klipper's
+    /// ranges); default 0 (Klipper assumes 0.1 for a printer; give it here to match).
     #[serde(default)]
     pub damping_ratio: f64,
 }
