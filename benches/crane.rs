@@ -64,7 +64,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             tiptrack::contract::run::<PlanEndpoint>(
                 body.as_bytes(),
-                Format::Json,
+                &Format::Json.into(),
                 &Budget::unlimited(),
             )
             .unwrap()
@@ -77,16 +77,24 @@ fn bench(c: &mut Criterion) {
         v["shapers"] = serde_json::json!([{"kind": "zv"}]);
         v.to_string()
     };
-    c.bench_function("crane/compare test1 (plan, ZV, unshaped): contract::run", |b| {
-        b.iter(|| {
-            let run = tiptrack::http::ENDPOINTS
-                .iter()
-                .find(|(n, _)| *n == "crane/compare")
+    c.bench_function(
+        "crane/compare test1 (plan, ZV, unshaped): contract::run",
+        |b| {
+            b.iter(|| {
+                let run = tiptrack::http::ENDPOINTS
+                    .iter()
+                    .find(|(n, _)| *n == "crane/compare")
+                    .unwrap()
+                    .1;
+                run(
+                    compare.as_bytes(),
+                    &Format::Json.into(),
+                    &Budget::unlimited(),
+                )
                 .unwrap()
-                .1;
-            run(compare.as_bytes(), Format::Json, &Budget::unlimited()).unwrap()
-        })
-    });
+            })
+        },
+    );
     let circle = example("feedforward-crane-circle.json");
     c.bench_function("feedforward crane circle example: contract::run", |b| {
         b.iter(|| {
@@ -95,7 +103,12 @@ fn bench(c: &mut Criterion) {
                 .find(|(n, _)| *n == "feedforward")
                 .unwrap()
                 .1;
-            run(circle.as_bytes(), Format::Json, &Budget::unlimited()).unwrap()
+            run(
+                circle.as_bytes(),
+                &Format::Json.into(),
+                &Budget::unlimited(),
+            )
+            .unwrap()
         })
     });
     let rt = tokio::runtime::Builder::new_multi_thread()

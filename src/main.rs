@@ -4,7 +4,7 @@ use std::io::{Read, Write};
 use std::net::SocketAddr;
 use std::process::ExitCode;
 
-use tiptrack::contract::{Budget, Format};
+use tiptrack::contract::{Budget, Format, Output};
 use tiptrack::http;
 
 const USAGE: &str = "\
@@ -12,8 +12,10 @@ tiptrack: offline trajectory planning for underactuated machines
 
 USAGE:
     tiptrack [serve] [--addr ADDR]      start the HTTP service (default 127.0.0.1:8080, or $TIPTRACK_ADDR)
-    tiptrack run NAME REQUEST.json [--format json|csv|svg] [-o FILE] [--shard I/N]
+    tiptrack run NAME REQUEST.json [--format json|csv|svg] [-o FILE] [--strict] [--shard I/N]
+                 [--columns all|command] [--units si|mm] [--precision N]
                                         compute NAME (e.g. crane/plan) without a server; REQUEST.json may be -;
+                                        --strict exits 2 when the result misses its limits;
                                         --shard sets study.shard (shard I of N of a robustness study)
     tiptrack endpoints                  list the endpoint names
     tiptrack openapi                    print the OpenAPI document
@@ -28,15 +30,13 @@ fn main() -> ExitCode {
         "serve" => serve(args.get(1..).unwrap_or(&[])),
         "--addr" => serve(&args),
         "run" => run(&args[1..]),
-        "openapi" => {
-            println!("{}", openapi_json());
-            ExitCode::SUCCESS
-        }
+        "openapi" => print_out(&format!("{}\n", openapi_json())),
         "endpoints" => {
-            for (name, _) in http::ENDPOINTS {
-                println!("{name}");
-            }
-            ExitCode::SUCCESS
+            let names: String = http::ENDPOINTS
+                .iter()
+                .map(|(name, _)| format!("{name}\n"))
+                .collect();
+            print_out(&names)
         }
         "-h" | "--help" | "help" => {
             print!("{USAGE}");
@@ -263,9 +263,17 @@ async fn shutdown_signal() {
 fn run(args: &[String]) -> ExitCode {
     let (mut name, mut input, mut format, mut output) = (None, None, Format::Json, None);
     let mut shard: Option<(u64, u64)> = None;
+    let (mut columns, mut units, mut precision, mut strict) = (None, None, None, None);
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
+            "--strict" => strict = Some("true".to_string()),
+            "--columns" | "--units" | "--precision" => match it.next() {
+                Some(v) if a == "--columns" => columns = Some(v.clone()),
+                Some(v) if a == "--units" => units = Some(v.clone()),
+                Some(v) => precision = Some(v.clone()),
+                None => return usage_error(&format!("{a} needs a value")),
+            },
             "--format" | "-f" => match it.next().and_then(|f| Format::parse(f)) {
                 Some(f) => format = f,
                 None => return usage_error("--format takes json, csv or svg"),
@@ -323,17 +331,29 @@ fn run(args: &[String]) -> ExitCode {
             body = serde_json::Value::Object(request).to_string().into_bytes();
         }
     }
-    match f(&body, format, &Budget::default()) {
-        Ok((text, _)) => {
+    let options = match Output::parse(
+        format,
+        columns.as_deref(),
+        units.as_deref(),
+        precision.as_deref(),
+        strict.as_deref(),
+    ) {
+        Ok(o) => o,
+        Err(e) => return usage_error(&e),
+    };
+    match f(&body, &options, &Budget::default()) {
+        Ok(rendered) => {
+            if let Some(v) = rendered.verdict.as_ref().filter(|v| !v.within_limits) {
+                eprintln!(
+                    "tiptrack: warning: the result misses its limits ({}); --strict refuses it",
+                    v.violations.join(", ")
+                );
+            }
+            let text = rendered.body;
             let written = match &output {
                 Some(path) => std::fs::write(path, text.as_bytes()),
-                None => std::io::stdout().write_all(text.as_bytes()).and_then(|_| {
-                    if text.ends_with('\n') {
-                        Ok(())
-                    } else {
-                        std::io::stdout().write_all(b"\n")
-                    }
-                }),
+                None if text.ends_with('\n') => return print_out(&text),
+                None => return print_out(&format!("{text}\n")),
             };
             match written {
                 Ok(()) => ExitCode::SUCCESS,
@@ -350,6 +370,20 @@ fn run(args: &[String]) -> ExitCode {
                 serde_json::to_string_pretty(&problem).unwrap_or_default()
             );
             ExitCode::from(if problem.status < 500 { 2 } else { 1 })
+        }
+    }
+}
+
+/// Write `text` to standard output. A reader that closes the pipe early (`tiptrack openapi | head`)
+/// has taken what it wanted: that is a normal end, not an error.
+fn print_out(text: &str) -> ExitCode {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("tiptrack: cannot write the result: {e}");
+            ExitCode::FAILURE
         }
     }
 }

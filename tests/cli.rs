@@ -26,7 +26,7 @@ fn run_computes_the_same_plan_as_the_service_and_bad_input_exits_2() {
         String::from_utf8_lossy(&out.stderr)
     );
     let csv = String::from_utf8(out.stdout).unwrap();
-    assert!(csv.starts_with("t,platform_x"));
+    assert!(csv.starts_with("t_s,platform_x_m"));
     assert_eq!(csv.lines().count(), 1 + 876);
     let mut child = Command::new(BIN)
         .args(["run", "crane/plan", "-"])
@@ -97,4 +97,37 @@ fn no_arguments_serves_healthz() {
         body.starts_with("HTTP/1.1 200") && body.ends_with("ok"),
         "{body:?}"
     );
+}
+
+/// Read the first bytes of a command's output, close the pipe (as `| head` does) and return how
+/// the command ended and what it wrote to stderr.
+fn closed_early(args: &[&str]) -> (std::process::ExitStatus, String) {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = child.stdout.take().unwrap();
+    let mut head = [0u8; 64];
+    stdout.read_exact(&mut head).unwrap();
+    drop(stdout);
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Issue 11: `tiptrack openapi | head` and `tiptrack run ... | head` end quietly with success.
+/// Both outputs (143 kB, 180 kB) are larger than a pipe's buffer, so the write meets the closed pipe.
+#[test]
+fn a_closed_pipe_is_a_normal_end() {
+    let (status, stderr) = closed_early(&["openapi"]);
+    assert!(status.success(), "{status:?}: {stderr}");
+    assert_eq!(stderr, "");
+    let plan = example("crane-plan-test1-circle-8s.json");
+    let (status, stderr) = closed_early(&["run", "crane/plan", &plan, "--format", "csv"]);
+    assert!(status.success(), "{status:?}: {stderr}");
+    assert_eq!(stderr, "");
 }
