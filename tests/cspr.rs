@@ -106,7 +106,7 @@ fn assert_feasible(name: &str, r: &RunResult) {
                 u >= r.tension_lower[i][k] - 1e-6 && u <= r.tension_upper[i][k] + 1e-6,
                 "{name}"
             );
-            assert!(u >= 10.0 - 1e-6 && u <= 200.0 + 1e-6, "{name}");
+            assert!((10.0 - 1e-6..=200.0 + 1e-6).contains(&u), "{name}");
         }
     }
 }

@@ -188,7 +188,7 @@ fn trajectory_from_wire(
                     .sqrt();
                     ok &= c.require(
                         d > 1e-9,
-                        &format!("/path/points/{}", (i + 1) % points.len()),
+                        format!("/path/points/{}", (i + 1) % points.len()),
                         "repeats the previous vertex",
                     );
                 }

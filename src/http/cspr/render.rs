@@ -54,6 +54,9 @@ pub(crate) fn cspr_csv(r: &CsprResponse) -> String {
     out
 }
 
+/// Picks the two coordinates of a view from a 3-D series.
+type Projection = dyn Fn(&super::wire::CsprXyz) -> (Vec<f64>, Vec<f64>);
+
 /// Every `n`-th point, so that a plot stays small.
 fn thin(v: &[f64], n: usize) -> Vec<f64> {
     v.iter().step_by(n.max(1)).copied().collect()
@@ -66,32 +69,28 @@ pub(crate) fn cspr_svg(r: &CsprResponse) -> String {
         return plot::render(&[], 720.0, 360.0);
     };
     let n = (first.t.len() / 1500).max(1);
-    let projection =
-        |title: &str,
-         xl: &str,
-         yl: &str,
-         pick: &dyn Fn(&super::wire::CsprXyz) -> (Vec<f64>, Vec<f64>)| {
-            let (rx, ry) = pick(&first.reference);
-            let mut series = vec![Series::new(
-                "reference",
-                thin(&rx, n),
-                thin(&ry, n),
-                Style::Line,
-            )];
-            for run in &r.runs {
-                let (x, y) = pick(&run.position);
-                let name = format!("{:?} {:?}", run.cable_model, run.formulation).to_lowercase();
-                series.push(Series::new(name, thin(&x, n), thin(&y, n), Style::Line));
-            }
-            Chart {
-                title: title.into(),
-                x_label: xl.into(),
-                y_label: yl.into(),
-                series,
-                circles: vec![],
-                equal_aspect: true,
-            }
-        };
+    let projection = |title: &str, xl: &str, yl: &str, pick: &Projection| {
+        let (rx, ry) = pick(&first.reference);
+        let mut series = vec![Series::new(
+            "reference",
+            thin(&rx, n),
+            thin(&ry, n),
+            Style::Line,
+        )];
+        for run in &r.runs {
+            let (x, y) = pick(&run.position);
+            let name = format!("{:?} {:?}", run.cable_model, run.formulation).to_lowercase();
+            series.push(Series::new(name, thin(&x, n), thin(&y, n), Style::Line));
+        }
+        Chart {
+            title: title.into(),
+            x_label: xl.into(),
+            y_label: yl.into(),
+            series,
+            circles: vec![],
+            equal_aspect: true,
+        }
+    };
     let mut charts = vec![
         projection("Path, top view", "x (m)", "y (m)", &|p| {
             (p.x.clone(), p.y.clone())
