@@ -54,3 +54,6 @@ mod mpc_http;
 
 /// Sharded robustness studies merge to exactly the unsharded statistics.
 mod studies;
+
+/// The playground page at `/` and the embedded examples behind `/v1/examples`.
+mod playground;

@@ -53,6 +53,7 @@ pub mod feedforward;
 pub mod metrics;
 pub mod middleware;
 pub mod mpc;
+pub mod playground;
 pub mod problem;
 pub mod receptance;
 pub mod running;
@@ -198,7 +199,7 @@ pub const ANSWER_MARGIN: Duration = Duration::from_millis(500);
         (name = "mpc", description = "Model predictive control with embedded reference dynamics (thesis Chapter 2)"),
         (name = "service", description = "Health and documentation")
     ),
-    components(schemas(Problem, FieldError, Readiness))
+    components(schemas(Problem, FieldError, Readiness, playground::ExampleInfo))
 )]
 struct ApiDoc;
 
@@ -218,6 +219,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(receptance::analyze))
         .routes(routes!(mpc::design_handler))
         .routes(routes!(mpc::simulate_handler))
+        .routes(routes!(playground::list_examples))
+        .routes(routes!(playground::get_example))
 }
 
 /// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).
@@ -245,6 +248,12 @@ pub fn app_with_state(state: AppState) -> Router {
             middleware::json_only,
         ))
         .merge(SwaggerUi::new("/docs").url("/openapi.json", doc))
+        .route("/", axum::routing::get(playground::index))
+        .route("/playground/app.js", axum::routing::get(playground::app_js))
+        .route(
+            "/playground/style.css",
+            axum::routing::get(playground::style_css),
+        )
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(config.body_limit))
         .layer(RequestBodyTimeoutLayer::new(config.body_timeout))
