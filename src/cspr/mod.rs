@@ -12,7 +12,7 @@
 //! 4. [`controller`]: the MPC (Eqs. 74-93) in the `ei`, `classic` and `erd` formulations, condensed
 //!    once per step as `Theta_0 (I ⊗ V(p))`, with tension and tension-rate bounds and the motor
 //!    envelope's time-varying bounds.
-//! 5. [`simulate`]: the loop of Figure 25: quantised encoders, forward kinematics, filtered
+//! 5. [`simulate()`]: the loop of Figure 25: quantised encoders, forward kinematics, filtered
 //!    speeds, the MPC, motor torques (Eq. 95) and currents (Eq. 96), a first-order current loop,
 //!    RK4 on the plant; the contour error and the tension metrics.
 
