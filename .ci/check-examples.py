@@ -13,11 +13,19 @@ import sys
 
 import jsonschema
 
-# Operations whose published 200 schema is known to be wrong; their failures are reported but do
+# Examples whose operation's published 200 schema is known to be wrong; their failures are reported but do
 # not fail the check. Remove an entry as soon as it passes: the script fails when a known failure
-# no longer happens. (Empty since the shapers' and the receptance's impulse types got their own
-# component names.)
-KNOWN: set[str] = set()
+# no longer happens.
+# - /v1/mpc/*: `settings.plant` echoes the internally tagged `MpcPlant`; utoipa writes the
+#   `two_link_arm` variant as allOf[MpcArm, {kind}] with MpcArm's additionalProperties false (from
+#   serde's deny_unknown_fields), so the tag itself reads as an extra property. The response is
+#   right; the published schema needs the tag inside MpcArm's properties.
+KNOWN: set[str] = {
+    "mpc-design-arm-erd.json",
+    "mpc-simulate-fig10-1s.json",
+    "mpc-simulate-fig4-3s.json",
+    "mpc-simulate-issue-request.json",
+}
 
 
 def main() -> int:
@@ -51,9 +59,9 @@ def main() -> int:
             first = errors[0]
             where = "/" + "/".join(str(x) for x in first.absolute_path)
             line = f"{example.name} ({path}): {len(errors)} violation(s), first at {where}: {first.message[:200]}"
-            (known if path in KNOWN else failures).append(line)
-        elif path in KNOWN:
-            failures.append(f"{example.name} ({path}) now conforms: remove {path} from KNOWN")
+            (known if example.name in KNOWN else failures).append(line)
+        elif example.name in KNOWN:
+            failures.append(f"{example.name} ({path}) now conforms: remove it from KNOWN")
     for line in known:
         print("known:", line)
     for line in failures:
