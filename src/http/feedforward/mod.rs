@@ -7,6 +7,7 @@
 //! endpoints and builds their responses.
 
 mod convert;
+pub(crate) use convert::model_pointer;
 mod render;
 mod wire;
 
