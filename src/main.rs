@@ -13,7 +13,7 @@ tiptrack: offline trajectory planning for underactuated machines
 USAGE:
     tiptrack [serve] [--addr ADDR]      start the HTTP service (default 127.0.0.1:8080, or $TIPTRACK_ADDR)
     tiptrack run NAME REQUEST.json [--format json|csv|svg] [-o FILE] [--strict] [--shard I/N]
-                 [--columns all|command] [--units si|mm] [--precision N]
+                 [--columns all|command] [--units si|mm] [--precision N] [--table nyquist|impulse|roots]
                                         compute NAME (e.g. crane/plan) without a server; REQUEST.json may be -;
                                         --strict exits 2 when the result misses its limits;
                                         --shard sets study.shard (shard I of N of a robustness study)
@@ -264,10 +264,15 @@ fn run(args: &[String]) -> ExitCode {
     let (mut name, mut input, mut format, mut output) = (None, None, Format::Json, None);
     let mut shard: Option<(u64, u64)> = None;
     let (mut columns, mut units, mut precision, mut strict) = (None, None, None, None);
+    let mut table: Option<String> = None;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--strict" => strict = Some("true".to_string()),
+            "--table" => match it.next() {
+                Some(v) => table = Some(v.clone()),
+                None => return usage_error("--table needs a value"),
+            },
             "--columns" | "--units" | "--precision" => match it.next() {
                 Some(v) if a == "--columns" => columns = Some(v.clone()),
                 Some(v) if a == "--units" => units = Some(v.clone()),
@@ -337,7 +342,9 @@ fn run(args: &[String]) -> ExitCode {
         units.as_deref(),
         precision.as_deref(),
         strict.as_deref(),
-    ) {
+    )
+    .and_then(|o| o.with_table(table.as_deref()))
+    {
         Ok(o) => o,
         Err(e) => return usage_error(&e),
     };

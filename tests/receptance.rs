@@ -65,7 +65,7 @@ async fn chapter3_test1_design_through_http() {
     assert!(nearest(&d["k0_closed_loop"]["roots"], -2.461, 36.167).2 < 5e-3);
     assert_eq!(d["null_space"].as_array().unwrap().len(), 2);
     assert_eq!(d["search"]["free_parameters"], 2);
-    let n = d["nyquist"]["frequency"].as_array().unwrap().len();
+    let n = d["nyquist"]["frequency_rad_s"].as_array().unwrap().len();
     assert_eq!(n, d["settings"]["points"].as_u64().unwrap() as usize);
     assert_eq!(d["nyquist"]["re"].as_array().unwrap().len(), n);
 }
@@ -100,7 +100,7 @@ async fn chapter3_thesis_gains_analyzed_through_http() {
     let (_, _, d) = nearest(&a["roots"], -12.8, 0.0);
     assert!(d < 0.05, "ERRATA item 5: the real root near -12.8");
     let root = &a["roots"][0];
-    let wn = f(&root["natural_frequency"]);
+    let wn = f(&root["natural_frequency_rad_s"]);
     assert!((f(&root["natural_frequency_hz"]) - wn / std::f64::consts::TAU).abs() < 1e-12);
     let b = ok(&post(
         ANALYZE,
@@ -231,7 +231,7 @@ async fn bad_input_points_at_the_field() {
                 &["frequency_range"],
                 json!({"min_frequency": 10.0, "max_frequency": 5.0}),
             ),
-            "/frequency_range/max_frequency",
+            "/frequency_range/max_frequency_rad_s",
         ),
         (
             with(&["spectrum"], json!({"collocation_degree": 1})),
@@ -274,12 +274,17 @@ async fn csv_and_svg_renderings() {
     let r = send("POST", ANALYZE, body.clone(), Some("text/csv")).await;
     assert_eq!(r.status, StatusCode::OK);
     assert!(r.content_type.starts_with("text/csv"));
-    let mut sections = r.body.split("\n\n");
-    let nyq = sections.next().unwrap();
-    assert!(nyq.starts_with("frequency,re,im,distance\n"));
-    assert_eq!(nyq.lines().count(), 2001);
-    let imp = sections.next().unwrap();
-    assert!(imp.starts_with("t,q1,q2,u\n"), "{}", &imp[..40]);
+    // One table per answer: the Nyquist samples by default, the others by `table`.
+    assert!(!r.body.contains("\n\n"));
+    assert!(r.body.starts_with("frequency_rad_s,re,im,distance\n"));
+    assert_eq!(r.body.lines().count(), 2001);
+    let r = send("POST", &format!("{ANALYZE}?table=impulse"), body.clone(), Some("text/csv")).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert!(r.body.starts_with("t_s,displacement_0,displacement_1,control\n"), "{}", &r.body[..60]);
+    let r = send("POST", &format!("{ANALYZE}?format=csv&table=roots"), body.clone(), None).await;
+    assert!(r.body.starts_with("root,re_1_s,im_rad_s,residual,natural_frequency_rad_s,natural_frequency_hz,damping_ratio\n"), "{}", r.body);
+    let r = send("POST", &format!("{ANALYZE}?format=csv&table=bode"), body.clone(), None).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
     let r = send("POST", &format!("{ANALYZE}?format=svg"), body, None).await;
     assert_eq!(r.status, StatusCode::OK);
     assert_eq!(r.content_type, "image/svg+xml");
@@ -288,7 +293,7 @@ async fn csv_and_svg_renderings() {
     let body = example("receptance-design-test1.json").to_string();
     let r = send("POST", &format!("{DESIGN}?format=csv"), body.clone(), None).await;
     assert_eq!(r.status, StatusCode::OK);
-    assert!(r.body.starts_with("frequency,re,im,distance\n"));
+    assert!(r.body.starts_with("frequency_rad_s,re,im,distance\n"));
     let r = send("POST", DESIGN, body, Some("image/svg+xml")).await;
     assert_eq!(r.status, StatusCode::OK);
     assert!(

@@ -35,7 +35,7 @@ async fn zv_designed_on_the_wire_matches_its_closed_form() {
     let (f, z) = (0.5, 0.05);
     let (s, r) = post_json(
         "/v1/shapers",
-        &json!({"kind": "zv", "modes": [{"frequency": f, "damping_ratio": z}]}),
+        &json!({"kind": "zv", "modes": [{"frequency_hz": f, "damping_ratio": z}]}),
     )
     .await;
     assert_eq!(s, StatusCode::OK, "{r}");
@@ -61,7 +61,7 @@ async fn zv_designed_on_the_wire_matches_its_closed_form() {
     let v: Vec<f64> = serde_json::from_value(curve["vibration_percent"].clone()).unwrap();
     assert_eq!(ratio.len(), 201);
     assert!(v[100] < 1e-9 && (ratio[100] - 1.0).abs() < 1e-12);
-    assert!((curve["frequency"][0].as_f64().unwrap() - 0.25).abs() < 1e-12);
+    assert!((curve["frequency_hz"][0].as_f64().unwrap() - 0.25).abs() < 1e-12);
     assert!(v[0] > 60.0 && v[0] < 80.0, "{}", v[0]);
 }
 
@@ -119,7 +119,7 @@ async fn ei_examples_stay_within_their_tolerance_near_the_design_frequency() {
 
 #[tokio::test]
 async fn bad_shaper_requests_are_422_with_pointers() {
-    let mode = |f: f64, z: f64| json!([{"frequency": f, "damping_ratio": z}]);
+    let mode = |f: f64, z: f64| json!([{"frequency_hz": f, "damping_ratio": z}]);
     assert_422(
         "/v1/shapers",
         json!({"kind": "zv", "modes": mode(0.5, 1.0)}),
@@ -147,13 +147,13 @@ async fn bad_shaper_requests_are_422_with_pointers() {
     assert_422(
         "/v1/shapers",
         json!({"kind": "zv", "modes": mode(0.0, 0.1)}),
-        "/modes/0/frequency",
+        "/modes/0/frequency_hz",
     )
     .await;
     assert_422(
         "/v1/shapers",
         json!({"kind": "zv", "modes": mode(1e9, 0.1)}),
-        "/modes/0/frequency",
+        "/modes/0/frequency_hz",
     )
     .await;
     assert_422(
@@ -180,7 +180,7 @@ async fn bad_shaper_requests_are_422_with_pointers() {
         "/tolerance",
     )
     .await;
-    let five: Vec<Value> = (1..=5).map(|k| json!({"frequency": k as f64})).collect();
+    let five: Vec<Value> = (1..=5).map(|k| json!({"frequency_hz": k as f64})).collect();
     assert_422(
         "/v1/shapers",
         json!({"kind": "zv", "modes": five}),
@@ -222,7 +222,7 @@ async fn zv_command_is_the_convolved_circle_and_leaves_no_swing() {
     // Default design: the crane's linearised pendulum.
     assert_eq!(set["design_source"], "crane");
     assert!(
-        (set["frequency"].as_f64().unwrap() - (9.81f64 / 0.9624).sqrt() / (2.0 * PI)).abs() < 1e-12
+        (set["frequency_hz"].as_f64().unwrap() - (9.81f64 / 0.9624).sqrt() / (2.0 * PI)).abs() < 1e-12
     );
     assert!(
         (set["damping_ratio"].as_f64().unwrap()
@@ -334,8 +334,8 @@ async fn bad_crane_shape_requests_are_422_with_pointers() {
     .await;
     assert_422(
         "/v1/crane/shape",
-        with(json!({"kind": "zv", "frequency": -1.0})),
-        "/shaper/frequency",
+        with(json!({"kind": "zv", "frequency_hz": -1.0})),
+        "/shaper/frequency_hz",
     )
     .await;
     assert_422(
@@ -486,7 +486,7 @@ async fn compare_over_http_renders_metrics_table_and_paths() {
     assert_eq!(s, StatusCode::OK);
     let rows: Vec<&str> = csv.lines().collect();
     assert_eq!(rows.len(), 4);
-    assert!(rows[0].starts_with("method,delay_s,rms_tracking_x_mm"));
+    assert!(rows[0].starts_with("method,delay_s,beta,rms_tracking_error_x_mm"));
     let (s, ct, svg) = post("/v1/crane/compare", &body, Some("image/svg+xml")).await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(ct, "image/svg+xml");
@@ -509,8 +509,8 @@ async fn bad_compare_requests_point_into_the_shapers_list() {
     .await;
     assert_422(
         "/v1/crane/compare",
-        with(json!([{"kind": "zv", "frequency": 0.0}])),
-        "/shapers/0/frequency",
+        with(json!([{"kind": "zv", "frequency_hz": 0.0}])),
+        "/shapers/0/frequency_hz",
     )
     .await;
     assert_422(

@@ -13,8 +13,19 @@ mod parse;
 pub use budget::{Budget, DEFAULT_MAX_STEPS, DEFAULT_TIME_LIMIT};
 pub use check::Check;
 pub use error::{ApiError, Violation};
-pub use output::{Columns, CsvOptions, Output, Rendered, Units, Verdict, MAX_PRECISION};
+pub use output::{
+    Columns, CsvOptions, Output, Rendered, TableChoice, Units, Verdict, MAX_PRECISION,
+};
 pub use parse::{parse_request, MAX_REPAIRS};
+
+/// The violations of a validation's result, for [`Endpoint::validate`]: those of an
+/// [`ApiError::Invalid`], none for success or any other error.
+pub fn violations_of<T>(result: Result<T, ApiError>) -> Vec<Violation> {
+    match result {
+        Err(ApiError::Invalid(v)) => v,
+        _ => Vec::new(),
+    }
+}
 
 use serde::{de::DeserializeOwned, Serialize};
 
@@ -132,7 +143,14 @@ pub fn render<E: Endpoint>(
             serde_json::to_string(response).map_err(|e| ApiError::Internal(e.to_string()))?
         }
         Format::Csv => {
-            E::csv_with(response, &output.csv).ok_or(ApiError::NotAcceptable { format: "csv" })?
+            E::csv_with(response, &output.csv).ok_or(match output.csv.table {
+                // A table this endpoint does not have: the parameter is wrong, not the format.
+                Some(t) => ApiError::invalid(
+                    "",
+                    format!("this endpoint has no `{}` table (the `table` parameter)", t.name()),
+                ),
+                None => ApiError::NotAcceptable { format: "csv" },
+            })?
         }
         Format::Svg => E::svg(response).ok_or(ApiError::NotAcceptable { format: "svg" })?,
     };

@@ -45,6 +45,38 @@ impl Columns {
     }
 }
 
+/// Which table of a response that has several (the `table` query parameter, `--table`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TableChoice {
+    /// Samples of the Nyquist curve (receptance).
+    Nyquist,
+    /// The impulse response in time (receptance/analyze).
+    Impulse,
+    /// The rightmost closed-loop roots (receptance).
+    Roots,
+}
+
+impl TableChoice {
+    /// Parse `nyquist`, `impulse` or `roots`.
+    pub fn parse(s: &str) -> Option<TableChoice> {
+        match s.to_ascii_lowercase().as_str() {
+            "nyquist" => Some(TableChoice::Nyquist),
+            "impulse" => Some(TableChoice::Impulse),
+            "roots" => Some(TableChoice::Roots),
+            _ => None,
+        }
+    }
+
+    /// The name as the parameter spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            TableChoice::Nyquist => "nyquist",
+            TableChoice::Impulse => "impulse",
+            TableChoice::Roots => "roots",
+        }
+    }
+}
+
 /// Largest `precision` accepted: 17 significant digits round-trip any `f64`.
 pub const MAX_PRECISION: usize = 17;
 
@@ -58,6 +90,8 @@ pub struct CsvOptions {
     pub units: Units,
     /// All columns or the command only.
     pub columns: Columns,
+    /// The table, for an endpoint with several; `None`: the endpoint's default table.
+    pub table: Option<TableChoice>,
 }
 
 /// How to render a response: the `format`, CSV options and `strict` query parameters (or the CLI's
@@ -121,6 +155,18 @@ impl Output {
             csv,
             strict,
         })
+    }
+}
+
+impl Output {
+    /// The `table` option (query parameter or `--table`); the error names the parameter.
+    pub fn with_table(mut self, table: Option<&str>) -> Result<Output, String> {
+        if let Some(t) = table {
+            self.csv.table = Some(TableChoice::parse(t).ok_or_else(|| {
+                format!("unknown table `{t}`: use nyquist, impulse or roots (the tables of receptance)")
+            })?);
+        }
+        Ok(self)
     }
 }
 

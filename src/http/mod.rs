@@ -230,7 +230,58 @@ fn api_router() -> OpenApiRouter<AppState> {
 
 /// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    api_router().split_for_parts().1
+    documented(api_router().split_for_parts().1)
+}
+
+/// The generated document completed: operation ids that say what they do (`crane_plan`, from
+/// the path), every request of `examples/` as a named example of its operation, and a `servers`
+/// entry (the default address of `tiptrack serve`).
+fn documented(mut doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
+    use utoipa::openapi::{example::ExampleBuilder, server::Server, RefOr};
+    for (path, item) in doc.paths.paths.iter_mut() {
+        let Some(endpoint) = path.strip_prefix("/v1/") else {
+            continue;
+        };
+        let id = endpoint
+            .replace(['{', '}'], "")
+            .replace(['/', '-'], "_");
+        if let Some(op) = item.get.as_mut() {
+            op.operation_id = Some(format!("get_{id}"));
+        }
+        let Some(op) = item.post.as_mut() else {
+            continue;
+        };
+        op.operation_id = Some(id);
+        let Some(RefOr::T(body)) = op.request_body.as_mut() else {
+            continue;
+        };
+        let Some(RefOr::T(content)) = body.content.get_mut("application/json") else {
+            continue;
+        };
+        for (name, text) in playground::EXAMPLES {
+            if playground::endpoint_of(name) != Some(endpoint) {
+                continue;
+            }
+            let Ok(value) = serde_json::from_str::<serde_json::Value>(text) else {
+                continue;
+            };
+            let stem = name.strip_suffix(".json").unwrap_or(name);
+            content.examples.insert(
+                stem.to_string(),
+                RefOr::T(
+                    ExampleBuilder::new()
+                        .summary(format!("examples/{name}"))
+                        .value(Some(value))
+                        .build(),
+                ),
+            );
+        }
+    }
+    doc.servers = Some(vec![Server::builder()
+        .url("http://127.0.0.1:8080")
+        .description(Some("`tiptrack serve` on its default address"))
+        .build()]);
+    doc
 }
 
 /// The application with default limits.
@@ -247,6 +298,7 @@ pub fn app_with(config: Config) -> Router {
 pub fn app_with_state(state: AppState) -> Router {
     let config = Arc::clone(&state.config);
     let (router, doc) = api_router().split_for_parts();
+    let doc = documented(doc);
     let router = router
         .route_layer(axum::middleware::from_fn_with_state(
             state.clone(),
@@ -285,6 +337,13 @@ pub fn app_with_state(state: AppState) -> Router {
                 .allow_origin(AllowOrigin::list(origins))
                 .allow_methods([axum::http::Method::GET, axum::http::Method::POST])
                 .allow_headers([header::CONTENT_TYPE, header::AUTHORIZATION, header::ACCEPT])
+                // The verdict travels with the table: a browser client may read it.
+                .expose_headers([
+                    header::HeaderName::from_static(WITHIN_LIMITS),
+                    header::HeaderName::from_static(MAX_TRACKING_ERROR),
+                    header::HeaderName::from_static(VIOLATIONS),
+                    header::HeaderName::from_static(WARNINGS),
+                ])
                 .max_age(Duration::from_secs(600)),
         )
     };
@@ -372,6 +431,28 @@ pub enum FormatParam {
     Svg,
 }
 
+/// A table named by the `table` query parameter (the receptance endpoints have several).
+#[derive(Debug, Clone, Copy, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum TableParam {
+    /// The Nyquist samples.
+    Nyquist,
+    /// The impulse response (receptance/analyze).
+    Impulse,
+    /// The rightmost closed-loop roots.
+    Roots,
+}
+
+impl TableParam {
+    fn as_str(self) -> &'static str {
+        match self {
+            TableParam::Nyquist => "nyquist",
+            TableParam::Impulse => "impulse",
+            TableParam::Roots => "roots",
+        }
+    }
+}
+
 /// Output options by query parameter (`format` wins over the `Accept` header). See
 /// `docs/api.md` for the CSV conventions and the verdict headers.
 #[derive(Debug, Deserialize, IntoParams)]
@@ -390,6 +471,10 @@ pub struct FormatQuery {
     pub units: Option<String>,
     /// CSV: digits after the decimal point, 0 to 17; default the shortest round-trip form.
     pub precision: Option<String>,
+    /// CSV of an endpoint with several tables (receptance): `nyquist` (default), `impulse`
+    /// (analyze) or `roots`.
+    #[param(inline)]
+    pub table: Option<TableParam>,
 }
 
 fn negotiate(query: &FormatQuery, headers: &HeaderMap) -> Result<Format, ApiError> {
@@ -528,6 +613,7 @@ pub async fn compute<E: Endpoint>(
                 q.precision.as_deref(),
                 q.strict.as_deref(),
             )
+            .and_then(|o| o.with_table(q.table.map(TableParam::as_str)))
             .map_err(|e| ApiError::invalid("", e))
         }) {
         Ok(o) => o,

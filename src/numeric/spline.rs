@@ -70,6 +70,17 @@ impl CubicSpline {
         }
     }
 
+    /// The cubic of each interval `i`, `[c0, c1, c2, c3]` with `y = c0 + c1 u + c2 u^2 + c3 u^3`
+    /// and `u = t - t_i` in `[0, step]`.
+    pub fn pieces(&self) -> &[[f64; 4]] {
+        &self.coef
+    }
+
+    /// Knot spacing (s).
+    pub fn step(&self) -> f64 {
+        self.h
+    }
+
     /// Acceleration only at `t` (zero outside the knots' span).
     #[inline]
     pub fn acceleration(&self, t: f64) -> f64 {

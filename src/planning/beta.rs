@@ -6,14 +6,17 @@
 //! of RK4's stability boundary of 2.8 on the imaginary axis, so that the fast mode is also integrated
 //! *accurately*); `|lambda|` grows monotonically with beta, so the bound is found by bisection. For the
 //! Table 10 crane at 1 ms this gives beta = 0.99996 (the thesis uses 0.9999, `step |lambda| = 0.32`).
-//! When `limits` are given and the plan at that bound exceeds them, beta is lowered: a scan down a
+//! With `nyquist_fraction` the bound is also `output_step |lambda| <= nyquist_fraction pi`, so that
+//! the internal dynamics is resolved by the points a controller receives (see `docs/api.md`).
+//! When `limits` are given and the motion executed from the plan's points at `output_step`
+//! ([`Peaks::executed`]) exceeds them at that bound, beta is lowered: a scan down a
 //! grid in `-log10(1 - beta)` (steps of 0.1) finds the largest grid value whose plan respects the
 //! peak platform speed and acceleration (the peaks are not monotone in beta: on the rhombus of
 //! test 3 they are 5.9, 17, 8.0, 17 and 44 m/s^2 at beta = 0.9, 0.95, 0.99, 0.999, 0.9999), refined
 //! by five bisections. If no beta >= 0.9 does, beta = 0.9 is used and the response says which
 //! limits are exceeded (the tracking error grows roughly as `1 - beta`).
 
-use super::{internal_dynamics_poles, plan_on, CranePlan, PlanningError};
+use super::{internal_dynamics_poles, plan_on, CranePlan, Limits, Peaks, PlanningError};
 use crate::cancel::Cancel;
 use crate::model::Crane;
 use crate::motion::{Reference, ReferenceTable};
@@ -44,42 +47,22 @@ pub enum BetaRule {
     Limits,
     /// The limits could not be met for any beta >= 0.9; beta = 0.9.
     LimitsUnmet,
+    /// Lowered from the integrator's bound so that the fastest internal-dynamics pole stays
+    /// below the requested fraction of the Nyquist frequency of `output_step`.
+    Nyquist,
 }
 
-/// Platform limits a plan should respect.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Limits {
-    /// Max platform speed (norm of the planar velocity) [m/s].
-    pub platform_speed: Option<f64>,
-    /// Max platform acceleration (norm) [m/s^2].
-    pub platform_acceleration: Option<f64>,
-}
-
-impl Limits {
-    /// Whether `plan` respects the limits.
-    pub fn respected_by(&self, plan: &CranePlan) -> bool {
-        self.platform_speed.is_none_or(|v| plan.peak_speed <= v)
-            && self
-                .platform_acceleration
-                .is_none_or(|a| plan.peak_acceleration <= a)
-    }
-
-    /// The limits that peaks `speed` (m/s) and `acceleration` (m/s^2) exceed, in words with the
-    /// values (empty when both are respected).
-    pub fn violations(&self, speed: f64, acceleration: f64) -> Vec<String> {
-        let mut out = Vec::new();
-        if let Some(v) = self.platform_speed.filter(|v| speed > *v) {
-            out.push(format!(
-                "peak platform speed {speed:.4} m/s exceeds the limit {v} m/s"
-            ));
-        }
-        if let Some(a) = self.platform_acceleration.filter(|a| acceleration > *a) {
-            out.push(format!(
-                "peak platform acceleration {acceleration:.4} m/s^2 exceeds the limit {a} m/s^2"
-            ));
-        }
-        out
-    }
+/// The limits and sampling of the automatic beta: the platform limits, held by the motion
+/// executed from every `ratio`-th point, and an optional bound relative to the Nyquist frequency
+/// of that output step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BetaBounds {
+    /// Platform limits.
+    pub limits: Limits,
+    /// `output_step / step` (the limits are checked on the motion executed at `output_step`).
+    pub ratio: usize,
+    /// When given, `|lambda| <= nyquist_fraction * pi / output_step` for every pole.
+    pub nyquist_fraction: Option<f64>,
 }
 
 /// The outcome of the beta choice, with the plan computed at that beta.
@@ -135,17 +118,31 @@ pub fn choose_beta(
     step: f64,
     n_steps: usize,
     margin: f64,
-    limits: &Limits,
+    bounds: &BetaBounds,
     cancel: &Cancel,
 ) -> Result<BetaChoice, PlanningError> {
-    let bound = integrator_bound(crane, step, margin).ok_or(PlanningError::StepTooLarge)?;
+    let integrator = integrator_bound(crane, step, margin).ok_or(PlanningError::StepTooLarge)?;
+    // The Nyquist bound is the integrator's rule at the output step: `output_step |lambda| <=
+    // fraction pi` (`None`, a pole above it for every beta, is the smallest beta tried).
+    let ratio = bounds.ratio.max(1);
+    let output_step = step * ratio as f64;
+    let nyquist = bounds.nyquist_fraction.map(|f| {
+        integrator_bound(crane, output_step, f * std::f64::consts::PI)
+            .map_or(BETA_FLOOR, |b| b.max(BETA_FLOOR))
+    });
+    let (bound, top_rule) = match nyquist {
+        Some(n) if n < integrator => (n, BetaRule::Nyquist),
+        _ => (integrator, BetaRule::Integrator),
+    };
+    let limits = &bounds.limits;
+    let respected = |p: &CranePlan| limits.respected(&Peaks::executed(p, ratio));
     let top = plan_on(crane, reference, table, bound, step, n_steps, cancel)?;
-    if limits.respected_by(&top) {
+    if respected(&top) {
         return Ok(BetaChoice {
             plan: top,
             beta: bound,
-            rule: BetaRule::Integrator,
-            integrator_bound: bound,
+            rule: top_rule,
+            integrator_bound: integrator,
         });
     }
     // The peaks are not monotone in beta (see the module docs): scan down a grid in
@@ -161,7 +158,7 @@ pub fn choose_beta(
         }
         s = (s - LIMIT_SCAN_STEP).max(s_floor);
         let p = plan_on(crane, reference, table, beta_of(s), step, n_steps, cancel)?;
-        if limits.respected_by(&p) {
+        if respected(&p) {
             break Some((s, p));
         }
         hi = s;
@@ -172,13 +169,13 @@ pub fn choose_beta(
             plan: floor,
             beta: BETA_FLOOR,
             rule: BetaRule::LimitsUnmet,
-            integrator_bound: bound,
+            integrator_bound: integrator,
         });
     };
     for _ in 0..LIMIT_BISECTIONS {
         let mid = 0.5 * (lo + hi);
         let p = plan_on(crane, reference, table, beta_of(mid), step, n_steps, cancel)?;
-        if limits.respected_by(&p) {
+        if respected(&p) {
             lo = mid;
             best = p;
         } else {
@@ -189,32 +186,13 @@ pub fn choose_beta(
         plan: best,
         beta: beta_of(lo),
         rule: BetaRule::Limits,
-        integrator_bound: bound,
+        integrator_bound: integrator,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn violations_name_each_exceeded_limit_with_its_value() {
-        let none = Limits::default();
-        assert!(none.violations(1e9, 1e9).is_empty());
-        let l = Limits {
-            platform_speed: Some(1.0),
-            platform_acceleration: Some(2.0),
-        };
-        assert!(l.violations(1.0, 2.0).is_empty());
-        let v = l.violations(1.5, 2.5);
-        assert_eq!(v.len(), 2);
-        assert!(
-            v[0].contains("speed 1.5000 m/s exceeds the limit 1 m/s"),
-            "{v:?}"
-        );
-        assert!(v[1].contains("acceleration 2.5000 m/s^2 exceeds the limit 2 m/s^2"));
-        assert_eq!(l.violations(0.5, 3.0).len(), 1);
-    }
 
     #[test]
     fn integrator_bound_meets_the_margin() {

@@ -21,12 +21,14 @@
 mod beta;
 mod error;
 mod kernel;
+mod peaks;
 mod verify;
 
 pub use beta::{
-    choose_beta, integrator_bound, rk4_ratio, BetaChoice, BetaRule, Limits, DEFAULT_RK4_MARGIN,
-    MAX_LIMIT_PLANS,
+    choose_beta, integrator_bound, rk4_ratio, BetaBounds, BetaChoice, BetaRule,
+    DEFAULT_RK4_MARGIN, MAX_LIMIT_PLANS,
 };
+pub use peaks::{LimitViolation, Limits, Peaks};
 pub use error::PlanningError;
 pub use verify::{
     check_integrable, plan_and_verify, verify_positions, Grid, PlanSpec, Verified, VerifiedPlan,
@@ -85,6 +87,28 @@ pub fn internal_dynamics_poles(crane: &Crane, beta: f64) -> Vec<Complex<f64>> {
         ]
     };
     vec![pair[0], pair[1], pair[0], pair[1]]
+}
+
+/// Nyquist frequency of sampling at `output_step` (rad/s): `pi / output_step`.
+pub fn nyquist_frequency(output_step: f64) -> f64 {
+    std::f64::consts::PI / output_step
+}
+
+/// A warning when the fastest internal-dynamics pole at `beta` lies above the Nyquist frequency
+/// of `output_step` (its natural frequency `|lambda|` against `pi / output_step`): the points a
+/// controller receives then alias the internal dynamics (consecutive acceleration samples jump),
+/// and the motion it executes from them is not the one planned at `step`.
+pub fn aliasing_warning(crane: &Crane, beta: f64, output_step: f64) -> Option<String> {
+    let fastest = internal_dynamics_poles(crane, beta)
+        .iter()
+        .map(|p| p.norm())
+        .fold(0.0, f64::max);
+    let nyquist = nyquist_frequency(output_step);
+    (fastest > nyquist).then(|| {
+        format!(
+            "aliasing: the fastest internal-dynamics pole ({fastest:.1} rad/s at beta = {beta}) lies above the Nyquist frequency of output_step ({nyquist:.1} rad/s at {output_step} s); the sampled platform acceleration is aliased and the executed motion differs from the plan at step (see metrics against metrics_at_step; nyquist_fraction lowers the automatic beta)"
+        )
+    })
 }
 
 /// Integrate Eq. 151 by RK4 at `step` over `n_steps` steps and build the platform plan (Eq. 152-153).

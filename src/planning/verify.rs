@@ -6,8 +6,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::OnceLock;
 
 use super::{
-    choose_beta, integrator_bound, internal_dynamics_poles, plan_on, reference_table, BetaRule,
-    CranePlan, Limits, PlanningError, DEFAULT_RK4_MARGIN,
+    choose_beta, integrator_bound, internal_dynamics_poles, plan_on, reference_table, BetaBounds,
+    BetaRule, CranePlan, Limits, PlanningError, DEFAULT_RK4_MARGIN,
 };
 use crate::cancel::Cancel;
 use crate::model::Crane;
@@ -167,6 +167,9 @@ pub struct PlanSpec {
     pub rk4_margin: f64,
     /// Platform limits of the automatic beta.
     pub limits: Limits,
+    /// Fraction of the Nyquist frequency of `output_step` that the automatic beta keeps the
+    /// fastest internal-dynamics pole below; `None`: no such bound.
+    pub nyquist_fraction: Option<f64>,
     /// The grid.
     pub grid: Grid,
 }
@@ -174,9 +177,7 @@ pub struct PlanSpec {
 impl PlanSpec {
     /// Plans the beta choice may compute (1, or the limit search's worst case).
     pub fn plans(&self) -> usize {
-        if self.beta.is_none()
-            && (self.limits.platform_speed.is_some() || self.limits.platform_acceleration.is_some())
-        {
+        if self.beta.is_none() && self.limits.any() {
             super::MAX_LIMIT_PLANS
         } else {
             1
@@ -238,7 +239,11 @@ pub fn plan_and_verify(
                 grid.step,
                 grid.n_steps,
                 spec.rk4_margin,
-                &spec.limits,
+                &BetaBounds {
+                    limits: spec.limits,
+                    ratio: grid.ratio,
+                    nyquist_fraction: spec.nyquist_fraction,
+                },
                 cancel,
             )?;
             (c.plan, c.beta, c.rule, Some(c.integrator_bound))

@@ -368,7 +368,7 @@ pub(crate) fn crane_shaper(
     let kind: ShaperKind = spec.kind.into();
     let mut ok = true;
     if let Some(f) = spec.frequency {
-        ok &= frequency_ok(c, &format!("{ptr}/frequency"), f);
+        ok &= frequency_ok(c, &format!("{ptr}/frequency_hz"), f);
     }
     if let Some(z) = spec.damping_ratio {
         ok &= c.finite(&format!("{ptr}/damping_ratio"), z);
@@ -422,15 +422,33 @@ pub(crate) fn crane_shaper(
 /// Validate the platform limits (`/limits`).
 pub(crate) fn limits_from_wire(w: Option<LimitsWire>, c: &mut Check) -> Limits {
     let lw = w.unwrap_or_default();
-    if let Some(v) = lw.platform_speed {
-        c.positive("/limits/platform_speed", v);
+    let norms = [
+        ("platform_speed", lw.platform_speed),
+        ("platform_acceleration", lw.platform_acceleration),
+        ("platform_jerk", lw.platform_jerk),
+    ];
+    for (name, v) in norms {
+        if let Some(v) = v {
+            c.positive(&format!("/limits/{name}"), v);
+        }
     }
-    if let Some(a) = lw.platform_acceleration {
-        c.positive("/limits/platform_acceleration", a);
+    let axes = [
+        ("max_velocity", lw.max_velocity),
+        ("max_acceleration", lw.max_acceleration),
+        ("max_jerk", lw.max_jerk),
+    ];
+    for (name, v) in axes {
+        for (i, b) in v.iter().flatten().enumerate() {
+            c.positive(&format!("/limits/{name}/{i}"), *b);
+        }
     }
     Limits {
         platform_speed: lw.platform_speed,
         platform_acceleration: lw.platform_acceleration,
+        platform_jerk: lw.platform_jerk,
+        max_velocity: lw.max_velocity,
+        max_acceleration: lw.max_acceleration,
+        max_jerk: lw.max_jerk,
     }
 }
 
@@ -456,6 +474,7 @@ pub(crate) fn plan_inputs(
     limits: Option<LimitsWire>,
     rk4_margin: Option<f64>,
     verification_substeps: Option<u32>,
+    nyquist_fraction: Option<f64>,
 ) -> Result<PlanInputs, ApiError> {
     let mut c = Check::new();
     let crane = crane_from_wire(crane, "/crane", &mut c);
@@ -477,6 +496,18 @@ pub(crate) fn plan_inputs(
     if let Some(b) = beta {
         c.open_interval("/beta", b, 0.0, 1.0);
     }
+    if let Some(f) = nyquist_fraction {
+        c.require(
+            f.is_finite() && f > 0.0 && f <= 1.0,
+            "/nyquist_fraction",
+            "must lie in (0, 1]",
+        );
+        c.require(
+            beta.is_none(),
+            "/nyquist_fraction",
+            "bounds the automatic beta: give it or beta, not both",
+        );
+    }
     c.finish()?;
     match (crane, reference, grid) {
         (Some(crane), Some(reference), Some(grid)) => Ok(PlanInputs {
@@ -486,6 +517,7 @@ pub(crate) fn plan_inputs(
                 beta,
                 rk4_margin: margin,
                 limits,
+                nyquist_fraction,
                 grid,
             },
         }),
@@ -631,6 +663,7 @@ mod tests {
             None,
             None,
             None,
+            None,
         )
         .unwrap();
         let g = ok.spec.grid;
@@ -645,16 +678,20 @@ mod tests {
             Some(0.0165),
             Some(LimitsWire {
                 platform_speed: Some(-1.0),
-                platform_acceleration: None,
+                max_jerk: Some([1.0, 0.0]),
+                ..Default::default()
             }),
             Some(3.0),
             Some(0),
+            Some(0.5),
         );
         let p = pointers(bad.err().unwrap());
         for want in [
             "/verification_substeps",
             "/rk4_margin",
             "/limits/platform_speed",
+            "/limits/max_jerk/1",
+            "/nyquist_fraction",
             "/beta",
         ] {
             assert!(p.iter().any(|x| x == want), "{want} missing from {p:?}");

@@ -16,7 +16,7 @@ pub(crate) use convert::reference_from_wire;
 use std::f64::consts::PI;
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::contract::{ApiError, Budget, CsvOptions, Endpoint, Verdict};
+use crate::contract::{violations_of, ApiError, Budget, CsvOptions, Endpoint, Verdict, Violation};
 use crate::http::shapers::impulses_wire;
 use crate::http::shapers::wire::ShaperKindWire;
 use crate::planning::{self, BetaRule};
@@ -61,6 +61,7 @@ fn plan_response(inputs: PlanInputs, budget: &Budget) -> Result<PlanResponse, Ap
                 BetaRule::Integrator => "integrator",
                 BetaRule::Limits => "limits",
                 BetaRule::LimitsUnmet => "limits_unmet",
+                BetaRule::Nyquist => "nyquist",
             }
             .into(),
             beta_integrator_bound: vp.integrator_bound,
@@ -71,6 +72,11 @@ fn plan_response(inputs: PlanInputs, budget: &Budget) -> Result<PlanResponse, Ap
             verification_step: grid.verification_step(),
             reconstruction: RECONSTRUCTION.into(),
             end_time: grid.end_time,
+            nyquist_frequency_rad_s: planning::nyquist_frequency(grid.output_step),
+            nyquist_fraction: spec.nyquist_fraction,
+            warnings: planning::aliasing_warning(&crane, vp.beta, grid.output_step)
+                .into_iter()
+                .collect(),
         },
         metrics: s.metrics,
         metrics_at_step: s.metrics_at_step,
@@ -86,6 +92,21 @@ impl Endpoint for PlanEndpoint {
     type Request = PlanRequest;
     type Response = PlanResponse;
 
+    fn validate(req: &PlanRequest) -> Vec<Violation> {
+        violations_of(convert::plan_inputs(
+            &req.crane,
+            &req.path,
+            &req.timing,
+            req.beta,
+            req.step,
+            req.output_step,
+            req.limits,
+            req.rk4_margin,
+            req.verification_substeps,
+            req.nyquist_fraction,
+        ))
+    }
+
     fn compute(req: PlanRequest, budget: &Budget) -> Result<PlanResponse, ApiError> {
         let inputs = convert::plan_inputs(
             &req.crane,
@@ -97,6 +118,7 @@ impl Endpoint for PlanEndpoint {
             req.limits,
             req.rk4_margin,
             req.verification_substeps,
+            req.nyquist_fraction,
         )?;
         plan_response(inputs, budget)
     }
@@ -119,7 +141,7 @@ impl Endpoint for PlanEndpoint {
     }
 
     fn verdict(r: &PlanResponse) -> Option<Verdict> {
-        Some(render::verdict(&r.metrics))
+        Some(render::verdict(&r.metrics, &r.settings.warnings))
     }
 
     fn svg(r: &PlanResponse) -> Option<String> {
@@ -188,6 +210,20 @@ impl Endpoint for ShapeEndpoint {
     type Request = ShapeRequest;
     type Response = ShapeResponse;
 
+    fn validate(req: &ShapeRequest) -> Vec<Violation> {
+        violations_of(convert::shape_inputs(
+            &req.crane,
+            &req.path,
+            &req.timing,
+            &req.shaper,
+            "/shaper",
+            req.step,
+            req.output_step,
+            req.limits,
+            req.verification_substeps,
+        ))
+    }
+
     fn compute(req: ShapeRequest, budget: &Budget) -> Result<ShapeResponse, ApiError> {
         let inputs = convert::shape_inputs(
             &req.crane,
@@ -221,7 +257,7 @@ impl Endpoint for ShapeEndpoint {
     }
 
     fn verdict(r: &ShapeResponse) -> Option<Verdict> {
-        Some(render::verdict(&r.metrics))
+        Some(render::verdict(&r.metrics, &[]))
     }
 
     fn svg(r: &ShapeResponse) -> Option<String> {
@@ -244,6 +280,33 @@ impl Endpoint for CompareEndpoint {
     const NAME: &'static str = "crane/compare";
     type Request = CompareRequest;
     type Response = CompareResponse;
+
+    fn validate(req: &CompareRequest) -> Vec<Violation> {
+        let mut v = violations_of(convert::plan_inputs(
+            &req.crane,
+            &req.path,
+            &req.timing,
+            req.beta,
+            req.step,
+            req.output_step,
+            req.limits,
+            req.rk4_margin,
+            req.verification_substeps,
+            req.nyquist_fraction,
+        ));
+        let mut c = crate::contract::Check::new();
+        if let Some(crane) = convert::crane_from_wire(&req.crane, "/crane", &mut c) {
+            for (i, s) in req.shapers.iter().flatten().enumerate().take(MAX_COMPARED) {
+                convert::crane_shaper(s, &crane, &format!("/shapers/{i}"), &mut c);
+            }
+        }
+        for x in violations_of(c.finish()) {
+            if !v.contains(&x) {
+                v.push(x);
+            }
+        }
+        v
+    }
 
     fn compute(req: CompareRequest, budget: &Budget) -> Result<CompareResponse, ApiError> {
         let spec_of = |kind| ShaperSpecWire {
@@ -302,6 +365,7 @@ impl Endpoint for CompareEndpoint {
             req.limits,
             req.rk4_margin,
             req.verification_substeps,
+            req.nyquist_fraction,
         )?;
         let plan = plan_response(inputs, budget)?;
         let mut methods = vec![CompareEntry {
@@ -344,7 +408,11 @@ impl Endpoint for CompareEndpoint {
     }
 
     fn csv(r: &CompareResponse) -> Option<String> {
-        Some(render::compare_csv(r))
+        Self::csv_with(r, &CsvOptions::default())
+    }
+
+    fn csv_with(r: &CompareResponse, options: &CsvOptions) -> Option<String> {
+        Some(render::compare_csv(r, options))
     }
 
     fn svg(r: &CompareResponse) -> Option<String> {

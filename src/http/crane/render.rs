@@ -6,7 +6,7 @@ use super::wire::{
 };
 use crate::contract::{CsvOptions, Verdict};
 use crate::http::csv::{Quantity, Table};
-use crate::planning::{CranePlan, Grid, Limits, Verified};
+use crate::planning::{CranePlan, Grid, Limits, Peaks, Verified};
 use crate::plot::{self, Chart, Series, Style};
 use crate::sim::{CraneMetrics, SwingSimulation};
 
@@ -40,9 +40,16 @@ fn simulated_at_output(sim: &SwingSimulation, grid: &Grid) -> XySeries {
     }
 }
 
-/// Metrics on the wire, with the plan's peaks and the limit check.
-pub(crate) fn metrics_wire(m: &CraneMetrics, plan: &CranePlan, limits: &Limits) -> MetricsWire {
-    let violations = limits.violations(plan.peak_speed, plan.peak_acceleration);
+/// Metrics on the wire, with the peaks of the motion executed from every `ratio`-th point of
+/// `plan` (the motion the verification simulated) and the limit check on them.
+pub(crate) fn metrics_wire(
+    m: &CraneMetrics,
+    plan: &CranePlan,
+    ratio: usize,
+    limits: &Limits,
+) -> MetricsWire {
+    let peaks = Peaks::executed(plan, ratio);
+    let violations = limits.violations(&peaks);
     MetricsWire {
         max_tracking_error: m.max_tracking_error,
         rms_tracking_error: m.rms_tracking_error,
@@ -52,11 +59,16 @@ pub(crate) fn metrics_wire(m: &CraneMetrics, plan: &CranePlan, limits: &Limits) 
         rms_contour_error: m.rms_contour_error,
         residual_swing: m.residual_swing,
         residual_swing_angle: m.residual_swing_angle,
-        peak_platform_speed: plan.peak_speed,
-        peak_platform_acceleration: plan.peak_acceleration,
+        peak_platform_speed: peaks.speed,
+        peak_platform_acceleration: peaks.acceleration,
+        peak_platform_jerk: peaks.jerk,
+        peak_platform_velocity_xy: peaks.velocity_xy,
+        peak_platform_acceleration_xy: peaks.acceleration_xy,
+        peak_platform_jerk_xy: peaks.jerk_xy,
         peak_force: plan.peak_force,
         within_limits: violations.is_empty(),
-        limit_violations: violations,
+        limit_violations: violations.iter().map(|v| v.message.clone()).collect(),
+        violated_limits: violations.iter().map(|v| v.limit.to_string()).collect(),
     }
 }
 
@@ -92,8 +104,8 @@ pub(crate) fn crane_series(
             x: decimate(&f[0], r, |v| v),
             y: decimate(&f[1], r, |v| v),
         }),
-        metrics: metrics_wire(&v.metrics, plan, limits),
-        metrics_at_step: metrics_wire(&v.metrics_at_step, plan, limits),
+        metrics: metrics_wire(&v.metrics, plan, grid.ratio, limits),
+        metrics_at_step: metrics_wire(&v.metrics_at_step, plan, 1, limits),
     }
 }
 
@@ -135,28 +147,14 @@ pub(crate) fn series_csv(r: CsvColumns<'_>, options: &CsvOptions) -> String {
     t.finish()
 }
 
-/// The verdict of a crane response: its limit check and tracking error, for the headers.
-pub(crate) fn verdict(m: &MetricsWire) -> Verdict {
+/// The verdict of a crane response: its limit check, tracking error and warnings, for the headers.
+pub(crate) fn verdict(m: &MetricsWire, warnings: &[String]) -> Verdict {
     Verdict {
         within_limits: m.within_limits,
         max_tracking_error: Some(m.max_tracking_error),
-        // The limit's field name, from the sentence `Limits::violations` writes.
-        violations: m
-            .limit_violations
-            .iter()
-            .map(|s| {
-                let name = if s.contains("platform speed") {
-                    "platform_speed"
-                } else if s.contains("platform acceleration") {
-                    "platform_acceleration"
-                } else {
-                    "limits"
-                };
-                name.to_string()
-            })
-            .collect(),
+        violations: m.violated_limits.clone(),
         violation_details: m.limit_violations.clone(),
-        warnings: Vec::new(),
+        warnings: warnings.to_vec(),
     }
 }
 
@@ -216,28 +214,58 @@ pub(crate) fn crane_paths_svg(
     )
 }
 
-/// The comparison's metrics side by side, one row per method, in millimetres as the thesis's tables.
-pub(crate) fn compare_csv(r: &CompareResponse) -> String {
-    use std::fmt::Write;
-    let mut s = String::from(
-        "method,delay_s,rms_tracking_x_mm,rms_tracking_y_mm,max_tracking_mm,rms_contour_mm,max_contour_mm,residual_swing_mm,peak_platform_speed,peak_platform_acceleration\n",
-    );
+/// The comparison's metrics side by side, one row per method: the names of the JSON's fields
+/// (`methods[i].metrics`, per-axis fields with `_x`, `_y`) with their unit; errors in
+/// millimetres as the thesis's tables (or `units=mm` for the peaks too). Numbers as the point
+/// tables write them (`precision` applies).
+pub(crate) fn compare_csv(r: &CompareResponse, options: &CsvOptions) -> String {
+    use crate::http::csv::{write_fixed, write_number};
+    let mm = options.units == crate::contract::Units::Millimetre;
+    let (len, len_unit) = if mm { (1e3, "mm") } else { (1.0, "m") };
+    let header = [
+        "method".to_string(),
+        "delay_s".into(),
+        "beta".into(),
+        "rms_tracking_error_x_mm".into(),
+        "rms_tracking_error_y_mm".into(),
+        "max_tracking_error_mm".into(),
+        "rms_contour_error_mm".into(),
+        "max_contour_error_mm".into(),
+        "residual_swing_mm".into(),
+        format!("peak_platform_speed_{len_unit}_s"),
+        format!("peak_platform_acceleration_{len_unit}_s2"),
+        format!("peak_platform_jerk_{len_unit}_s3"),
+        "within_limits".into(),
+    ];
+    let mut s = header.join(",");
+    s.push('\n');
     for m in &r.methods {
         let k = &m.metrics;
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{},{},{},{},{}",
-            m.method,
+        s.push_str(&m.method);
+        let values = [
             m.delay,
+            m.beta.unwrap_or(f64::NAN),
             1e3 * k.rms_tracking_error_xy[0],
             1e3 * k.rms_tracking_error_xy[1],
             1e3 * k.max_tracking_error,
             1e3 * k.rms_contour_error,
             1e3 * k.max_contour_error,
             1e3 * k.residual_swing,
-            k.peak_platform_speed,
-            k.peak_platform_acceleration
-        );
+            len * k.peak_platform_speed,
+            len * k.peak_platform_acceleration,
+            len * k.peak_platform_jerk,
+        ];
+        for v in values {
+            s.push(',');
+            // No beta (a shaper): an empty cell.
+            if v.is_finite() {
+                match options.precision {
+                    Some(p) => write_fixed(&mut s, v, p),
+                    None => write_number(&mut s, v),
+                }
+            }
+        }
+        s.push_str(if k.within_limits { ",true\n" } else { ",false\n" });
     }
     s
 }
@@ -318,7 +346,7 @@ mod tests {
         };
         let limits = Limits {
             platform_speed: Some(2.0),
-            platform_acceleration: None,
+            ..Default::default()
         };
         let s = crane_series(&plan, &v, &grid, &limits);
         assert_eq!(s.t, [0.0, 1.0, 2.0]);
@@ -343,7 +371,7 @@ mod tests {
         let command = CsvOptions {
             columns: crate::contract::Columns::Command,
             units: crate::contract::Units::Millimetre,
-            precision: None,
+            ..Default::default()
         };
         let csv = series_csv(columns, &command);
         let lines: Vec<&str> = csv.lines().collect();

@@ -156,9 +156,14 @@ pub struct TimingWire {
     pub hold: f64,
 }
 
-/// Platform limits: the automatic beta respects them, and `metrics.within_limits` says whether the plan does.
+/// Platform limits, held by the motion a controller executes from the points at `output_step`
+/// (the clamped cubic spline the verification simulates): the automatic beta respects them, and
+/// `metrics.within_limits` says whether the plan does. Norms of the planar motion and, in
+/// Ruckig's convention, per-axis bounds `[x, y]` (symmetric: `|v_x| <= max_velocity[0]`); any
+/// combination.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, Default)]
 #[serde(deny_unknown_fields)]
+#[schema(example = json!({"platform_speed": 1.5, "max_acceleration": [12.0, 12.0], "max_jerk": [2000.0, 2000.0]}))]
 pub struct LimitsWire {
     /// Max platform speed (norm of the planar velocity) (m/s).
     #[serde(default)]
@@ -166,6 +171,18 @@ pub struct LimitsWire {
     /// Max platform acceleration (norm) (m/s^2).
     #[serde(default)]
     pub platform_acceleration: Option<f64>,
+    /// Max platform jerk (norm) (m/s^3).
+    #[serde(default)]
+    pub platform_jerk: Option<f64>,
+    /// Max platform velocity per axis, `[x, y]` (m/s) (Ruckig's `max_velocity`).
+    #[serde(default)]
+    pub max_velocity: Option<[f64; 2]>,
+    /// Max platform acceleration per axis, `[x, y]` (m/s^2) (Ruckig's `max_acceleration`).
+    #[serde(default)]
+    pub max_acceleration: Option<[f64; 2]>,
+    /// Max platform jerk per axis, `[x, y]` (m/s^3) (Ruckig's `max_jerk`).
+    #[serde(default)]
+    pub max_jerk: Option<[f64; 2]>,
 }
 
 /// A crane planning request (the fixed contract of DESIGN.md).
@@ -206,6 +223,12 @@ pub struct PlanRequest {
     /// RK4 substeps per `step` of the verification simulation; default 2.
     #[serde(default)]
     pub verification_substeps: Option<u32>,
+    /// For the automatic beta: keep the fastest internal-dynamics pole below this fraction of
+    /// the Nyquist frequency of `output_step` (`|lambda| <= nyquist_fraction pi / output_step`),
+    /// so that the points a controller receives resolve the internal dynamics; in (0, 1], e.g.
+    /// 0.5. Default none (the thesis's rule). See `docs/api.md`.
+    #[serde(default)]
+    pub nyquist_fraction: Option<f64>,
 }
 
 fn default_step() -> f64 {
@@ -257,7 +280,10 @@ pub struct ForceSeries {
     /// y (N).
     pub y: Vec<f64>,
 }
-/// What the verification simulation measured (metres, radians) and the plan's peaks.
+/// What the verification simulation measured (metres, radians) and the peaks of the platform
+/// motion it simulated: in `metrics` the motion executed from the points at `output_step`, in
+/// `metrics_at_step` the one through every point at `step` (clamped cubic splines, as
+/// `settings.reconstruction` says).
 #[derive(Debug, Clone, Serialize, ToSchema, Default)]
 pub struct MetricsWire {
     /// Max |load - reference| (m).
@@ -280,12 +306,22 @@ pub struct MetricsWire {
     pub peak_platform_speed: f64,
     /// Peak platform acceleration (norm) (m/s^2).
     pub peak_platform_acceleration: f64,
+    /// Peak platform jerk (norm) (m/s^3).
+    pub peak_platform_jerk: f64,
+    /// Peak platform `|v|` per axis, x and y (m/s).
+    pub peak_platform_velocity_xy: [f64; 2],
+    /// Peak platform `|a|` per axis, x and y (m/s^2).
+    pub peak_platform_acceleration_xy: [f64; 2],
+    /// Peak platform `|j|` per axis, x and y (m/s^3).
+    pub peak_platform_jerk_xy: [f64; 2],
     /// Peak platform force (norm) (N); null without platform masses.
     pub peak_force: Option<f64>,
     /// Whether the plan respects the requested `limits` (true without limits).
     pub within_limits: bool,
     /// Which limits are exceeded, with the values.
     pub limit_violations: Vec<String>,
+    /// The field names of `limits` exceeded, one per entry of `limit_violations`.
+    pub violated_limits: Vec<String>,
 }
 
 /// Settings actually used, so that the result can be reproduced.
@@ -312,6 +348,13 @@ pub struct PlanSettings {
     pub reconstruction: String,
     /// End of the returned series (s) (the trajectory's end rounded up to a whole output step).
     pub end_time: f64,
+    /// Nyquist frequency of `output_step`, `pi / output_step` (rad/s).
+    pub nyquist_frequency_rad_s: f64,
+    /// `nyquist_fraction` of the request (null: no bound on the automatic beta).
+    pub nyquist_fraction: Option<f64>,
+    /// Warnings that do not fail the limits (also in the `Tiptrack-Warnings` header): an
+    /// internal-dynamics pole above the Nyquist frequency of `output_step`.
+    pub warnings: Vec<String>,
 }
 
 /// A crane plan (the fixed contract of DESIGN.md). Every series is sampled at `output_step`.
@@ -347,8 +390,8 @@ pub struct PlanResponse {
 pub struct ShaperSpecWire {
     /// Shaper family (`unshaped` sends the load reference itself to the platform).
     pub kind: ShaperKindWire,
-    /// Design frequency (Hz); default `sqrt(g / h) / (2 pi)`.
-    #[serde(default)]
+    /// Design frequency (Hz); default `sqrt(g / h) / (2 pi)`. `frequency` is accepted as an alias.
+    #[serde(default, rename = "frequency_hz", alias = "frequency")]
     pub frequency: Option<f64>,
     /// Design damping ratio; default `c_theta / (2 m h^2 omega_n)`.
     #[serde(default)]
@@ -397,6 +440,7 @@ pub struct ShapeSettings {
     /// Shaper family.
     pub shaper: ShaperKindWire,
     /// Design frequency (Hz).
+    #[serde(rename = "frequency_hz")]
     pub frequency: f64,
     /// Design damping ratio.
     pub damping_ratio: f64,
@@ -482,6 +526,9 @@ pub struct CompareRequest {
     /// RK4 substeps per step of the verification simulations; default 2.
     #[serde(default)]
     pub verification_substeps: Option<u32>,
+    /// `nyquist_fraction` of the plan's automatic beta (see crane/plan); default none.
+    #[serde(default)]
+    pub nyquist_fraction: Option<f64>,
 }
 
 /// One method of a comparison.

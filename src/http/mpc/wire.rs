@@ -607,7 +607,8 @@ pub struct MpcDiskMargin {
     pub gain_margin_db: Option<f64>,
     /// Phase margin `2 atan(α/2)` (degrees).
     pub phase_margin_deg: f64,
-    /// Frequency of the worst point (rad/s).
+    /// Frequency of the worst point (rad/s); `frequency` is accepted as an alias.
+    #[serde(rename = "frequency_rad_s", alias = "frequency")]
     pub frequency: f64,
     /// Where the loop is broken and how `α` is computed.
     pub definition: String,

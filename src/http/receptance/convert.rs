@@ -41,7 +41,11 @@ pub(super) fn at(prefix: &str, e: ReceptanceError) -> ApiError {
         | E::PoleIsOpenLoopPole { index, .. } => format!("/poles/{index}"),
         E::InvalidMaxSensitivity { .. } => "/max_sensitivity".into(),
         E::GainLength { which, .. } => format!("/gains/{which}"),
-        E::Setting { setting, .. } => format!("{prefix}/{setting}"),
+        // The frequency grid's fields say their unit on the wire.
+        E::Setting { setting, .. } => match *setting {
+            "min_frequency" | "max_frequency" => format!("{prefix}/{setting}_rad_s"),
+            s => format!("{prefix}/{s}"),
+        },
         E::DelayTooLong { which, .. } => format!("/delays/{which}"),
         E::FrequencyOutOfScale { .. } | E::ReceptanceNotFinite { .. } => "/system".into(),
         E::NyquistUnresolved { .. } => "/delays".into(),

@@ -18,7 +18,7 @@ use convert::{
 };
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::contract::{ApiError, Budget, Endpoint};
+use crate::contract::{violations_of, ApiError, Budget, CsvOptions, Endpoint, Violation};
 use crate::http::common::ComplexWire;
 use crate::receptance::{
     self, Analysis, AnalysisSettings, DesignSettings, DesignStatus, Gains, NotMetReason,
@@ -80,6 +80,20 @@ impl Endpoint for DesignEndpoint {
     const NAME: &'static str = "receptance/design";
     type Request = DesignRequest;
     type Response = DesignResponse;
+
+    fn validate(req: &DesignRequest) -> Vec<Violation> {
+        // Each part on its own, so that every part's violations are reported together.
+        let mut v = violations_of(plant_from_wire(&req.system));
+        v.extend(violations_of(delays_from_wire(&req.delays)));
+        v.extend(violations_of(poles_from_wire(&req.poles, req.max_sensitivity)));
+        v.extend(violations_of(frequency_grid_from_wire(req.frequency_range)));
+        v.extend(violations_of(spectrum_from_wire(req.spectrum)));
+        v.extend(violations_of(search_from_wire(
+            &req.search.unwrap_or_default(),
+            req.seed,
+        )));
+        v
+    }
 
     fn compute(req: DesignRequest, budget: &Budget) -> Result<DesignResponse, ApiError> {
         let plant = plant_from_wire(&req.system)?;
@@ -186,7 +200,11 @@ impl Endpoint for DesignEndpoint {
     }
 
     fn csv(r: &DesignResponse) -> Option<String> {
-        Some(render::nyquist_csv(&r.nyquist))
+        Self::csv_with(r, &CsvOptions::default())
+    }
+
+    fn csv_with(r: &DesignResponse, options: &CsvOptions) -> Option<String> {
+        render::receptance_csv(&r.nyquist, &r.roots, None, options)
     }
 
     fn svg(r: &DesignResponse) -> Option<String> {
@@ -214,6 +232,22 @@ impl Endpoint for AnalyzeEndpoint {
     const NAME: &'static str = "receptance/analyze";
     type Request = AnalyzeRequest;
     type Response = AnalyzeResponse;
+
+    fn validate(req: &AnalyzeRequest) -> Vec<Violation> {
+        let plant = plant_from_wire(&req.system);
+        let mut v = Vec::new();
+        if let Ok(p) = &plant {
+            v.extend(violations_of(gains_from_wire(&req.gains, p.coordinates())));
+        }
+        v.splice(0..0, violations_of(plant));
+        v.extend(violations_of(delays_from_wire(&req.delays)));
+        v.extend(violations_of(frequency_grid_from_wire(req.frequency_range)));
+        v.extend(violations_of(spectrum_from_wire(req.spectrum)));
+        v.extend(violations_of(impulse_from_wire(
+            req.impulse.unwrap_or_default(),
+        )));
+        v
+    }
 
     fn compute(req: AnalyzeRequest, budget: &Budget) -> Result<AnalyzeResponse, ApiError> {
         let plant = plant_from_wire(&req.system)?;
@@ -268,7 +302,11 @@ impl Endpoint for AnalyzeEndpoint {
 
     /// Two tables separated by a blank line: the Nyquist samples, then the impulse response.
     fn csv(r: &AnalyzeResponse) -> Option<String> {
-        Some(render::analysis_csv(r))
+        Self::csv_with(r, &CsvOptions::default())
+    }
+
+    fn csv_with(r: &AnalyzeResponse, options: &CsvOptions) -> Option<String> {
+        render::receptance_csv(&r.nyquist, &r.roots, Some(&r.impulse_response), options)
     }
 
     fn svg(r: &AnalyzeResponse) -> Option<String> {

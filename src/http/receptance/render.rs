@@ -1,20 +1,74 @@
 //! CSV and SVG of the receptance family's responses.
 
-use std::fmt::Write;
-
-use super::wire::{AnalyzeResponse, ImpulseResponseWire, NyquistWire, RootWire};
+use super::wire::{ImpulseResponseWire, NyquistWire, RootWire};
+use crate::contract::{CsvOptions, TableChoice};
 use crate::http::common::ComplexWire;
+use crate::http::csv::{Quantity, Table};
 use crate::plot::{self, Chart, Circle, Series, Style};
 
-/// CSV of the Nyquist samples: `frequency,re,im,distance` (distance = |1 + L|).
-pub(super) fn nyquist_csv(n: &NyquistWire) -> String {
-    let mut s = String::with_capacity(64 * n.frequency.len());
-    s.push_str("frequency,re,im,distance\n");
-    for i in 0..n.frequency.len() {
-        let d = ((n.re[i] + 1.0).powi(2) + n.im[i].powi(2)).sqrt();
-        let _ = writeln!(s, "{},{},{},{}", n.frequency[i], n.re[i], n.im[i], d);
+/// CSV of the Nyquist samples: `frequency_rad_s,re,im,distance` (distance = |1 + L|), the
+/// names of the JSON's `nyquist` fields.
+pub(super) fn nyquist_csv(n: &NyquistWire, options: &CsvOptions) -> String {
+    let distance: Vec<f64> = (0..n.frequency.len())
+        .map(|i| (n.re[i] + 1.0).hypot(n.im[i]))
+        .collect();
+    let mut t = Table::indexed(*options, "frequency_rad_s", &n.frequency);
+    t.command("re", Quantity::Dimensionless, &n.re)
+        .command("im", Quantity::Dimensionless, &n.im)
+        .command("distance", Quantity::Dimensionless, &distance);
+    t.finish()
+}
+
+/// CSV of the rightmost roots: `root,re_1_s,im_rad_s,residual,natural_frequency_rad_s,
+/// natural_frequency_hz,damping_ratio`, one row per root (one per conjugate pair).
+pub(super) fn roots_csv(roots: &[RootWire], options: &CsvOptions) -> String {
+    let index: Vec<f64> = (0..roots.len()).map(|i| i as f64).collect();
+    let col = |f: fn(&RootWire) -> f64| roots.iter().map(f).collect::<Vec<f64>>();
+    let (re, im, res, wn, hz, z) = (
+        col(|r| r.re),
+        col(|r| r.im),
+        col(|r| r.residual),
+        col(|r| r.natural_frequency),
+        col(|r| r.natural_frequency_hz),
+        col(|r| r.damping_ratio),
+    );
+    let mut t = Table::indexed(*options, "root", &index);
+    t.command("re", Quantity::Unit("1_s"), &re)
+        .command("im", Quantity::AngularFrequency, &im)
+        .command("residual", Quantity::Dimensionless, &res)
+        .command("natural_frequency", Quantity::AngularFrequency, &wn)
+        .command("natural_frequency", Quantity::Frequency, &hz)
+        .command("damping_ratio", Quantity::Dimensionless, &z);
+    t.finish()
+}
+
+/// CSV of the impulse response: `t_s,displacement_0,...,control`, the names of the JSON's
+/// `impulse_response` fields (coordinates in the system's own units, m or rad).
+pub(super) fn impulse_csv(ir: &ImpulseResponseWire, options: &CsvOptions) -> String {
+    let names: Vec<String> = (0..ir.displacement.len())
+        .map(|i| format!("displacement_{i}"))
+        .collect();
+    let mut t = Table::new(*options, "t", &ir.t, None);
+    for (name, q) in names.iter().zip(&ir.displacement) {
+        t.command(name, Quantity::Dimensionless, q);
     }
-    s
+    t.command("control", Quantity::Dimensionless, &ir.control);
+    t.finish()
+}
+
+/// The table `options.table` names: `nyquist` (default), `roots`, or (with an impulse
+/// response) `impulse`; `None` for a table the response does not have.
+pub(super) fn receptance_csv(
+    nyquist: &NyquistWire,
+    roots: &[RootWire],
+    impulse: Option<&ImpulseResponseWire>,
+    options: &CsvOptions,
+) -> Option<String> {
+    match options.table.unwrap_or(TableChoice::Nyquist) {
+        TableChoice::Nyquist => Some(nyquist_csv(nyquist, options)),
+        TableChoice::Roots => Some(roots_csv(roots, options)),
+        TableChoice::Impulse => impulse.map(|ir| impulse_csv(ir, options)),
+    }
 }
 
 fn with_conjugates(v: &[(f64, f64)]) -> (Vec<f64>, Vec<f64>) {
@@ -111,25 +165,6 @@ pub(super) fn receptance_svg(
     plot::render(&charts, 720.0, 480.0)
 }
 
-/// Two tables separated by a blank line: the Nyquist samples, then the impulse response.
-pub(super) fn analysis_csv(r: &AnalyzeResponse) -> String {
-    let mut s = nyquist_csv(&r.nyquist);
-    s.push('\n');
-    s.push('t');
-    for i in 0..r.impulse_response.displacement.len() {
-        let _ = write!(s, ",q{}", i + 1);
-    }
-    s.push_str(",u\n");
-    for (k, t) in r.impulse_response.t.iter().enumerate() {
-        let _ = write!(s, "{t}");
-        for q in &r.impulse_response.displacement {
-            let _ = write!(s, ",{}", q[k]);
-        }
-        let _ = writeln!(s, ",{}", r.impulse_response.control[k]);
-    }
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -148,9 +183,9 @@ mod tests {
 
     #[test]
     fn nyquist_csv_holds_the_distance_to_minus_one() {
-        let csv = nyquist_csv(&curve());
+        let csv = nyquist_csv(&curve(), &CsvOptions::default());
         let lines: Vec<&str> = csv.lines().collect();
-        assert_eq!(lines[0], "frequency,re,im,distance");
+        assert_eq!(lines[0], "frequency_rad_s,re,im,distance");
         assert_eq!(lines.len(), 4);
         let d: Vec<f64> = lines[1..]
             .iter()

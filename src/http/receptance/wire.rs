@@ -78,13 +78,15 @@ impl From<&Gains> for GainsWire {
 /// Frequencies on which Ms is required and the Nyquist curve is returned (rad/s).
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({"min_frequency": 0.0, "max_frequency": 450.0, "points": 2000}))]
+#[schema(example = json!({"min_frequency_rad_s": 0.0, "max_frequency_rad_s": 450.0, "points": 2000}))]
 pub struct FrequencyRangeWire {
-    /// Lowest frequency (rad/s); 0 (default) includes the static gain.
-    #[serde(default)]
+    /// Lowest frequency (rad/s); 0 (default) includes the static gain. `min_frequency` is
+    /// accepted as an alias.
+    #[serde(default, rename = "min_frequency_rad_s", alias = "min_frequency")]
     pub min_frequency: f64,
     /// Highest frequency (rad/s); default 10 x the largest pole modulus (open-loop or requested).
-    #[serde(default)]
+    /// `max_frequency` is accepted as an alias.
+    #[serde(default, rename = "max_frequency_rad_s", alias = "max_frequency")]
     pub max_frequency: Option<f64>,
     /// Samples, logarithmically spaced; default 2000.
     #[serde(default)]
@@ -238,6 +240,7 @@ pub struct RootWire {
     /// `|det Delta(s)|` normalised by Hadamard's bound (0 at an exact root).
     pub residual: f64,
     /// `|s|` (rad/s).
+    #[serde(rename = "natural_frequency_rad_s")]
     pub natural_frequency: f64,
     /// `|s| / 2 pi` (Hz).
     pub natural_frequency_hz: f64,
@@ -260,6 +263,7 @@ pub struct AssignedPoleWire {
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct NyquistWire {
     /// Frequencies (rad/s).
+    #[serde(rename = "frequency_rad_s")]
     pub frequency: Vec<f64>,
     /// Re L(jw).
     pub re: Vec<f64>,
@@ -272,6 +276,7 @@ pub struct NyquistWire {
     /// `Z = P + N`: closed-loop roots in the right half-plane by the Nyquist criterion.
     pub unstable_roots: i64,
     /// Highest frequency traced for the count (rad/s) (|L| < 1/2 beyond).
+    #[serde(rename = "traced_to_frequency_rad_s")]
     pub traced_to_frequency: f64,
 }
 
@@ -285,6 +290,7 @@ pub struct ClosedLoopWire {
     /// `1 / min |1 + L(jw)|` over the frequency range.
     pub achieved_max_sensitivity: f64,
     /// Frequency of the sensitivity peak (rad/s).
+    #[serde(rename = "peak_frequency_rad_s")]
     pub peak_frequency: f64,
     /// Rightmost roots, primary and latent, rightmost first.
     pub roots: Vec<RootWire>,
@@ -313,8 +319,10 @@ pub struct SearchReportWire {
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct ReceptanceSettingsWire {
     /// Lowest frequency (rad/s).
+    #[serde(rename = "min_frequency_rad_s")]
     pub min_frequency: f64,
     /// Highest frequency (rad/s).
+    #[serde(rename = "max_frequency_rad_s")]
     pub max_frequency: f64,
     /// Frequency samples.
     pub points: usize,
@@ -353,6 +361,7 @@ pub struct DesignResponse {
     /// The target Ms.
     pub target_max_sensitivity: f64,
     /// Frequency of the sensitivity peak (rad/s).
+    #[serde(rename = "peak_frequency_rad_s")]
     pub peak_frequency: f64,
     /// Rightmost roots of the closed loop, primary and latent, rightmost first.
     pub roots: Vec<RootWire>,
@@ -391,6 +400,7 @@ pub struct AnalyzeResponse {
     /// Ms of the gains.
     pub achieved_max_sensitivity: f64,
     /// Frequency of the sensitivity peak (rad/s).
+    #[serde(rename = "peak_frequency_rad_s")]
     pub peak_frequency: f64,
     /// Rightmost roots, primary and latent, with natural frequency and damping ratio.
     pub roots: Vec<RootWire>,

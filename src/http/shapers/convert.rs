@@ -19,7 +19,7 @@ pub(crate) fn shaping_violation(
     modes_ptr: &str,
 ) -> Violation {
     let pointer = match e {
-        ShapingError::FrequencyNotPositive { .. } => format!("{mode_ptr}/frequency"),
+        ShapingError::FrequencyNotPositive { .. } => format!("{mode_ptr}/frequency_hz"),
         ShapingError::DampingOutOfRange { .. } => format!("{mode_ptr}/damping_ratio"),
         ShapingError::ToleranceOutOfRange { .. } | ShapingError::ToleranceNeedsUndamped { .. } => {
             tolerance_ptr.to_string()
@@ -115,7 +115,7 @@ pub(crate) fn design_from_wire(req: &ShapersRequest) -> Result<ShaperDesign, Api
     if c.is_ok() {
         for (i, m) in req.modes.iter().enumerate() {
             let ptr = format!("/modes/{i}");
-            if !(frequency_ok(&mut c, &format!("{ptr}/frequency"), m.frequency)
+            if !(frequency_ok(&mut c, &format!("{ptr}/frequency_hz"), m.frequency)
                 & c.finite(&format!("{ptr}/damping_ratio"), m.damping_ratio))
             {
                 continue;
@@ -186,8 +186,8 @@ mod tests {
         assert_eq!(
             p,
             [
-                "/modes/0/frequency",
-                "/modes/1/frequency",
+                "/modes/0/frequency_hz",
+                "/modes/1/frequency_hz",
                 "/modes/2/damping_ratio"
             ]
         );

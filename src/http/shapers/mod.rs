@@ -11,7 +11,7 @@ pub(crate) use convert::{frequency_ok, impulses_wire, shaping_violation};
 use std::f64::consts::PI;
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::contract::{ApiError, Budget, Endpoint};
+use crate::contract::{violations_of, ApiError, Budget, Endpoint, Violation};
 use crate::shaping::{residual_vibration, sensitivity_curve};
 use wire::{DesignedMode, SensitivityCurveWire, ShapersRequest, ShapersResponse};
 
@@ -22,6 +22,10 @@ impl Endpoint for ShapersEndpoint {
     const NAME: &'static str = "shapers";
     type Request = ShapersRequest;
     type Response = ShapersResponse;
+
+    fn validate(req: &ShapersRequest) -> Vec<Violation> {
+        violations_of(convert::design_from_wire(req))
+    }
 
     fn compute(req: ShapersRequest, _budget: &Budget) -> Result<ShapersResponse, ApiError> {
         let d = convert::design_from_wire(&req)?;
@@ -62,7 +66,11 @@ impl Endpoint for ShapersEndpoint {
     }
 
     fn csv(r: &ShapersResponse) -> Option<String> {
-        Some(render::shapers_csv(r))
+        Self::csv_with(r, &crate::contract::CsvOptions::default())
+    }
+
+    fn csv_with(r: &ShapersResponse, options: &crate::contract::CsvOptions) -> Option<String> {
+        Some(render::shapers_csv(r, options))
     }
 
     fn svg(r: &ShapersResponse) -> Option<String> {

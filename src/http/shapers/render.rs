@@ -1,23 +1,19 @@
 //! `POST /v1/shapers` as CSV (the sensitivity curve) and SVG (the curve and the impulses).
 
 use super::wire::ShapersResponse;
+use crate::contract::CsvOptions;
+use crate::http::csv::{Quantity, Table};
 use crate::plot::{self, Chart, Series, Style};
 use crate::shaping::ShaperKind;
 
-/// The sensitivity curve, one row per frequency.
-pub(crate) fn shapers_csv(r: &ShapersResponse) -> String {
-    use std::fmt::Write;
+/// The sensitivity curve, one row per frequency: `ratio,frequency_hz,vibration_percent`, the
+/// names of the JSON's `sensitivity` fields.
+pub(crate) fn shapers_csv(r: &ShapersResponse, options: &CsvOptions) -> String {
     let s = &r.sensitivity;
-    let mut out = String::with_capacity(48 * s.ratio.len() + 64);
-    out.push_str("ratio,frequency_hz,vibration_percent\n");
-    for i in 0..s.ratio.len() {
-        let _ = writeln!(
-            out,
-            "{},{},{}",
-            s.ratio[i], s.frequency[i], s.vibration_percent[i]
-        );
-    }
-    out
+    let mut t = Table::indexed(*options, "ratio", &s.ratio);
+    t.command("frequency", Quantity::Frequency, &s.frequency)
+        .command("vibration_percent", Quantity::Dimensionless, &s.vibration_percent);
+    t.finish()
 }
 
 /// The sensitivity curve and the impulses.
@@ -95,7 +91,7 @@ mod tests {
 
     #[test]
     fn csv_has_a_header_and_one_row_per_point() {
-        let csv = shapers_csv(&response());
+        let csv = shapers_csv(&response(), &CsvOptions::default());
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines[0], "ratio,frequency_hz,vibration_percent");
         assert_eq!(&lines[1..], ["0.5,0.25,70", "1,0.5,0"]);

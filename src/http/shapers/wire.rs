@@ -51,9 +51,10 @@ impl From<ShaperKindWire> for ShaperKind {
 /// A vibration mode to cancel.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({"frequency": 0.5081, "damping_ratio": 0.00084}))]
+#[schema(example = json!({"frequency_hz": 0.5081, "damping_ratio": 0.00084}))]
 pub struct ModeWire {
-    /// Undamped natural frequency (Hz).
+    /// Undamped natural frequency (Hz); `frequency` is accepted as an alias.
+    #[serde(rename = "frequency_hz", alias = "frequency")]
     pub frequency: f64,
     /// Damping ratio in [0, 1) (EI: [0, 0.4], 2-hump EI [0, 0.3], 3-hump EI [0, 0.2], Klipper's
     /// ranges); default 0 (Klipper assumes 0.1 for a printer; give it here to match).
@@ -92,7 +93,7 @@ fn default_points() -> usize {
 /// `POST /v1/shapers` request: a shaper for one mode, or one per mode convolved (at most 4 modes).
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({"kind": "zv", "modes": [{"frequency": 0.5081, "damping_ratio": 0.00084}],
+#[schema(example = json!({"kind": "zv", "modes": [{"frequency_hz": 0.5081, "damping_ratio": 0.00084}],
                           "sensitivity": {"ratio_min": 0.5, "ratio_max": 1.5, "points": 101}}))]
 pub struct ShapersRequest {
     /// Shaper family.
@@ -121,6 +122,7 @@ pub struct ShaperImpulse {
 #[derive(Debug, Clone, Copy, Serialize, ToSchema)]
 pub struct DesignedMode {
     /// Natural frequency (Hz).
+    #[serde(rename = "frequency_hz")]
     pub frequency: f64,
     /// Damping ratio.
     pub damping_ratio: f64,
@@ -136,6 +138,7 @@ pub struct SensitivityCurveWire {
     /// Frequency over the first mode's frequency.
     pub ratio: Vec<f64>,
     /// Frequency (Hz).
+    #[serde(rename = "frequency_hz")]
     pub frequency: Vec<f64>,
     /// Residual vibration [%] of the unshaped command's.
     pub vibration_percent: Vec<f64>,

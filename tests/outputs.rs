@@ -1,0 +1,319 @@
+//! Issue 11, controller-ready outputs: per-axis and jerk limits on the executed motion, the
+//! Nyquist warning and bound, every value error beside the missing fields, the verdict headers
+//! readable by a browser, and every published example answered with 200.
+
+use axum::http::StatusCode;
+use serde_json::{json, Value};
+
+use crate::support::*;
+
+const PLAN: &str = "/v1/crane/plan";
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+fn pair(v: &Value) -> [f64; 2] {
+    [f(&v[0]), f(&v[1])]
+}
+
+fn series(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(f).collect()
+}
+
+/// Largest `|d^k x / dt^k|` estimated by the k-th divided difference of uniform samples.
+fn divided(x: &[f64], k: usize, h: f64) -> f64 {
+    let mut d = x.to_vec();
+    for _ in 0..k {
+        d = d.windows(2).map(|w| (w[1] - w[0]) / h).collect();
+    }
+    d.iter().fold(0.0, |m, v| m.max(v.abs()))
+}
+
+#[tokio::test]
+async fn value_errors_are_reported_beside_the_missing_fields() {
+    // The issue's request: the missing fields and the negative length in one answer.
+    let r = post(PLAN, &json!({"crane": {"cable_length": -1}})).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+    let p = r.pointers();
+    for want in ["/crane/load_mass", "/path", "/timing", "/crane/cable_length"] {
+        assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
+    }
+    // Per-field entries carry RFC 9457's `detail`.
+    let errors = r.json()["errors"].clone();
+    assert!(errors
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|e| e["detail"].is_string()));
+    // A type error beside value errors, on crane/shape, crane/compare and shapers.
+    let mut shape = example("crane-shape-zv-test1-circle-8s.json");
+    shape["crane"]["gravity"] = json!("high");
+    shape["crane"]["load_mass"] = json!(-2.0);
+    shape["step"] = json!(-1.0);
+    let p = post("/v1/crane/shape", &shape).await.pointers();
+    for want in ["/crane/gravity", "/crane/load_mass", "/step"] {
+        assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
+    }
+    let mut compare = example("crane-compare-test1-circle-8s.json");
+    compare["timing"]["law"] = json!(7);
+    compare["crane"]["cable_length"] = json!(0.0);
+    let p = post("/v1/crane/compare", &compare).await.pointers();
+    for want in ["/timing/law", "/crane/cable_length"] {
+        assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
+    }
+    let p = post(
+        "/v1/shapers",
+        &json!({"kind": "zv", "modes": [{"damping_ratio": 0.01}], "tolerance": -1}),
+    )
+    .await
+    .pointers();
+    assert!(p.iter().any(|q| q.starts_with("/modes/0/frequency")), "{p:?}");
+    assert!(p.iter().any(|q| q == "/tolerance"), "{p:?}");
+}
+
+#[tokio::test]
+async fn per_axis_and_jerk_limits_are_reported_and_respected_by_the_automatic_beta() {
+    let mut body = example("crane-plan-auto-beta-limits.json");
+    // The thesis's beta: its executed motion is the reference for the bounds below.
+    body["beta"] = json!(0.9999);
+    let free = post(PLAN, &body).await;
+    assert_eq!(free.status, StatusCode::OK, "{}", free.body);
+    let free = free.json();
+    let m = &free["metrics"];
+    let (v, a, j) = (
+        pair(&m["peak_platform_velocity_xy"]),
+        pair(&m["peak_platform_acceleration_xy"]),
+        pair(&m["peak_platform_jerk_xy"]),
+    );
+    // Independent lower bounds: a C2 cubic spline through the points attains every secant slope
+    // and bounds every divided difference of second and third order by its peak.
+    let h = f(&free["settings"]["output_step"]);
+    for (i, axis) in ["x", "y"].iter().enumerate() {
+        let x = series(&free["platform"][axis]);
+        let (d1, d2, d3) = (divided(&x, 1, h), divided(&x, 2, h), divided(&x, 3, h));
+        assert!(v[i] >= d1 * (1.0 - 1e-9) && v[i] <= 1.2 * d1, "{axis}: v {} / {d1}", v[i]);
+        assert!(a[i] >= d2 * (1.0 - 1e-9) && a[i] <= 2.0 * d2, "{axis}: a {} / {d2}", a[i]);
+        assert!(j[i] >= d3 * (1.0 - 1e-9), "{axis}: j {} / {d3}", j[i]);
+    }
+    let jerk = f(&m["peak_platform_jerk"]);
+    assert!(jerk >= j[0].max(j[1]) && jerk <= j[0].hypot(j[1]) * (1.0 + 1e-12));
+    assert!(m["within_limits"] == false, "{m}");
+
+    // Per-axis bounds at half the executed peaks of beta = 0.9999: the given beta misses them,
+    // the automatic beta is lowered until its executed motion meets them.
+    let limits = json!({
+        "max_acceleration": [0.5 * a[0], 0.5 * a[1]],
+        "max_jerk": [0.5 * j[0], 0.5 * j[1]],
+    });
+    body["limits"] = limits.clone();
+    let r = post(PLAN, &body).await;
+    let d = r.json();
+    assert_eq!(d["metrics"]["within_limits"], false);
+    let names = d["metrics"]["violated_limits"].clone();
+    assert!(names.as_array().unwrap().iter().any(|n| n == "max_jerk"), "{names}");
+    let header = r.headers["tiptrack-violations"].to_str().unwrap().to_string();
+    assert!(header.contains("max_acceleration") && header.contains("max_jerk"), "{header}");
+
+    body.as_object_mut().unwrap().remove("beta");
+    let d = post(PLAN, &body).await.json();
+    assert_eq!(d["settings"]["beta_rule"], "limits", "{}", d["settings"]);
+    assert!(f(&d["settings"]["beta"]) < 0.9999);
+    let m = &d["metrics"];
+    assert_eq!(m["within_limits"], true, "{m}");
+    let (a2, j2) = (
+        pair(&m["peak_platform_acceleration_xy"]),
+        pair(&m["peak_platform_jerk_xy"]),
+    );
+    for i in 0..2 {
+        assert!(a2[i] <= 0.5 * a[i] && j2[i] <= 0.5 * j[i], "{m}");
+    }
+    // A norm bound on the jerk works the same way.
+    body["limits"] = json!({"platform_jerk": 0.5 * jerk});
+    let d = post(PLAN, &body).await.json();
+    assert_eq!(d["metrics"]["within_limits"], true);
+    assert!(f(&d["metrics"]["peak_platform_jerk"]) <= 0.5 * jerk);
+
+    // Bad bounds point at the entry.
+    body["limits"] = json!({"max_velocity": [1.0, -1.0], "max_jerk": [0.0, 1.0]});
+    let p = post(PLAN, &body).await.pointers();
+    assert_eq!(p, ["/limits/max_velocity/1", "/limits/max_jerk/0"]);
+}
+
+#[tokio::test]
+async fn poles_above_nyquist_warn_and_nyquist_fraction_keeps_the_points_consistent() {
+    let body = example("crane-plan-auto-beta-limits.json");
+    let r = post(PLAN, &body).await;
+    let d = r.json();
+    let s = &d["settings"];
+    let nyquist = f(&s["nyquist_frequency_rad_s"]);
+    assert!((nyquist - std::f64::consts::PI / 0.016).abs() < 1e-9);
+    let fastest = d["internal_dynamics_poles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| f(&p["re"]).hypot(f(&p["im"])))
+        .fold(0.0, f64::max);
+    assert!(fastest > nyquist, "{fastest} {nyquist}");
+    let w = s["warnings"].as_array().unwrap();
+    assert_eq!(w.len(), 1, "{s}");
+    assert!(w[0].as_str().unwrap().starts_with("aliasing"));
+    let header = r.headers["tiptrack-warnings"].to_str().unwrap();
+    assert!(header.starts_with("aliasing"), "{header}");
+
+    // With the bound: every pole below half the Nyquist frequency, no warning, and the points
+    // agree with the motion executed from them (the acceleration samples no longer jump).
+    let mut bounded = body.clone();
+    bounded["nyquist_fraction"] = json!(0.5);
+    let r = post(PLAN, &bounded).await;
+    let b = r.json();
+    let s = &b["settings"];
+    assert_eq!(s["nyquist_fraction"], 0.5);
+    assert!(["nyquist", "limits"].contains(&s["beta_rule"].as_str().unwrap()));
+    let fastest = b["internal_dynamics_poles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| f(&p["re"]).hypot(f(&p["im"])))
+        .fold(0.0, f64::max);
+    assert!(fastest <= 0.5 * nyquist * (1.0 + 1e-9), "{fastest}");
+    assert!(s["warnings"].as_array().unwrap().is_empty());
+    assert!(!r.headers.contains_key("tiptrack-warnings"));
+    // Consistency: the sampled accelerations against the second divided differences of the
+    // sampled positions (what the controller's spline sees), worst sample, relative to the peak.
+    let mismatch = |d: &Value| {
+        let h = f(&d["settings"]["output_step"]);
+        let x = series(&d["platform"]["x"]);
+        let ax = series(&d["platform"]["ax"]);
+        let peak = ax.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        (1..x.len() - 1)
+            .map(|i| ((x[i + 1] - 2.0 * x[i] + x[i - 1]) / (h * h) - ax[i]).abs())
+            .fold(0.0, f64::max)
+            / peak
+    };
+    let (before, after) = (mismatch(&d), mismatch(&b));
+    assert!(after < 0.2 && after < 0.5 * before, "{before} -> {after}");
+    // The executed motion tracks as planned: metrics at the output step close to those at step.
+    let e = |d: &Value, k: &str| f(&d[k]["max_tracking_error"]);
+    let ratio = e(&b, "metrics") / e(&b, "metrics_at_step");
+    assert!(ratio < 2.0, "{ratio}");
+    // A given beta with the bound is a contradiction, and the fraction is in (0, 1].
+    let mut both = bounded.clone();
+    both["beta"] = json!(0.99);
+    assert_eq!(post(PLAN, &both).await.pointers(), ["/nyquist_fraction"]);
+    bounded["nyquist_fraction"] = json!(1.5);
+    assert_eq!(post(PLAN, &bounded).await.pointers(), ["/nyquist_fraction"]);
+}
+
+#[tokio::test]
+async fn cors_exposes_the_verdict_headers() {
+    let config = tiptrack::http::Config {
+        cors_origins: vec!["https://app.example".into()],
+        ..Default::default()
+    };
+    let app = tiptrack::http::app_with(config);
+    let req = axum::http::Request::builder()
+        .method("POST")
+        .uri("/v1/crane/plan")
+        .header("content-type", "application/json")
+        .header("origin", "https://app.example")
+        .body(axum::body::Body::from(
+            example("crane-plan-test1-circle-8s.json").to_string(),
+        ))
+        .unwrap();
+    let res = tower::ServiceExt::oneshot(app, req).await.unwrap();
+    assert_eq!(res.status(), StatusCode::OK);
+    let exposed = res.headers()["access-control-expose-headers"]
+        .to_str()
+        .unwrap()
+        .to_ascii_lowercase();
+    for h in [
+        "tiptrack-within-limits",
+        "tiptrack-max-tracking-error",
+        "tiptrack-violations",
+        "tiptrack-warnings",
+    ] {
+        assert!(exposed.contains(h), "{exposed}");
+    }
+}
+
+/// Requests whose published example is known not to compute, with the reason; an entry that
+/// starts to pass fails the test, so that the list only shrinks.
+const KNOWN_FAILURES: &[(&str, &str)] = &[];
+
+#[tokio::test]
+async fn every_example_and_every_openapi_example_is_answered_with_200() {
+    let doc: Value = serde_json::from_str(
+        &std::fs::read_to_string(format!(
+            "{}/openapi/openapi.json",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let mut bodies: Vec<(String, String, Value)> = Vec::new();
+    // The files of examples/, each posted to the operation its name names.
+    let dir = format!("{}/examples", env!("CARGO_MANIFEST_DIR"));
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".json"))
+        .collect();
+    files.sort();
+    for name in &files {
+        let endpoint = tiptrack::http::playground::endpoint_of(name)
+            .unwrap_or_else(|| panic!("{name}: no endpoint"));
+        bodies.push((format!("examples/{name}"), format!("/v1/{endpoint}"), example(name)));
+    }
+    // Every request-body example of the document: named examples and the schema's own.
+    let mut named = 0;
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        let Some(op) = item.get("post") else { continue };
+        let content = &op["requestBody"]["content"]["application/json"];
+        for (name, ex) in content["examples"].as_object().into_iter().flatten() {
+            named += 1;
+            bodies.push((format!("{path} example {name}"), path.clone(), ex["value"].clone()));
+        }
+        if let Some(r) = content["schema"]["$ref"].as_str() {
+            let schema = r.trim_start_matches("#/components/schemas/");
+            let ex = &doc["components"]["schemas"][schema]["example"];
+            assert!(!ex.is_null(), "{path}: schema {schema} has no example");
+            bodies.push((format!("{path} schema example"), path.clone(), ex.clone()));
+        }
+    }
+    assert!(named >= files.len(), "{named} named examples for {} files", files.len());
+    let mut failures = Vec::new();
+    for (label, path, body) in &bodies {
+        let r = post(path, body).await;
+        let known = KNOWN_FAILURES.iter().find(|(l, _)| l == label);
+        match (r.status == StatusCode::OK, known) {
+            (true, None) | (false, Some(_)) => {}
+            (true, Some(_)) => failures.push(format!("{label}: passes now; remove it from KNOWN_FAILURES")),
+            (false, None) => failures.push(format!(
+                "{label}: {} {}",
+                r.status,
+                &r.body[..r.body.len().min(300)]
+            )),
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[tokio::test]
+async fn operation_ids_say_what_they_do_and_a_server_is_listed() {
+    let doc = tiptrack::http::openapi();
+    let doc: Value = serde_json::to_value(&doc).unwrap();
+    assert_eq!(doc["paths"]["/v1/crane/plan"]["post"]["operationId"], "crane_plan");
+    assert_eq!(
+        doc["paths"]["/v1/feedforward/robustness/merge"]["post"]["operationId"],
+        "feedforward_robustness_merge"
+    );
+    assert!(doc["servers"][0]["url"].as_str().unwrap().starts_with("http://"));
+    let format = &doc["paths"]["/v1/crane/plan"]["post"]["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "format")
+        .unwrap()["schema"];
+    assert!(format.to_string().contains("\"enum\""), "{format}");
+}
