@@ -14,17 +14,13 @@ use tiptrack::contract::{Budget, Format};
 /// Largest accepted relative change of a metric.
 const TOLERANCE: f64 = 1e-9;
 
-/// The endpoint an example is for, from its file name.
+/// The endpoint of a crane example (the crane family and the crane feedforward), from its file
+/// name, by the service's own prefix map.
 fn endpoint_of(file: &str) -> Option<&'static str> {
-    [
-        ("crane-plan-", "crane/plan"),
-        ("crane-shape-", "crane/shape"),
-        ("crane-compare-", "crane/compare"),
-        ("feedforward-crane-", "feedforward"),
-    ]
-    .iter()
-    .find(|(prefix, _)| file.starts_with(prefix))
-    .map(|(_, name)| *name)
+    if !(file.starts_with("crane-") || file.starts_with("feedforward-crane-")) {
+        return None;
+    }
+    tiptrack::http::playground::endpoint_of(file)
 }
 
 /// Numeric leaves below any key that names metrics, settings or poles, by JSON pointer.

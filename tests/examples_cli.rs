@@ -10,36 +10,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+// The prefix map is the service's own (`GET /v1/examples` names the endpoint the same way).
+use tiptrack::http::playground::{endpoint_of, PREFIXES};
+
 const BIN: &str = env!("CARGO_BIN_EXE_tiptrack");
-
-/// File-name prefixes and the endpoint each one names, longest first where one prefix starts
-/// another (`feedforward-robustness-merge-` before `feedforward-robustness-` before `feedforward-`).
-const PREFIXES: &[(&str, &str)] = &[
-    ("crane-plan-", "crane/plan"),
-    ("crane-shape-", "crane/shape"),
-    ("crane-compare-", "crane/compare"),
-    ("shapers-", "shapers"),
-    (
-        "feedforward-robustness-merge-",
-        "feedforward/robustness/merge",
-    ),
-    ("feedforward-robustness-", "feedforward/robustness"),
-    ("feedforward-", "feedforward"),
-    ("receptance-design-", "receptance/design"),
-    ("receptance-analyze-", "receptance/analyze"),
-    ("mpc-design-", "mpc/design"),
-    ("mpc-simulate-", "mpc/simulate"),
-    ("cspr-simulate-", "cspr/simulate"),
-];
-
-/// The endpoint an example's file name names, or `None`.
-fn endpoint_of(file_name: &str) -> Option<&'static str> {
-    let stem = file_name.strip_suffix(".json")?;
-    PREFIXES
-        .iter()
-        .find(|(prefix, _)| stem.starts_with(prefix) && stem.len() > prefix.len())
-        .map(|(_, endpoint)| *endpoint)
-}
 
 fn examples() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
@@ -61,6 +35,10 @@ fn file_names_map_to_endpoints() {
     assert_eq!(
         endpoint_of("feedforward-robustness-arm-30deg.json"),
         Some("feedforward/robustness")
+    );
+    assert_eq!(
+        endpoint_of("feedforward-robustness-merge-x.json"),
+        Some("feedforward/robustness/merge")
     );
     assert_eq!(
         endpoint_of("feedforward-arm-30deg.json"),

@@ -93,19 +93,3 @@ async fn unknown_example_is_a_problem_404() {
     assert_eq!(r.content_type, "application/problem+json");
     assert_eq!(r.json()["status"], 404);
 }
-
-#[test]
-fn prefixes_match_the_cli_test() {
-    use tiptrack::http::playground::endpoint_of;
-    assert_eq!(endpoint_of("crane-plan-x.json"), Some("crane/plan"));
-    assert_eq!(
-        endpoint_of("feedforward-robustness-merge-x.json"),
-        Some("feedforward/robustness/merge")
-    );
-    assert_eq!(
-        endpoint_of("feedforward-robustness-x.json"),
-        Some("feedforward/robustness")
-    );
-    assert_eq!(endpoint_of("feedforward-x.json"), Some("feedforward"));
-    assert_eq!(endpoint_of("crane-plan.json"), None);
-}
