@@ -111,17 +111,28 @@ async fn automatic_beta_is_reported_and_stays_within_the_rk4_margin() {
 
 #[tokio::test]
 async fn limits_lower_the_automatic_beta_and_are_reported() {
-    let body = example("crane-plan-auto-beta-limits.json");
+    // The limits hold the motion a controller executes from the 16 ms points: half the peak
+    // acceleration of that motion at the integrator's bound.
+    let mut body = example("crane-plan-auto-beta-limits.json");
+    body.as_object_mut().unwrap().remove("limits");
+    let free = post(PLAN, &body).await.json();
+    assert_eq!(free["settings"]["beta_rule"], "integrator");
+    let limit = 0.5
+        * free["metrics"]["peak_platform_acceleration"]
+            .as_f64()
+            .unwrap();
+    body["limits"] = json!({"platform_speed": 1.5, "platform_acceleration": limit});
     let d = post(PLAN, &body).await.json();
     assert_eq!(d["settings"]["beta_rule"], "limits", "{}", d["settings"]);
     let m = &d["metrics"];
     assert_eq!(m["within_limits"], true);
-    assert!(m["peak_platform_acceleration"].as_f64().unwrap() <= 20.0);
+    assert!(m["peak_platform_acceleration"].as_f64().unwrap() <= limit);
     assert!(m["peak_force"].as_f64().unwrap() > 0.0);
     assert!(!d["forces"].is_null());
     // A given beta that exceeds the limits is computed, and the response says so.
     let mut body = body;
     body["beta"] = json!(0.9999);
+    body["limits"]["platform_acceleration"] = json!(0.5);
     let d = post(PLAN, &body).await.json();
     assert_eq!(d["metrics"]["within_limits"], false);
     let v = d["metrics"]["limit_violations"].as_array().unwrap();

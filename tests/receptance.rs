@@ -278,12 +278,35 @@ async fn csv_and_svg_renderings() {
     assert!(!r.body.contains("\n\n"));
     assert!(r.body.starts_with("frequency_rad_s,re,im,distance\n"));
     assert_eq!(r.body.lines().count(), 2001);
-    let r = send("POST", &format!("{ANALYZE}?table=impulse"), body.clone(), Some("text/csv")).await;
+    let r = send(
+        "POST",
+        &format!("{ANALYZE}?table=impulse"),
+        body.clone(),
+        Some("text/csv"),
+    )
+    .await;
     assert_eq!(r.status, StatusCode::OK);
-    assert!(r.body.starts_with("t_s,displacement_0,displacement_1,control\n"), "{}", &r.body[..60]);
-    let r = send("POST", &format!("{ANALYZE}?format=csv&table=roots"), body.clone(), None).await;
+    assert!(
+        r.body
+            .starts_with("t_s,displacement_0,displacement_1,control\n"),
+        "{}",
+        &r.body[..60]
+    );
+    let r = send(
+        "POST",
+        &format!("{ANALYZE}?format=csv&table=roots"),
+        body.clone(),
+        None,
+    )
+    .await;
     assert!(r.body.starts_with("root,re_1_s,im_rad_s,residual,natural_frequency_rad_s,natural_frequency_hz,damping_ratio\n"), "{}", r.body);
-    let r = send("POST", &format!("{ANALYZE}?format=csv&table=bode"), body.clone(), None).await;
+    let r = send(
+        "POST",
+        &format!("{ANALYZE}?format=csv&table=bode"),
+        body.clone(),
+        None,
+    )
+    .await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
     let r = send("POST", &format!("{ANALYZE}?format=svg"), body, None).await;
     assert_eq!(r.status, StatusCode::OK);

@@ -222,7 +222,8 @@ async fn zv_command_is_the_convolved_circle_and_leaves_no_swing() {
     // Default design: the crane's linearised pendulum.
     assert_eq!(set["design_source"], "crane");
     assert!(
-        (set["frequency_hz"].as_f64().unwrap() - (9.81f64 / 0.9624).sqrt() / (2.0 * PI)).abs() < 1e-12
+        (set["frequency_hz"].as_f64().unwrap() - (9.81f64 / 0.9624).sqrt() / (2.0 * PI)).abs()
+            < 1e-12
     );
     assert!(
         (set["damping_ratio"].as_f64().unwrap()

@@ -57,8 +57,8 @@ mod studies;
 
 /// The cable-suspended robot (Chapters 4-5): golden cases of Section 4.4, formulations, bad input.
 mod cspr;
-/// The playground page at `/` and the embedded examples behind `/v1/examples`.
-mod playground;
 /// Issue 11: per-axis and jerk limits, the Nyquist warning and bound, value errors beside missing
 /// fields, CORS-exposed verdict headers, and every published example answered with 200.
 mod outputs;
+/// The playground page at `/` and the embedded examples behind `/v1/examples`.
+mod playground;

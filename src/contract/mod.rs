@@ -147,7 +147,10 @@ pub fn render<E: Endpoint>(
                 // A table this endpoint does not have: the parameter is wrong, not the format.
                 Some(t) => ApiError::invalid(
                     "",
-                    format!("this endpoint has no `{}` table (the `table` parameter)", t.name()),
+                    format!(
+                        "this endpoint has no `{}` table (the `table` parameter)",
+                        t.name()
+                    ),
                 ),
                 None => ApiError::NotAcceptable { format: "csv" },
             })?

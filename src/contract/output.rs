@@ -163,7 +163,9 @@ impl Output {
     pub fn with_table(mut self, table: Option<&str>) -> Result<Output, String> {
         if let Some(t) = table {
             self.csv.table = Some(TableChoice::parse(t).ok_or_else(|| {
-                format!("unknown table `{t}`: use nyquist, impulse or roots (the tables of receptance)")
+                format!(
+                    "unknown table `{t}`: use nyquist, impulse or roots (the tables of receptance)"
+                )
             })?);
         }
         Ok(self)

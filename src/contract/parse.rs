@@ -27,6 +27,9 @@ fn candidate(i: usize) -> Option<Value> {
         3 => Value::Object(Default::default()),
         4 => Value::from(true),
         5 => Value::Null,
+        // A pair (a planar point, `[x, y]` bounds), then a list of them.
+        6 => serde_json::json!([1.0, 1.0]),
+        7 => serde_json::json!([[1.0, 1.0], [2.0, 2.0]]),
         _ => return None,
     })
 }

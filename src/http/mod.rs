@@ -234,17 +234,17 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
 }
 
 /// The generated document completed: operation ids that say what they do (`crane_plan`, from
-/// the path), every request of `examples/` as a named example of its operation, and a `servers`
-/// entry (the default address of `tiptrack serve`).
+/// the path), every request of `examples/` as a named example of its operation, the first of them
+/// (by name) as the request schema's `example` (so that every schema example is a request the
+/// tests answer with 200), and a `servers` entry (the default address of `tiptrack serve`).
 fn documented(mut doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
-    use utoipa::openapi::{example::ExampleBuilder, server::Server, RefOr};
+    use utoipa::openapi::{example::ExampleBuilder, schema::Schema, server::Server, RefOr};
+    let mut schema_examples: Vec<(String, serde_json::Value)> = Vec::new();
     for (path, item) in doc.paths.paths.iter_mut() {
         let Some(endpoint) = path.strip_prefix("/v1/") else {
             continue;
         };
-        let id = endpoint
-            .replace(['{', '}'], "")
-            .replace(['/', '-'], "_");
+        let id = endpoint.replace(['{', '}'], "").replace(['/', '-'], "_");
         if let Some(op) = item.get.as_mut() {
             op.operation_id = Some(format!("get_{id}"));
         }
@@ -258,6 +258,10 @@ fn documented(mut doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
         let Some(RefOr::T(content)) = body.content.get_mut("application/json") else {
             continue;
         };
+        let schema = match &content.schema {
+            Some(RefOr::Ref(r)) => r.ref_location.rsplit('/').next().map(str::to_owned),
+            _ => None,
+        };
         for (name, text) in playground::EXAMPLES {
             if playground::endpoint_of(name) != Some(endpoint) {
                 continue;
@@ -266,6 +270,11 @@ fn documented(mut doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
                 continue;
             };
             let stem = name.strip_suffix(".json").unwrap_or(name);
+            if let Some(s) = &schema {
+                if !schema_examples.iter().any(|(n, _)| n == s) {
+                    schema_examples.push((s.clone(), value.clone()));
+                }
+            }
             content.examples.insert(
                 stem.to_string(),
                 RefOr::T(
@@ -275,6 +284,16 @@ fn documented(mut doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
                         .build(),
                 ),
             );
+        }
+    }
+    if let Some(components) = doc.components.as_mut() {
+        for (name, example) in schema_examples {
+            match components.schemas.get_mut(&name) {
+                Some(RefOr::T(Schema::Object(o))) => o.example = Some(example),
+                Some(RefOr::T(Schema::OneOf(o))) => o.example = Some(example),
+                Some(RefOr::T(Schema::AllOf(o))) => o.example = Some(example),
+                _ => {}
+            }
         }
     }
     doc.servers = Some(vec![Server::builder()

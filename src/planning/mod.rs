@@ -25,11 +25,11 @@ mod peaks;
 mod verify;
 
 pub use beta::{
-    choose_beta, integrator_bound, rk4_ratio, BetaBounds, BetaChoice, BetaRule,
-    DEFAULT_RK4_MARGIN, MAX_LIMIT_PLANS,
+    choose_beta, integrator_bound, rk4_ratio, BetaBounds, BetaChoice, BetaRule, DEFAULT_RK4_MARGIN,
+    MAX_LIMIT_PLANS,
 };
-pub use peaks::{LimitViolation, Limits, Peaks};
 pub use error::PlanningError;
+pub use peaks::{LimitViolation, Limits, Peaks};
 pub use verify::{
     check_integrable, plan_and_verify, verify_positions, Grid, PlanSpec, Verified, VerifiedPlan,
 };

@@ -88,8 +88,16 @@ impl Peaks {
     /// `ratio * plan.step`); `ratio` 1 gives the motion at the integration step.
     pub fn executed(plan: &CranePlan, ratio: usize) -> Peaks {
         let ratio = ratio.max(1);
-        let x: Vec<f64> = plan.platform[0].iter().step_by(ratio).map(|k| k.p).collect();
-        let y: Vec<f64> = plan.platform[1].iter().step_by(ratio).map(|k| k.p).collect();
+        let x: Vec<f64> = plan.platform[0]
+            .iter()
+            .step_by(ratio)
+            .map(|k| k.p)
+            .collect();
+        let y: Vec<f64> = plan.platform[1]
+            .iter()
+            .step_by(ratio)
+            .map(|k| k.p)
+            .collect();
         Peaks::of_positions(&x, &y, plan.step * ratio as f64)
     }
 }
@@ -250,10 +258,20 @@ mod tests {
         let names: Vec<&str> = v.iter().map(|v| v.limit).collect();
         assert_eq!(
             names,
-            ["platform_speed", "platform_jerk", "max_velocity", "max_jerk", "max_jerk"]
+            [
+                "platform_speed",
+                "platform_jerk",
+                "max_velocity",
+                "max_jerk",
+                "max_jerk"
+            ]
         );
-        assert!(v[0].message.contains("speed 1.5000 m/s exceeds the limit 1 m/s"));
-        assert!(v[2].message.contains("along y 0.9500 m/s exceeds the limit 0.9 m/s"));
+        assert!(v[0]
+            .message
+            .contains("speed 1.5000 m/s exceeds the limit 1 m/s"));
+        assert!(v[2]
+            .message
+            .contains("along y 0.9500 m/s exceeds the limit 0.9 m/s"));
         assert!(v[4].message.contains("jerk along y 41.0000 m/s^3"));
     }
 
@@ -307,7 +325,10 @@ mod tests {
         for ratio in [1, 16] {
             let p = Peaks::executed(&plan, ratio);
             assert!((p.velocity_xy[0] - 0.1 * w).abs() < 1e-4, "{ratio}: {p:?}");
-            assert!((p.jerk_xy[0] - 0.1 * w * w * w).abs() < 2e-3, "{ratio}: {p:?}");
+            assert!(
+                (p.jerk_xy[0] - 0.1 * w * w * w).abs() < 2e-3,
+                "{ratio}: {p:?}"
+            );
             assert_eq!(p.velocity_xy[1], 0.0);
         }
     }

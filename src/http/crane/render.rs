@@ -265,7 +265,11 @@ pub(crate) fn compare_csv(r: &CompareResponse, options: &CsvOptions) -> String {
                 }
             }
         }
-        s.push_str(if k.within_limits { ",true\n" } else { ",false\n" });
+        s.push_str(if k.within_limits {
+            ",true\n"
+        } else {
+            ",false\n"
+        });
     }
     s
 }

@@ -85,7 +85,10 @@ impl Endpoint for DesignEndpoint {
         // Each part on its own, so that every part's violations are reported together.
         let mut v = violations_of(plant_from_wire(&req.system));
         v.extend(violations_of(delays_from_wire(&req.delays)));
-        v.extend(violations_of(poles_from_wire(&req.poles, req.max_sensitivity)));
+        v.extend(violations_of(poles_from_wire(
+            &req.poles,
+            req.max_sensitivity,
+        )));
         v.extend(violations_of(frequency_grid_from_wire(req.frequency_range)));
         v.extend(violations_of(spectrum_from_wire(req.spectrum)));
         v.extend(violations_of(search_from_wire(

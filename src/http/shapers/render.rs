@@ -12,7 +12,11 @@ pub(crate) fn shapers_csv(r: &ShapersResponse, options: &CsvOptions) -> String {
     let s = &r.sensitivity;
     let mut t = Table::indexed(*options, "ratio", &s.ratio);
     t.command("frequency", Quantity::Frequency, &s.frequency)
-        .command("vibration_percent", Quantity::Dimensionless, &s.vibration_percent);
+        .command(
+            "vibration_percent",
+            Quantity::Dimensionless,
+            &s.vibration_percent,
+        );
     t.finish()
 }
 
