@@ -583,6 +583,8 @@ pub(crate) fn shape_inputs(
         .and_then(|cr| crane_shaper(spec, cr, shaper_ptr, &mut c));
     let limits = limits_from_wire(limits, &mut c);
     let (Some(crane), Some(reference), Some(design)) = (crane, reference, shaper) else {
+        // The grid's own checks (step, output_step, substeps) still run, without the reference.
+        time_grid(step, output_step, verification_substeps, None, &mut c);
         return Err(c.finish().err().unwrap_or_else(|| {
             ApiError::Internal("crane/shape validation lost its error".into())
         }));
