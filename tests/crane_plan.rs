@@ -130,7 +130,6 @@ async fn limits_lower_the_automatic_beta_and_are_reported() {
     assert!(m["peak_force"].as_f64().unwrap() > 0.0);
     assert!(!d["forces"].is_null());
     // A given beta that exceeds the limits is computed, and the response says so.
-    let mut body = body;
     body["beta"] = json!(0.9999);
     body["limits"]["platform_acceleration"] = json!(0.5);
     let d = post(PLAN, &body).await.json();
