@@ -356,9 +356,6 @@ fn run(args: &[String]) -> ExitCode {
                     v.violations.join(", ")
                 );
             }
-            for w in rendered.verdict.iter().flat_map(|v| &v.warnings) {
-                eprintln!("tiptrack: warning: {w}");
-            }
             let text = rendered.body;
             let written = match &output {
                 Some(path) => std::fs::write(path, text.as_bytes()),

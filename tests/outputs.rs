@@ -92,10 +92,10 @@ async fn value_errors_are_reported_beside_the_missing_fields() {
         assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
     }
     let mut compare = example("crane-compare-test1-circle-8s.json");
-    compare["timing"]["law"] = json!(7);
+    compare["timing"]["start"] = json!("late");
     compare["crane"]["cable_length"] = json!(0.0);
     let p = post("/v1/crane/compare", &compare).await.pointers();
-    for want in ["/timing/law", "/crane/cable_length"] {
+    for want in ["/timing/start", "/crane/cable_length"] {
         assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
     }
     let p = post(
