@@ -98,6 +98,12 @@ async fn value_errors_are_reported_beside_the_missing_fields() {
     for want in ["/timing/start", "/crane/cable_length"] {
         assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
     }
+    // A number where an enum is expected: valid JSON, so a 422 at the field, not a 400.
+    compare["timing"]["law"] = json!(7);
+    let p = post("/v1/crane/compare", &compare).await.pointers();
+    for want in ["/timing/law", "/timing/start", "/crane/cable_length"] {
+        assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
+    }
     let p = post(
         "/v1/shapers",
         &json!({"kind": "zv", "modes": [{"damping_ratio": 0.01}], "tolerance": -1}),

@@ -49,6 +49,13 @@ pub fn parse_request<E: Endpoint>(body: &[u8]) -> Result<E::Request, ApiError> {
         Err(err) => {
             let pointer = path_to_pointer(err.path());
             let inner = err.into_inner();
+            // serde_json reports a value of the wrong kind where an enum is expected (`"law": 7`)
+            // as a syntax error; a body that is valid JSON is repaired like any wrong type.
+            if inner.classify() == serde_json::error::Category::Syntax {
+                if let Ok(value) = serde_json::from_slice::<Value>(body) {
+                    return Err(ApiError::Invalid(collect::<E>(value)));
+                }
+            }
             if inner.classify() != serde_json::error::Category::Data {
                 return Err(ApiError::Malformed(Violation::new(
                     pointer,
