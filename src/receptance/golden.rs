@@ -381,8 +381,11 @@ proptest! {
         let Ok(pl) = ReceptancePlacement::new(&plant, &poles, delays) else {
             return Err(TestCaseError::reject("poles coincide"));
         };
+        // The residuals below scale with the conditioning of Eq. 57's system (round-off times
+        // s_max / s_min): plants whose placement is worse conditioned than 1e6 (nearly coincident
+        // poles) are left out, so that the 1e-9 tolerance measures the method, not the round-off.
         let s = &pl.singular_values;
-        prop_assume!(s.last().copied().unwrap_or(0.0) > 1e-9 * s[0]);
+        prop_assume!(s.last().copied().unwrap_or(0.0) > 1e-6 * s[0]);
         prop_assert_eq!(pl.freedom(), 2 * n - 2 * poles.len());
         let k = pl.gains(&DVector::from_iterator(pl.freedom(), kr.iter().copied().take(pl.freedom())));
         let g = Gains::from_stacked(&k);
