@@ -270,7 +270,9 @@ async fn robustness_study_through_http() {
     let again = post(ROBUSTNESS, &body).await.json();
     assert_eq!(again["study"]["rms_errors"], s["rms_errors"]);
     let csv = send("POST", ROBUSTNESS, body.to_string(), Some("text/csv")).await;
-    assert!(csv.body.starts_with("t,y_ref_0,y_lower_0,y_upper_0\n"));
+    assert!(csv
+        .body
+        .starts_with("t_s,reference_0,band_lower_0,band_upper_0\n"));
     let mut big = body.clone();
     big["study"]["runs"] = json!(1_000_000);
     assert_points_at(ROBUSTNESS, &big, "/study/runs").await;
@@ -304,8 +306,9 @@ async fn csv_and_svg() {
     let csv = send("POST", FF, body.to_string(), Some("text/csv")).await;
     assert_eq!(csv.status, StatusCode::OK);
     assert!(
-        csv.body
-            .starts_with("t,force_0,q_a_0,q_u_0,y_ref_0,y_sim_0\n"),
+        csv.body.starts_with(
+            "t_s,forces_0,actuated_0,unactuated_0,outputs_reference_0,outputs_simulated_0\n"
+        ),
         "{}",
         &csv.body[..80]
     );

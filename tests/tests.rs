@@ -33,6 +33,8 @@ mod faults;
 /// Noncausal stable inversion with pre-actuation and finite preview (issue 16), checked by an
 /// independent FFT-based inversion; the causal start at the internal dynamics' own equilibrium.
 mod noncausal;
+/// `POST /v1/feedforward` with `method: noncausal`: the chain, preview, compare, refusals, CSV/SVG.
+mod noncausal_http;
 
 /// The middleware through the router: 415, problem+json 405, security headers, probes, gzip.
 mod middleware;

@@ -5,6 +5,7 @@ use super::wire::*;
 use crate::contract::{ApiError, Check, Violation};
 use crate::http::crane::reference_from_wire as planar_reference;
 use crate::http::crane::wire::LawWire;
+use crate::inversion::noncausal::{NoncausalError, NoncausalSettings, DEFAULT_TAIL_TOLERANCE};
 use crate::inversion::robustness::{unknown_parameter, StudySettings};
 use crate::inversion::{InversionError, InversionMode, Settings};
 use crate::model::{Crane, CranePlant, FlexibleArm, LinearPlant, ModelError, Plant, Platform};
@@ -409,6 +410,99 @@ pub(super) fn inversion_error(e: InversionError) -> ApiError {
         InversionError::Stopped(s) => return ApiError::from(*s),
     };
     ApiError::Invalid(vec![Violation::new(ptr, message)])
+}
+
+/// Validate the noncausal fields (`method`, `preview`, `tail_tolerance`, `compare`) and build the
+/// noncausal settings when the request asks for that method (directly or by `compare`).
+pub(super) fn noncausal_from_wire(
+    req: &FeedforwardRequest,
+    v: Option<&Validated>,
+    c: &mut Check,
+) -> Option<NoncausalSettings> {
+    let method = req.method.unwrap_or_default();
+    let wanted = method == FeedforwardMethod::Noncausal || req.compare;
+    if !wanted {
+        for (given, ptr) in [
+            (req.preview.is_some(), "/preview"),
+            (req.tail_tolerance.is_some(), "/tail_tolerance"),
+        ] {
+            c.require(
+                !given,
+                ptr,
+                "applies to method noncausal only (or with compare: true)",
+            );
+        }
+        return None;
+    }
+    if method == FeedforwardMethod::Noncausal && !req.compare {
+        // The noncausal method inverts the true output: alpha and the benchmark mode are the
+        // causal method's.
+        c.require(
+            req.alpha.is_none(),
+            "/alpha",
+            "the noncausal method inverts the true output (alpha = 1); omit alpha, or use compare: true to set the causal run's",
+        );
+        c.require(
+            req.alpha_margin.is_none(),
+            "/alpha_margin",
+            "applies to the causal method only; omit it, or use compare: true",
+        );
+        c.require(
+            req.mode == FeedforwardMode::Exact,
+            "/mode",
+            "the noncausal method uses the true output map (mode exact)",
+        );
+    }
+    let mut ok = true;
+    if let Some(p) = req.preview {
+        ok &= c.require(
+            p.is_finite() && p > 0.0,
+            "/preview",
+            "must be a positive number of seconds",
+        );
+    }
+    let tol = req.tail_tolerance.unwrap_or(DEFAULT_TAIL_TOLERANCE);
+    ok &= c.require(
+        tol.is_finite() && tol > 0.0 && tol <= 0.1,
+        "/tail_tolerance",
+        "must lie in (0, 0.1]",
+    );
+    let v = v?;
+    if !ok {
+        return None;
+    }
+    if v.plant.as_linear().is_none() {
+        c.fail(
+            "/method",
+            noncausal_error_message(&NoncausalError::NotLinear),
+        );
+        return None;
+    }
+    let mut s = NoncausalSettings::new(v.settings.step, v.settings.output_step);
+    s.tail_tolerance = tol;
+    s.preview = req.preview;
+    Some(s)
+}
+
+fn noncausal_error_message(e: &NoncausalError) -> String {
+    match e {
+        NoncausalError::NotLinear => "NotLinear: the noncausal method needs a linear plant (kind: linear); the built-in crane and flexible_arm are nonlinear, and an iteration around a linearisation is not offered (see docs/feedforward.md); use method causal".into(),
+        other => other.to_string(),
+    }
+}
+
+/// Map a noncausal solver error to a 422 (or 503) pointing at the field a client can change.
+pub(super) fn noncausal_error(e: NoncausalError) -> ApiError {
+    let ptr = match &e {
+        NoncausalError::Inversion(inner) => return inversion_error(inner.clone()),
+        NoncausalError::Stopped(s) => return ApiError::from(*s),
+        NoncausalError::NotLinear => "/method",
+        NoncausalError::SingularZeroDynamics => "/plant/output",
+        NoncausalError::NotHyperbolic { .. } | NoncausalError::SplitFailed { .. } => "/plant",
+        NoncausalError::StepTooLarge { .. } => "/step",
+        NoncausalError::SpanTooLong { .. } => "/tail_tolerance",
+    };
+    ApiError::Invalid(vec![Violation::new(ptr, noncausal_error_message(&e))])
 }
 
 pub(super) struct Validated {

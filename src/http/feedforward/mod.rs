@@ -14,11 +14,15 @@ mod wire;
 pub use convert::{MAX_DOFS, MAX_OUTPUT_SAMPLES, MAX_RUNS};
 pub use wire::*;
 
-use convert::{inversion_error, study_from_wire, validate, Validated};
+use convert::{
+    inversion_error, noncausal_error, noncausal_from_wire, study_from_wire, validate, Validated,
+};
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::contract::{ApiError, Budget, Check, Endpoint};
+use crate::cancel::Cancel;
+use crate::contract::{ApiError, Budget, Check, CsvOptions, Endpoint};
 use crate::http::common::ComplexWire;
+use crate::inversion::noncausal::{self, NoncausalError, NoncausalSettings};
 use crate::inversion::robustness::{monte_carlo, verification_refinement, Study};
 use crate::inversion::verify::{simulate, SimOptions, Verification};
 use crate::inversion::{solve, Feedforward, InversionMode, Settings};
@@ -50,6 +54,11 @@ fn settings_wire(
         step: ff.step,
         output_step: ff.output_step,
         verification_step,
+        method: None,
+        pre_actuation: None,
+        post_actuation: None,
+        tail_tolerance: None,
+        preview: None,
     }
 }
 
@@ -112,6 +121,154 @@ fn response(
         forces: ff.forces,
         actuated: ff.actuated,
         unactuated: ff.unactuated,
+        noncausal: None,
+        comparison: None,
+        units: units_of(plant),
+    }
+}
+
+/// Units of the CSV columns for `plant` (linear plants: the client's own, unnamed).
+fn units_of(plant: &dyn Plant) -> SeriesUnits {
+    if plant.as_linear().is_some() {
+        SeriesUnits::Linear
+    } else if plant.inputs() == 2 {
+        SeriesUnits::Crane
+    } else {
+        SeriesUnits::Arm
+    }
+}
+
+/// The causal inversion (thesis Section 6.2), verified.
+fn causal(
+    v: &Validated,
+    budget: &Budget,
+    cancel: &Cancel,
+) -> Result<FeedforwardResponse, ApiError> {
+    let steps = v.reference.end_time() / v.settings.step;
+    budget.admit(
+        steps * (1.0 + v.substeps as f64),
+        "/step",
+        "integration steps",
+    )?;
+    let ff = solve(
+        v.plant.as_ref(),
+        v.reference.as_ref(),
+        &v.settings,
+        &cancel.stage(0.0, 0.5),
+    )
+    .map_err(inversion_error)?;
+    let options = SimOptions {
+        refinement: v.substeps,
+        ..SimOptions::default()
+    };
+    let verification = simulate(
+        v.plant.as_ref(),
+        v.reference.as_ref(),
+        &ff,
+        &options,
+        &cancel.stage(0.5, 1.0),
+    )
+    .map_err(inversion_error)?;
+    Ok(response(
+        v.plant.as_ref(),
+        v.reference.as_ref(),
+        ff,
+        verification,
+        &v.settings,
+    ))
+}
+
+/// The noncausal inversion (Devasia, Chen and Paden, 1996), verified by simulating the plant from
+/// rest at the first sample (`t = -pre_actuation`) to the last (`T + post_actuation`).
+fn noncausal(
+    v: &Validated,
+    nc_settings: &NoncausalSettings,
+    budget: &Budget,
+    cancel: &Cancel,
+) -> Result<FeedforwardResponse, ApiError> {
+    if v.plant.as_linear().is_none() {
+        return Err(noncausal_error(NoncausalError::NotLinear));
+    }
+    let step = nc_settings.step;
+    let per_step = 1.0 + v.substeps as f64;
+    let steps = v.reference.end_time() / step;
+    budget.admit(steps * per_step, "/step", "integration steps")?;
+    // The pre- and post-actuation share what the step cap leaves (each at most 600 s).
+    let spare = (budget.max_steps as f64 / per_step - steps).max(0.0) * step;
+    let samples_left = (MAX_OUTPUT_SAMPLES - steps * step / nc_settings.output_step).max(0.0)
+        * nc_settings.output_step;
+    let mut settings = nc_settings.clone();
+    settings.max_span = settings.max_span.min(0.5 * spare.min(samples_left));
+    let nc = noncausal::solve(
+        v.plant.as_ref(),
+        v.reference.as_ref(),
+        &settings,
+        &cancel.stage(0.0, 0.5),
+    )
+    .map_err(noncausal_error)?;
+    let total = (nc.pre_actuation + v.reference.end_time() + nc.post_actuation) / step;
+    budget.admit(total * per_step, "/tail_tolerance", "integration steps")?;
+    let shifted = nc.reference(v.reference.as_ref());
+    let options = SimOptions {
+        refinement: v.substeps,
+        ..SimOptions::default()
+    };
+    let verification = simulate(
+        v.plant.as_ref(),
+        &shifted,
+        &nc.feedforward,
+        &options,
+        &cancel.stage(0.5, 1.0),
+    )
+    .map_err(inversion_error)?;
+    let mut r = response(
+        v.plant.as_ref(),
+        &shifted,
+        nc.feedforward.clone(),
+        verification,
+        &v.settings,
+    );
+    // The reference's axis: t = 0 where the reference starts (exact multiples of output_step).
+    let dt = nc.feedforward.output_step;
+    let first = (nc.pre_actuation / dt).round();
+    for (i, t) in r.t.iter_mut().enumerate() {
+        *t = (i as f64 - first) * dt;
+    }
+    r.settings.alpha_rule = "noncausal".into();
+    r.settings.alpha_margin = 0.0;
+    r.settings.mode = FeedforwardMode::Exact;
+    r.settings.method = Some(FeedforwardMethod::Noncausal);
+    r.settings.pre_actuation = Some(nc.pre_actuation);
+    r.settings.post_actuation = Some(nc.post_actuation);
+    r.settings.tail_tolerance = Some(nc.tail_tolerance);
+    r.settings.preview = nc.preview;
+    r.noncausal = Some(NoncausalWire {
+        zeros: nc
+            .zeros
+            .iter()
+            .map(|z| ZeroWire {
+                re: z.re,
+                im: z.im,
+                unstable: z.re > 0.0,
+            })
+            .collect(),
+        unstable_zeros: nc.unstable_zeros,
+        required_pre_actuation: nc.required_pre_actuation,
+        preview_binds: nc.preview_binds,
+        tails: [nc.tails.0, nc.tails.1],
+        predicted_preview_error: nc.predicted_preview_error.clone(),
+    });
+    Ok(r)
+}
+
+/// One method's result, for the comparison.
+fn run_of(r: &FeedforwardResponse) -> FeedforwardRun {
+    FeedforwardRun {
+        t: r.t.clone(),
+        forces: r.forces.clone(),
+        outputs: r.outputs.clone(),
+        settings: r.settings.clone(),
+        metrics: r.metrics.clone(),
     }
 }
 
@@ -138,50 +295,59 @@ impl Endpoint for FeedforwardEndpoint {
             req.verification_substeps,
             &mut c,
         );
+        let method = req.method.unwrap_or_default();
+        let nc_settings = noncausal_from_wire(&req, v.as_ref(), &mut c);
         c.finish()?;
-        let Validated {
-            plant,
-            reference,
-            settings,
-            substeps,
-        } = v.ok_or_else(|| ApiError::Internal("validation passed without a result".into()))?;
+        let v = v.ok_or_else(|| ApiError::Internal("validation passed without a result".into()))?;
         let cancel = budget.cancel();
-        let steps = reference.end_time() / settings.step;
-        budget.admit(
-            steps * (1.0 + substeps as f64),
-            "/step",
-            "integration steps",
-        )?;
-        let ff = solve(
-            plant.as_ref(),
-            reference.as_ref(),
-            &settings,
-            &cancel.stage(0.0, 0.5),
-        )
-        .map_err(inversion_error)?;
-        let options = SimOptions {
-            refinement: substeps,
-            ..SimOptions::default()
+        let explicit = req.method.is_some() || req.compare;
+        let (first, second) = if req.compare {
+            ((0.0, 0.5), (0.5, 1.0))
+        } else {
+            ((0.0, 1.0), (1.0, 1.0))
         };
-        let verification = simulate(
-            plant.as_ref(),
-            reference.as_ref(),
-            &ff,
-            &options,
-            &cancel.stage(0.5, 1.0),
-        )
-        .map_err(inversion_error)?;
-        Ok(response(
-            plant.as_ref(),
-            reference.as_ref(),
-            ff,
-            verification,
-            &settings,
-        ))
+        let run = |m: FeedforwardMethod, (a, b): (f64, f64)| -> Result<_, ApiError> {
+            let cancel = cancel.stage(a, b);
+            match m {
+                FeedforwardMethod::Causal => {
+                    let mut r = causal(&v, budget, &cancel)?;
+                    if explicit {
+                        r.settings.method = Some(FeedforwardMethod::Causal);
+                        r.settings.pre_actuation = Some(0.0);
+                        r.settings.post_actuation = Some(0.0);
+                    }
+                    Ok(r)
+                }
+                FeedforwardMethod::Noncausal => {
+                    let s = nc_settings
+                        .as_ref()
+                        .ok_or_else(|| ApiError::Internal("noncausal settings missing".into()))?;
+                    noncausal(&v, s, budget, &cancel)
+                }
+            }
+        };
+        let mut r = run(method, first)?;
+        if req.compare {
+            let other = match method {
+                FeedforwardMethod::Causal => FeedforwardMethod::Noncausal,
+                FeedforwardMethod::Noncausal => FeedforwardMethod::Causal,
+            };
+            let o = run(other, second)?;
+            let (causal, noncausal) = match method {
+                FeedforwardMethod::Causal => (run_of(&r), run_of(&o)),
+                FeedforwardMethod::Noncausal => (run_of(&o), run_of(&r)),
+            };
+            r.comparison = Some(FeedforwardComparison { causal, noncausal });
+        }
+        Ok(r)
     }
 
     fn csv(r: &FeedforwardResponse) -> Option<String> {
-        Some(render::feedforward_csv(r))
+        Self::csv_with(r, &CsvOptions::default())
+    }
+
+    fn csv_with(r: &FeedforwardResponse, options: &CsvOptions) -> Option<String> {
+        Some(render::feedforward_csv(r, options))
     }
 
     fn svg(r: &FeedforwardResponse) -> Option<String> {
@@ -303,7 +469,11 @@ impl Endpoint for RobustnessEndpoint {
     }
 
     fn csv(r: &RobustnessResponse) -> Option<String> {
-        Some(render::robustness_csv(r))
+        Self::csv_with(r, &CsvOptions::default())
+    }
+
+    fn csv_with(r: &RobustnessResponse, options: &CsvOptions) -> Option<String> {
+        Some(render::robustness_csv(r, options))
     }
 
     fn svg(r: &RobustnessResponse) -> Option<String> {

@@ -1,42 +1,80 @@
 //! CSV and SVG of the feedforward family's responses.
 
-use std::fmt::Write;
-
-use super::wire::{FeedforwardResponse, RobustnessResponse};
+use super::wire::{FeedforwardResponse, RobustnessResponse, SeriesUnits};
+use crate::http::csv::{CsvOptions, Quantity, Table};
 use crate::plot::{self, Chart, Series, Style};
 
-/// One row per sample: time, forces, `q_A`, `q_U`, then each output's reference and simulation.
-pub(super) fn feedforward_csv(r: &FeedforwardResponse) -> String {
-    let mut s =
-        String::with_capacity(r.t.len() * 24 * (1 + r.forces.len() * 3 + r.unactuated.len()));
-    s.push('t');
-    for i in 0..r.forces.len() {
-        let _ = write!(s, ",force_{i}");
+/// One row per sample (from `t = -pre_actuation` for the noncausal method): time, the forces and
+/// the actuated coordinates (the command columns), the unactuated coordinates, then each output's
+/// reference and simulation. Headers are the JSON fields with the series index and the unit
+/// (`t_s`, `forces_0_n`, `actuated_0_m`, `unactuated_0_rad`, `outputs_reference_0_m`,
+/// `outputs_simulated_0_m`); a linear plant's columns carry no unit (they are the client's).
+pub(super) fn feedforward_csv(r: &FeedforwardResponse, options: &CsvOptions) -> String {
+    let (force, actuated, unactuated, output) = match r.units {
+        SeriesUnits::Linear => (
+            Quantity::Dimensionless,
+            Quantity::Dimensionless,
+            Quantity::Dimensionless,
+            Quantity::Dimensionless,
+        ),
+        SeriesUnits::Crane => (
+            Quantity::Force,
+            Quantity::Length,
+            Quantity::Angle,
+            Quantity::Length,
+        ),
+        SeriesUnits::Arm => (
+            Quantity::Torque,
+            Quantity::Angle,
+            Quantity::Angle,
+            Quantity::Length,
+        ),
+    };
+    let mut t = Table::new(*options, "t", &r.t, Some(r.settings.output_step));
+    for (i, f) in r.forces.iter().enumerate() {
+        t.command(&format!("forces_{i}"), force, f);
     }
-    for i in 0..r.actuated.len() {
-        let _ = write!(s, ",q_a_{i}");
+    for (i, q) in r.actuated.iter().enumerate() {
+        t.command(&format!("actuated_{i}"), actuated, q);
     }
-    for i in 0..r.unactuated.len() {
-        let _ = write!(s, ",q_u_{i}");
+    for (i, q) in r.unactuated.iter().enumerate() {
+        t.column(&format!("unactuated_{i}"), unactuated, q);
     }
-    for i in 0..r.outputs.reference.len() {
-        let _ = write!(s, ",y_ref_{i},y_sim_{i}");
+    for (i, (a, b)) in r
+        .outputs
+        .reference
+        .iter()
+        .zip(&r.outputs.simulated)
+        .enumerate()
+    {
+        t.column(&format!("outputs_reference_{i}"), output, a)
+            .column(&format!("outputs_simulated_{i}"), output, b);
     }
-    s.push('\n');
-    for k in 0..r.t.len() {
-        let _ = write!(s, "{}", r.t[k]);
-        for series in r.forces.iter().chain(&r.actuated).chain(&r.unactuated) {
-            let _ = write!(s, ",{}", series[k]);
-        }
-        for (a, b) in r.outputs.reference.iter().zip(&r.outputs.simulated) {
-            let _ = write!(s, ",{},{}", a[k], b.get(k).copied().unwrap_or(f64::NAN));
-        }
-        s.push('\n');
-    }
-    s
+    t.finish()
 }
 
-/// Outputs (desired and simulated), tracking error (x 1e-3) and forces.
+/// A dashed vertical line at `t = 0` spanning `series`' values: where the reference starts, after
+/// the pre-actuation.
+fn start_marker(series: &[Series]) -> Option<Series> {
+    let (lo, hi) = series
+        .iter()
+        .flat_map(|s| s.y.iter().copied())
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    (lo <= hi).then(|| {
+        Series::new(
+            "reference starts (t = 0)",
+            vec![0.0, 0.0],
+            vec![lo, hi],
+            Style::Dashed,
+        )
+    })
+}
+
+/// Outputs (desired and simulated), tracking error (x 1e-3) and forces; with pre-actuation, the
+/// reference's start is marked by a vertical line at `t = 0` in every panel.
 pub(super) fn feedforward_svg(r: &FeedforwardResponse) -> String {
     let mut outputs = Vec::new();
     let mut errors = Vec::new();
@@ -62,16 +100,33 @@ pub(super) fn feedforward_svg(r: &FeedforwardResponse) -> String {
         let e: Vec<f64> = a.iter().zip(b).map(|(x, y)| 1e3 * (y - x)).collect();
         errors.push(Series::new(format!("y{i}"), r.t.clone(), e, Style::Line));
     }
-    let forces = r
+    let mut forces: Vec<Series> = r
         .forces
         .iter()
         .enumerate()
         .map(|(i, f)| Series::new(format!("u{i}"), r.t.clone(), f.clone(), Style::Line))
         .collect();
+    let pre = r.settings.pre_actuation.unwrap_or(0.0) > 0.0;
+    let (title, forces_title) = if pre {
+        for panel in [&mut outputs, &mut errors, &mut forces] {
+            if let Some(m) = start_marker(panel) {
+                panel.push(m);
+            }
+        }
+        (
+            "Outputs (noncausal inversion, open loop; pre-actuation before t = 0)",
+            "Feedforward forces (the input starts before the reference)",
+        )
+    } else {
+        (
+            "Outputs (stable-inversion feedforward, open loop)",
+            "Feedforward forces",
+        )
+    };
     plot::render(
         &[
             Chart {
-                title: "Outputs (stable-inversion feedforward, open loop)".into(),
+                title: title.into(),
                 x_label: "t [s]".into(),
                 y_label: "y".into(),
                 series: outputs,
@@ -87,7 +142,7 @@ pub(super) fn feedforward_svg(r: &FeedforwardResponse) -> String {
                 equal_aspect: false,
             },
             Chart {
-                title: "Feedforward forces".into(),
+                title: forces_title.into(),
                 x_label: "t [s]".into(),
                 y_label: "u".into(),
                 series: forces,
@@ -100,25 +155,22 @@ pub(super) fn feedforward_svg(r: &FeedforwardResponse) -> String {
     )
 }
 
-/// One row per sample: time, then each output's reference and the band's bounds.
-pub(super) fn robustness_csv(r: &RobustnessResponse) -> String {
-    let mut s = String::from("t");
-    for i in 0..r.reference.len() {
-        let _ = write!(s, ",y_ref_{i},y_lower_{i},y_upper_{i}");
+/// One row per sample: time, then each output's reference and the band's bounds (`t_s`,
+/// `reference_0`, `band_lower_0`, `band_upper_0`: the JSON fields with the series index).
+pub(super) fn robustness_csv(r: &RobustnessResponse, options: &CsvOptions) -> String {
+    let mut t = Table::new(*options, "t", &r.t, Some(r.settings.output_step));
+    for (i, ((a, lo), hi)) in r
+        .reference
+        .iter()
+        .zip(&r.band.lower)
+        .zip(&r.band.upper)
+        .enumerate()
+    {
+        t.column(&format!("reference_{i}"), Quantity::Dimensionless, a)
+            .column(&format!("band_lower_{i}"), Quantity::Dimensionless, lo)
+            .column(&format!("band_upper_{i}"), Quantity::Dimensionless, hi);
     }
-    s.push('\n');
-    for k in 0..r.t.len() {
-        let _ = write!(s, "{}", r.t[k]);
-        for i in 0..r.reference.len() {
-            let _ = write!(
-                s,
-                ",{},{},{}",
-                r.reference[i][k], r.band.lower[i][k], r.band.upper[i][k]
-            );
-        }
-        s.push('\n');
-    }
-    s
+    t.finish()
 }
 
 /// The band of the simulated outputs around the reference.
@@ -184,9 +236,12 @@ mod tests {
     #[test]
     fn csv_has_a_header_and_one_row_per_sample() {
         let r = response();
-        let csv = feedforward_csv(&r);
+        let csv = feedforward_csv(&r, &CsvOptions::default());
         let lines: Vec<&str> = csv.lines().collect();
-        assert_eq!(lines[0], "t,force_0,q_a_0,q_u_0,y_ref_0,y_sim_0");
+        assert_eq!(
+            lines[0],
+            "t_s,forces_0,actuated_0,unactuated_0,outputs_reference_0,outputs_simulated_0"
+        );
         assert_eq!(lines.len(), r.t.len() + 1);
         let last: Vec<f64> = lines[lines.len() - 1]
             .split(',')

@@ -198,6 +198,19 @@ pub enum FeedforwardMode {
     Benchmark,
 }
 
+/// The inversion method of `/v1/feedforward`.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FeedforwardMethod {
+    /// The thesis's causal inversion (Section 6.2): the output is redefined by `alpha` so that the
+    /// internal dynamics is stable; no pre-actuation.
+    #[default]
+    Causal,
+    /// Noncausal stable inversion (Devasia, Chen and Paden, 1996) of the true output (`alpha` = 1):
+    /// exact tracking of nonminimum-phase linear plants, with pre- and post-actuation.
+    Noncausal,
+}
+
 /// A feedforward request (the fixed contract of issue 4).
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -232,6 +245,22 @@ pub struct FeedforwardRequest {
     /// RK4 substeps per `step` of the verification simulation; default 2.
     #[serde(default)]
     pub verification_substeps: Option<u32>,
+    /// `causal` (default: the thesis's method) or `noncausal` (exact tracking of the true output
+    /// with pre- and post-actuation; linear plants only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<FeedforwardMethod>,
+    /// `noncausal` only: bound on the pre-actuation (s), positive; default none (as long as
+    /// `tail_tolerance` asks). A binding preview truncates the inversion with the quasi-static
+    /// correction and reports the tracking error it costs (`noncausal.predicted_preview_error`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preview: Option<f64>,
+    /// `noncausal` only: relative size of the neglected tails that ends the pre- and
+    /// post-actuation, in (0, 0.1]; default 1e-5.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tail_tolerance: Option<f64>,
+    /// Also compute the other method and return both side by side in `comparison`; default false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub compare: bool,
 }
 
 /// The Monte Carlo study of Section 6.5.4.
@@ -319,6 +348,22 @@ pub struct FeedforwardSettings {
     pub output_step: f64,
     /// Step of the verification simulation (s).
     pub verification_step: f64,
+    /// The method used; present when the request names a method or asks for a comparison.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub method: Option<FeedforwardMethod>,
+    /// Span of the input before the reference starts (s): the series start at `-pre_actuation`
+    /// (0 for the causal method).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pre_actuation: Option<f64>,
+    /// Span of the input after the reference ends (s): the series end at `T + post_actuation`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub post_actuation: Option<f64>,
+    /// Relative tail tolerance used (noncausal).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tail_tolerance: Option<f64>,
+    /// Preview used (s) (noncausal, when given).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub preview: Option<f64>,
 }
 
 /// Coordinate partitioning (Eqs. 102-108).
@@ -345,6 +390,61 @@ pub struct FeedforwardMetrics {
     pub max_contour_error: Option<f64>,
     /// RMS distance to the reference path (two outputs only) (m).
     pub rms_contour_error: Option<f64>,
+}
+
+/// A zero of the plant (a pole of the zero dynamics at `alpha` = 1).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ZeroWire {
+    /// Real part (1/s).
+    pub re: f64,
+    /// Imaginary part (rad/s).
+    pub im: f64,
+    /// In the right half-plane: integrated backward (it causes the pre-actuation).
+    pub unstable: bool,
+}
+
+/// What the noncausal inversion found (present for `method: noncausal`).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct NoncausalWire {
+    /// The plant's zeros, the unstable first.
+    pub zeros: Vec<ZeroWire>,
+    /// Number of zeros in the right half-plane.
+    pub unstable_zeros: usize,
+    /// Pre-actuation the tail tolerance asks for without a preview bound (s) (estimated from the
+    /// slowest unstable zero when the preview binds).
+    pub required_pre_actuation: f64,
+    /// Whether the preview is shorter than the required pre-actuation (the truncation applies).
+    pub preview_binds: bool,
+    /// Relative tails reached at the first and at the last sample (0 for the first when the
+    /// preview binds).
+    pub tails: [f64; 2],
+    /// Largest tracking error per output that the preview costs, predicted from the linear model
+    /// (m or rad); null unless the preview binds.
+    pub predicted_preview_error: Option<Vec<f64>>,
+}
+
+/// One method's result in a comparison.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct FeedforwardRun {
+    /// Times (s), from `-settings.pre_actuation`.
+    pub t: Vec<f64>,
+    /// u_FFW, one array per input (N or N m).
+    pub forces: Vec<Vec<f64>>,
+    /// Desired and simulated outputs.
+    pub outputs: OutputSeries,
+    /// Settings used.
+    pub settings: FeedforwardSettings,
+    /// Verification.
+    pub metrics: FeedforwardMetrics,
+}
+
+/// The causal and the noncausal results side by side (`compare: true`).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct FeedforwardComparison {
+    /// The thesis's causal inversion.
+    pub causal: FeedforwardRun,
+    /// The noncausal inversion.
+    pub noncausal: FeedforwardRun,
 }
 
 /// Outputs: desired and simulated, one array per output.
@@ -379,6 +479,27 @@ pub struct FeedforwardResponse {
     pub internal_dynamics_poles: Vec<ComplexWire>,
     /// Verification.
     pub metrics: FeedforwardMetrics,
+    /// The noncausal inversion's zeros, tails and predicted preview error (`method: noncausal`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noncausal: Option<NoncausalWire>,
+    /// Both methods side by side (`compare: true`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub comparison: Option<FeedforwardComparison>,
+    /// Units of the series, for the CSV headers (not on the wire).
+    #[serde(skip)]
+    pub units: SeriesUnits,
+}
+
+/// The physical units of a response's series, by plant (the CSV headers carry them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SeriesUnits {
+    /// A linear plant: the client's own units, unnamed.
+    #[default]
+    Linear,
+    /// The crane: forces (N), platform positions (m), swing angles (rad), load position (m).
+    Crane,
+    /// The flexible arm: torque (N m), motor angle (rad), passive-joint angle (rad), tip (m).
+    Arm,
 }
 
 /// The summary of a Monte Carlo study.
