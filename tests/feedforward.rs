@@ -16,7 +16,11 @@ fn series(v: &Value) -> Vec<Vec<f64>> {
     serde_json::from_value(v.clone()).unwrap()
 }
 
+/// The largest entry of a list, or the number itself (the metrics over all outputs).
 fn max_of(v: &Value) -> f64 {
+    if let Some(x) = v.as_f64() {
+        return x;
+    }
     v.as_array()
         .unwrap()
         .iter()

@@ -146,7 +146,7 @@ async fn chain_noncausal_tracks_to_a_thousandth_with_pre_actuation() {
     assert!(nc["predicted_preview_error"].is_null());
     assert_eq!(nc["preview_binds"], false);
     // Tracking: below 0.1 % of the 20 mm motion, by the service's verification ...
-    let err = floats(&r["metrics"]["max_tracking_error"])[0];
+    let err = r["metrics"]["max_tracking_error"].as_f64().unwrap();
     assert!(err < 1e-3 * 0.02, "max error {err:e}");
     // ... and by an independent simulation of the returned forces from rest at the first sample.
     let (y, x_end) = simulate_linear(&body["plant"], &r, 4);
@@ -174,7 +174,7 @@ async fn chain_noncausal_tracks_to_a_thousandth_with_pre_actuation() {
     let v_end = x_end.rows(n, n).amax();
     assert!(v_end < 1e-6, "final velocity {v_end:e}");
     assert!((y[0].last().unwrap() - 0.02).abs() < 1e-6);
-    let residual = floats(&r["metrics"]["residual"])[0];
+    let residual = r["metrics"]["residual"].as_f64().unwrap();
     assert!(residual < 1e-3 * 0.02, "residual {residual:e}");
 }
 
@@ -187,7 +187,7 @@ async fn chain_five_second_preview_beats_causal_and_its_error_is_predicted() {
     let nc = &r["noncausal"];
     assert_eq!(nc["preview_binds"], true);
     assert!(nc["required_pre_actuation"].as_f64().unwrap() > 5.0);
-    let err = floats(&r["metrics"]["max_tracking_error"])[0];
+    let err = r["metrics"]["max_tracking_error"].as_f64().unwrap();
     let predicted = floats(&nc["predicted_preview_error"])[0];
     // The prediction is the linear model's; the verification integrates the same plant at half the
     // step: they agree to 2 %.
@@ -199,7 +199,7 @@ async fn chain_five_second_preview_beats_causal_and_its_error_is_predicted() {
     causal.as_object_mut().unwrap().remove("method");
     causal.as_object_mut().unwrap().remove("preview");
     let c = ok(&causal).await;
-    let causal_err = floats(&c["metrics"]["max_tracking_error"])[0];
+    let causal_err = c["metrics"]["max_tracking_error"].as_f64().unwrap();
     eprintln!(
         "chain: 5 s preview {err:.3e} m (predicted {predicted:.3e}), causal {causal_err:.3e} m (alpha {})",
         c["settings"]["alpha"]
@@ -225,8 +225,8 @@ async fn compare_returns_both_methods_side_by_side() {
     assert_eq!(r["metrics"], noncausal["metrics"]);
     assert_eq!(floats(&causal["t"])[0], 0.0);
     assert!(floats(&noncausal["t"])[0] < -10.0);
-    let ec = floats(&causal["metrics"]["max_tracking_error"])[0];
-    let en = floats(&noncausal["metrics"]["max_tracking_error"])[0];
+    let ec = causal["metrics"]["max_tracking_error"].as_f64().unwrap();
+    let en = noncausal["metrics"]["max_tracking_error"].as_f64().unwrap();
     eprintln!("chain: causal {ec:.3e} m, noncausal {en:.3e} m");
     // The issue: the causal method misses the 20 mm move by several mm at its alpha.
     assert!(

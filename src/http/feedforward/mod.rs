@@ -110,9 +110,15 @@ fn response(
             .map(|p| ComplexWire { re: p.re, im: p.im })
             .collect(),
         metrics: FeedforwardMetrics {
-            max_tracking_error: v.max_tracking_error,
-            rms_tracking_error: v.rms_tracking_error,
-            residual: v.residual,
+            max_tracking_error: v
+                .max_tracking_error
+                .iter()
+                .fold(0.0, |a, &b| f64::max(a, b)),
+            max_tracking_error_per_output: v.max_tracking_error,
+            rms_tracking_error: v.rms_total,
+            rms_tracking_error_per_output: v.rms_tracking_error,
+            residual: v.residual.iter().fold(0.0, |a, &b| f64::max(a, b)),
+            residual_per_output: v.residual,
             max_contour_error: v.contour.map(|c| c.max),
             rms_contour_error: v.contour.map(|c| c.rms),
         },

@@ -377,15 +377,22 @@ pub struct PartitionWire {
     pub gamma_u: Vec<Vec<f64>>,
 }
 
-/// What the open-loop simulation of the plant under `forces` measured, per output.
+/// What the open-loop simulation of the plant under `forces` measured: one number over all outputs
+/// (the same type as every other endpoint's metrics) and the list per output.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct FeedforwardMetrics {
+    /// Max |y - y_des| over the outputs and the trajectory (m or rad).
+    pub max_tracking_error: f64,
     /// Max |y - y_des| per output (m or rad).
-    pub max_tracking_error: Vec<f64>,
+    pub max_tracking_error_per_output: Vec<f64>,
+    /// RMS over the trajectory of the error vector's Euclidean norm |y - y_des| (m or rad).
+    pub rms_tracking_error: f64,
     /// RMS of y - y_des per output over the whole trajectory.
-    pub rms_tracking_error: Vec<f64>,
+    pub rms_tracking_error_per_output: Vec<f64>,
+    /// Max |y - y_des| over the outputs after the motion.
+    pub residual: f64,
     /// Max |y - y_des| per output after the motion.
-    pub residual: Vec<f64>,
+    pub residual_per_output: Vec<f64>,
     /// Max distance to the reference path (two outputs only) (m).
     pub max_contour_error: Option<f64>,
     /// RMS distance to the reference path (two outputs only) (m).
