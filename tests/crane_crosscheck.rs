@@ -1099,6 +1099,10 @@ fn feedforward_crane_platform_motion_tracks_in_the_independent_simulator() {
 }
 
 fn max_of_series(v: &Value) -> f64 {
+    // The feedforward metrics: a number over all outputs (lists under `*_per_output`).
+    if let Some(x) = v.as_f64() {
+        return x;
+    }
     v.as_array()
         .unwrap()
         .iter()
