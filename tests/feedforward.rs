@@ -16,7 +16,11 @@ fn series(v: &Value) -> Vec<Vec<f64>> {
     serde_json::from_value(v.clone()).unwrap()
 }
 
+/// The largest entry of a list, or the number itself (the metrics over all outputs).
 fn max_of(v: &Value) -> f64 {
+    if let Some(x) = v.as_f64() {
+        return x;
+    }
     v.as_array()
         .unwrap()
         .iter()
@@ -270,7 +274,9 @@ async fn robustness_study_through_http() {
     let again = post(ROBUSTNESS, &body).await.json();
     assert_eq!(again["study"]["rms_errors"], s["rms_errors"]);
     let csv = send("POST", ROBUSTNESS, body.to_string(), Some("text/csv")).await;
-    assert!(csv.body.starts_with("t,y_ref_0,y_lower_0,y_upper_0\n"));
+    assert!(csv
+        .body
+        .starts_with("t_s,reference_0,band_lower_0,band_upper_0\n"));
     let mut big = body.clone();
     big["study"]["runs"] = json!(1_000_000);
     assert_points_at(ROBUSTNESS, &big, "/study/runs").await;
@@ -304,8 +310,9 @@ async fn csv_and_svg() {
     let csv = send("POST", FF, body.to_string(), Some("text/csv")).await;
     assert_eq!(csv.status, StatusCode::OK);
     assert!(
-        csv.body
-            .starts_with("t,force_0,q_a_0,q_u_0,y_ref_0,y_sim_0\n"),
+        csv.body.starts_with(
+            "t_s,forces_0,actuated_0,unactuated_0,outputs_reference_0,outputs_simulated_0\n"
+        ),
         "{}",
         &csv.body[..80]
     );
