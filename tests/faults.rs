@@ -504,3 +504,69 @@ fn text_logs_have_no_colour_codes_off_a_terminal() {
     assert!(text.contains("tiptrack listening"), "{text}");
     assert!(!text.contains('\u{1b}'), "ANSI escapes in a pipe: {text:?}");
 }
+
+/// A linear chain of `n` masses (unit masses, unit springs, light damping), forced at the first
+/// and observed at a mix of the first and the last: a plant whose feedforward setup (the alpha
+/// search over eigenvalue problems of `2 (n - 1)` states, the RK4 maps) is heavy matrix work.
+fn chain_feedforward(n: usize, duration: f64) -> String {
+    let diag = |d: f64| -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|i| (0..n).map(|j| if i == j { d } else { 0.0 }).collect())
+            .collect()
+    };
+    let stiffness: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|j| match (i, j) {
+                    _ if i == j && i + 1 < n => 2.0,
+                    _ if i == j => 1.0,
+                    _ if i.abs_diff(j) == 1 => -1.0,
+                    _ => 0.0,
+                })
+                .collect()
+        })
+        .collect();
+    let input: Vec<Vec<f64>> = (0..n)
+        .map(|i| vec![if i == 0 { 1.0 } else { 0.0 }])
+        .collect();
+    let mut output = vec![0.0; n];
+    output[0] = 0.5;
+    output[n - 1] = 1.0;
+    json!({
+        "plant": {"kind": "linear", "mass": diag(1.0), "damping": diag(0.1),
+                  "stiffness": stiffness, "input": input, "output": [output]},
+        "reference": {"kind": "moves", "start": [0.0],
+                      "segments": [{"to": [0.01], "duration": duration, "law": "poly5"}, {"dwell": 0.5}]},
+        "step": 0.001, "output_step": 0.01
+    })
+    .to_string()
+}
+
+/// Issue 10: the feedforward of a 200-DOF linear plant spent 12 s in its setup under a 2 s
+/// limit. The setup checks the deadline too: the answer is a 503 at the limit, and the slot is
+/// free right after (the computation stopped, it is not merely abandoned).
+#[test]
+fn a_200_dof_feedforward_stops_at_the_deadline_in_its_setup() {
+    let server = Server::start(&[
+        ("TIPTRACK_TIME_LIMIT", "2"),
+        ("TIPTRACK_MAX_CONCURRENT", "1"),
+    ]);
+    let a = server.request(
+        "POST",
+        "/v1/feedforward",
+        &chain_feedforward(200, 100.0),
+        Duration::from_secs(60),
+    );
+    assert_eq!(a.status, 503, "{}", a.text());
+    assert_eq!(a.json()["type"], "https://tiptrack.dev/problems/deadline");
+    assert!(
+        a.elapsed < Duration::from_millis(2500),
+        "answered after {:?}, limit 2 s",
+        a.elapsed
+    );
+    assert!(
+        eventually(Duration::from_millis(1000), || ready(&server)),
+        "the computation must stop (and free its slot) at the deadline"
+    );
+    assert_eq!(metric(&server, "tiptrack_computations_wedged"), 0.0);
+}

@@ -187,12 +187,16 @@ pub(crate) fn solve_with(
         qm.transpose() * &lin.stiffness * qm,
         &(&lin.output * qm),
     )?;
+    // The setup below is matrix work of the plant's size (eigenvalue problems of `2 (n - m)`
+    // states in the alpha search, Newton with `n`-column Jacobians, RK4 maps of `2 (n - m)`
+    // states): each stage checks the deadline with the clock.
+    cancel.check_now()?;
 
     let (alpha, poles) = match settings.alpha {
         Some(a) => {
             let poles = internal.check_alpha(a, settings.step)?;
             let (stability_limit, integrator_limit) =
-                internal.limits(settings.step, settings.rk4_margin);
+                internal.limits_within(settings.step, settings.rk4_margin, cancel)?;
             let choice = AlphaChoice {
                 alpha: a,
                 automatic: false,
@@ -202,8 +206,12 @@ pub(crate) fn solve_with(
             (choice, poles)
         }
         None => {
-            let choice =
-                internal.choose_alpha(settings.step, settings.alpha_margin, settings.rk4_margin)?;
+            let choice = internal.choose_alpha(
+                settings.step,
+                settings.alpha_margin,
+                settings.rk4_margin,
+                cancel,
+            )?;
             let poles = internal.check_alpha(choice.alpha, settings.step)?;
             (choice, poles)
         }
@@ -221,6 +229,7 @@ pub(crate) fn solve_with(
     reference.eval(0.0, &mut y0);
     let y0 = DVector::from_iterator(m, y0.iter().map(|x| x.p));
     let q0 = equilibrium(&mut work.pp, &y0)?;
+    cancel.check_now()?;
 
     let step = settings.step;
     let ratio = ((settings.output_step / step).round() as usize).max(1);
@@ -234,6 +243,7 @@ pub(crate) fn solve_with(
     let mut x = DVector::zeros(2 * k);
     x.rows_mut(0, k).copy_from(&q0.rows(m, k));
     internal_equilibrium(&mut work, &mut x)?;
+    cancel.check_now()?;
     work.q.rows_mut(0, m).copy_from(&q0.rows(0, m));
     let to_original = |work: &Work, z: &mut DVector<f64>| match &transformed {
         Some(_) => z.gemv(1.0, &partition.q, &work.q, 0.0),
@@ -246,6 +256,7 @@ pub(crate) fn solve_with(
             .and_then(|lp| LinearInversion::new(lp, &internal, alpha.alpha, settings.mode, step)),
         Path::Generic => None,
     };
+    cancel.check_now()?;
     let mut z = DVector::zeros(n);
     if let Some(mut fast) = fast {
         // Linear plant: the precomputed maps of [`LinearInversion`], the reference sampled at

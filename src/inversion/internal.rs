@@ -18,6 +18,7 @@ use std::collections::HashMap;
 use nalgebra::{Complex, DMatrix};
 
 use super::InversionError;
+use crate::cancel::{Cancel, Stopped};
 use crate::numeric::rk4::rk4_amplification;
 
 /// The linearised partitioned plant and its linearly combined output (Eq. 108).
@@ -192,8 +193,9 @@ impl InternalDynamics {
         step: f64,
         margin: f64,
         rk4_margin: f64,
+        cancel: &Cancel,
     ) -> Result<AlphaChoice, InversionError> {
-        let (stability_limit, integrator_limit) = self.limits(step, rk4_margin);
+        let (stability_limit, integrator_limit) = self.limits_within(step, rk4_margin, cancel)?;
         if integrator_limit == Some(0.0) {
             return Err(InversionError::NoStableAlpha { step });
         }
@@ -208,38 +210,55 @@ impl InternalDynamics {
         })
     }
 
+    /// The stability limit and the integrator limit (`None`: not binding on `[0, 1]`), without a
+    /// deadline (see [`InternalDynamics::limits_within`]).
+    pub fn limits(&self, step: f64, rk4_margin: f64) -> (Option<f64>, Option<f64>) {
+        // `Cancel::never()` is never stopped, so the `Err` arm is unreachable; it answers "no
+        // stable alpha" rather than panic.
+        self.limits_within(step, rk4_margin, &Cancel::never())
+            .unwrap_or((Some(0.0), Some(0.0)))
+    }
+
     /// The stability limit and the integrator limit (`None`: not binding on `[0, 1]`).
     ///
     /// Both boundaries are searched on the same grid (and, while they share an interval, with the
     /// same bisection points), so the poles at each alpha are computed once and both predicates
     /// are read from them: for the feeder this halves the eigenvalue problems (from 166 to 83).
-    pub fn limits(&self, step: f64, rk4_margin: f64) -> (Option<f64>, Option<f64>) {
+    /// At most `2 (64 + 18)` eigenvalue problems of size `2 (n - m)`; `cancel` is checked (with
+    /// the clock) before each, since one takes a good fraction of a second for a 200-DOF plant.
+    pub fn limits_within(
+        &self,
+        step: f64,
+        rk4_margin: f64,
+        cancel: &Cancel,
+    ) -> Result<(Option<f64>, Option<f64>), Stopped> {
         let seen = RefCell::new(HashMap::<u64, (bool, bool)>::new());
-        let classify = |a: f64| {
+        let classify = |a: f64| -> Result<(bool, bool), Stopped> {
             if let Some(&c) = seen.borrow().get(&a.to_bits()) {
-                return c;
+                return Ok(c);
             }
+            cancel.check_now()?;
             let c = self.poles(a).map_or((false, false), |p| {
                 let stable = p.iter().all(|x| !is_unstable(*x));
                 let accurate = stable && p.iter().all(|x| rk4_accurate(step, rk4_margin, *x));
                 (stable, accurate)
             });
             seen.borrow_mut().insert(a.to_bits(), c);
-            c
+            Ok(c)
         };
-        let stable = |a: f64| classify(a).0;
-        let accurate = |a: f64| classify(a).1;
-        if !stable(0.0) {
-            return (Some(0.0), Some(0.0));
+        let stable = |a: f64| classify(a).map(|c| c.0);
+        let accurate = |a: f64| classify(a).map(|c| c.1);
+        if !stable(0.0)? {
+            return Ok((Some(0.0), Some(0.0)));
         }
-        (
-            boundary(&stable),
-            if accurate(0.0) {
-                boundary(&accurate)
+        Ok((
+            boundary(&stable)?,
+            if accurate(0.0)? {
+                boundary(&accurate)?
             } else {
                 Some(0.0)
             },
-        )
+        ))
     }
 }
 
@@ -260,30 +279,33 @@ fn rk4_accurate(step: f64, margin: f64, p: Complex<f64>) -> bool {
     rk4_ok(step, p) && step * p.norm() <= margin
 }
 
-/// The first alpha in `(0, 1]` where `ok` fails (scan on a grid, then bisection), given `ok(0)`.
-fn boundary(ok: &dyn Fn(f64) -> bool) -> Option<f64> {
+/// The first alpha in `(0, 1]` where `ok` fails (scan on a grid, then bisection), given `ok(0)`:
+/// at most 64 grid points and 18 bisection steps (the interval halves from `1/64` to `1e-7`).
+fn boundary(ok: &dyn Fn(f64) -> Result<bool, Stopped>) -> Result<Option<f64>, Stopped> {
     const GRID: usize = 64;
     let mut lo = 0.0;
     let mut hi = None;
     for k in 1..=GRID {
         let a = k as f64 / GRID as f64;
-        if ok(a) {
+        if ok(a)? {
             lo = a;
         } else {
             hi = Some(a);
             break;
         }
     }
-    let mut hi = hi?;
+    let Some(mut hi) = hi else {
+        return Ok(None);
+    };
     while hi - lo > 1e-7 {
         let mid = 0.5 * (lo + hi);
-        if ok(mid) {
+        if ok(mid)? {
             lo = mid;
         } else {
             hi = mid;
         }
     }
-    Some(lo)
+    Ok(Some(lo))
 }
 
 #[cfg(test)]
@@ -335,13 +357,13 @@ mod tests {
             id.check_alpha(1.01, 1e-5),
             Err(InversionError::Unstable { .. })
         ));
-        let choice = id.choose_alpha(1e-5, 0.01, 0.5).unwrap();
+        let choice = id.choose_alpha(1e-5, 0.01, 0.5, &Cancel::never()).unwrap();
         let limit = choice.stability_limit.unwrap();
         assert!((limit - 1.0).abs() < 1e-6, "limit {limit}");
         // At 10 us RK4 handles alpha up to ~1 - 1e-5: the stability margin decides.
         assert!((choice.alpha - 0.99).abs() < 1e-6, "alpha {}", choice.alpha);
         // A coarse step: RK4 decides, and the chosen alpha integrates without growth.
-        let coarse = id.choose_alpha(0.1, 0.01, 0.5).unwrap();
+        let coarse = id.choose_alpha(0.1, 0.01, 0.5, &Cancel::never()).unwrap();
         let rk4_limit = coarse.integrator_limit.unwrap();
         assert!(rk4_limit < 0.98, "integrator limit {rk4_limit}");
         assert!((coarse.alpha - rk4_limit).abs() < 1e-9);

@@ -136,6 +136,9 @@ pub(crate) fn simulate_with(
             .and_then(|lin| Some((lin, linear_step(lin, h)?))),
         Path::Generic => None,
     };
+    // The RK4 map of a linear plant is matrix work of its size (`2 n` states): check the
+    // deadline before stepping.
+    cancel.check_now()?;
     if let Some((lin, mut single)) = linear {
         // Blocks of LTI_BLOCK steps give the outputs at every step without forming the states
         // in between; the last `steps % LTI_BLOCK` steps are single steps.
