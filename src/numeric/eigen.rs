@@ -25,6 +25,15 @@ pub fn eigenvalues(mut m: DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     hessenberg_eigenvalues(&mut h.as_slice().to_vec(), n).or_else(|| schur_eigenvalues(m))
 }
 
+/// [`eigenvalues`] for callers that report the poles rather than branch on a failure: `n` NaN
+/// values when the QR iteration does not converge, so that every test made on them (inside the
+/// unit circle, left of the axis) fails instead of passing on an empty list. Unlike nalgebra's
+/// `complex_eigenvalues`, it always terminates.
+pub fn eigenvalues_or_nan(m: DMatrix<f64>) -> Vec<Complex<f64>> {
+    let n = m.nrows();
+    eigenvalues(m).unwrap_or_else(|| vec![Complex::new(f64::NAN, f64::NAN); n])
+}
+
 /// Eigenvalues by the real Schur form with an iteration limit (the fallback of [`eigenvalues`]).
 fn schur_eigenvalues(m: DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     let n = m.nrows();
