@@ -86,3 +86,57 @@ async fn out_of_scale_receptance_inputs_are_422_at_the_field_and_fast() {
     let r = post("/v1/receptance/analyze", &analyze).await;
     assert_eq!(r.status, 200, "{}", r.body);
 }
+
+/// A 20-coordinate chain under the thesis's delays: its spectrum at the default collocation
+/// degree would be one eigenvalue problem of 1640 states (half a minute that no deadline can cut),
+/// so it is a 422 at the degree that says what fits; at that degree the analysis computes.
+#[tokio::test]
+async fn a_spectrum_too_large_to_compute_in_one_piece_is_refused_at_the_degree() {
+    let n = 20;
+    let matrix = |f: &dyn Fn(usize, usize) -> f64| -> Value {
+        json!((0..n)
+            .map(|i| (0..n).map(|j| f(i, j)).collect::<Vec<f64>>())
+            .collect::<Vec<_>>())
+    };
+    let mut body = example("receptance-analyze-test1-thesis-gains.json");
+    body["system"] = json!({
+        "mass": matrix(&|i, j| if i == j { 1.0 } else { 0.0 }),
+        "damping": matrix(&|i, j| if i == j { 0.1 } else { 0.0 }),
+        "stiffness": matrix(&|i, j| match i.abs_diff(j) { 0 => 2.0, 1 => -1.0, _ => 0.0 }),
+        "input": (0..n).map(|i| if i == 0 { 1.0 } else { 0.0 }).collect::<Vec<f64>>(),
+    });
+    body["gains"] = json!({"velocity": vec![0.0; n], "displacement": vec![0.0; n]});
+    body.as_object_mut().unwrap().remove("impulse");
+    body.as_object_mut().unwrap().remove("spectrum");
+    let t0 = Instant::now();
+    let r = post("/v1/receptance/analyze", &body).await;
+    assert_eq!(r.status, 422, "{}", r.body);
+    assert_eq!(r.pointers(), ["/spectrum/collocation_degree"], "{}", r.body);
+    assert!(t0.elapsed() < Duration::from_secs(1), "{:?}", t0.elapsed());
+    assert!(
+        r.body.contains("1640 rows") && r.body.contains("at most 24"),
+        "the answer says why and what fits: {}",
+        r.body
+    );
+    // The degree it names is accepted.
+    body["spectrum"] = json!({"collocation_degree": 24});
+    let r = post("/v1/receptance/analyze", &body).await;
+    assert_eq!(r.status, 200, "{}", r.body);
+}
+
+/// Issue 10: a circle radius of 1e308 was reported at `/beta` as a divergence. Lengths beyond
+/// any crane are refused at the field that holds them.
+#[tokio::test]
+async fn out_of_scale_path_lengths_are_422_at_the_length() {
+    let plan = example("crane-plan-test1-circle-8s.json");
+    for (pointer, value) in [
+        ("/path/radius", json!(1e308)),
+        ("/path/radius", json!(2e6)),
+        ("/path/center/1", json!(-1e300)),
+    ] {
+        let r = post("/v1/crane/plan", &with(plan.clone(), pointer, value)).await;
+        assert_eq!(r.status, 422, "{pointer}: {}", r.body);
+        assert_eq!(r.pointers(), [pointer], "{}", r.body);
+        assert!(r.body.contains("beyond the scale"), "{}", r.body);
+    }
+}

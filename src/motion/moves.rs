@@ -309,7 +309,11 @@ impl PeriodicWave {
                 requirement: "must be zero or positive",
             });
         }
-        let last = *levels.last().unwrap();
+        let Some(&last) = levels.last() else {
+            return Err(MotionError::Empty {
+                what: "the wave needs at least one level",
+            });
+        };
         let mut pieces = Vec::with_capacity(levels.len());
         let mut t = 0.0;
         let mut from = last;

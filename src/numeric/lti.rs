@@ -268,6 +268,8 @@ pub fn matvec(a: &[f64], rows: usize, v: &[f64], out: &mut [f64]) {
 fn row_block<const B: usize>(a: &[f64], rows: usize, r0: usize, v: &[f64], out: &mut [f64]) {
     let mut acc = [0.0f64; B];
     for (col, &s) in a.chunks_exact(rows).zip(v) {
+        // `matvec` calls this with `r0 + B <= rows`, and the slice has exactly `B` entries, so
+        // the conversion cannot fail (no client data decides these sizes' relation).
         let c: &[f64; B] = col[r0..r0 + B].try_into().expect("block within the column");
         for i in 0..B {
             acc[i] += c[i] * s;

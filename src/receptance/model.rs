@@ -371,6 +371,11 @@ impl ReceptancePlant {
         self.state_space.cq.nrows()
     }
 
+    /// States of the first-order realisation (`2 N` for a second-order system).
+    pub fn states(&self) -> usize {
+        self.state_space.a.nrows()
+    }
+
     /// Open-loop poles, conjugates included, rightmost first.
     pub fn open_loop_poles(&self) -> &[C64] {
         &self.poles

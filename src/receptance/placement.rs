@@ -128,8 +128,11 @@ impl ReceptancePlacement {
         let mut padded = DMatrix::zeros(2 * n, 2 * n);
         padded.view_mut((0, 0), (count, 2 * n)).copy_from(&g);
         let svd = padded.svd(true, true);
-        let u = svd.u.as_ref().expect("requested");
-        let v_t = svd.v_t.as_ref().expect("requested");
+        // Both factors were asked for (`svd(true, true)`), so nalgebra always returns them; the
+        // `else` only keeps this path free of a panic.
+        let (Some(u), Some(v_t)) = (svd.u.as_ref(), svd.v_t.as_ref()) else {
+            return Err(ReceptanceError::EigenvaluesFailed);
+        };
         let mut order: Vec<usize> = (0..2 * n).collect();
         order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
         let sigma_max = svd.singular_values[order[0]];

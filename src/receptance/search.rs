@@ -300,7 +300,15 @@ impl Problem {
 
     /// The score of `kr`.
     fn score(&self, kr: &[f64]) -> Score {
-        self.challenge(kr, None).expect("no incumbent to lose to")
+        // Without an incumbent `challenge` has nobody to lose to and always returns a score; the
+        // fallback (infinitely bad) only keeps this path free of a panic.
+        self.challenge(kr, None).unwrap_or(Score {
+            violation: f64::INFINITY,
+            objective: f64::INFINITY,
+            min_distance: 0.0,
+            unstable: 0,
+            argmin: 0,
+        })
     }
 
     /// The score of `kr`, or `None` as soon as it is certain that `incumbent` is better (then
@@ -488,7 +496,8 @@ pub(crate) fn robust_search(
         scores[ib],
         &radius,
         settings.local_iterations,
-    );
+        cancel,
+    )?;
     evaluations += extra;
     let k_r = DVector::from_vec(best);
     let k = placement.gains(&k_r);
@@ -517,14 +526,16 @@ fn distinct3(rng: &mut StdRng, n: usize, exclude: usize) -> (usize, usize, usize
     (a, b, c)
 }
 
-/// Nelder-Mead on the Deb ranking, from `x0` with an initial simplex of 2 % of the box.
+/// Nelder-Mead on the Deb ranking, from `x0` with an initial simplex of 2 % of the box; `cancel`
+/// is checked every iteration (each scores the loop gain on every frequency sample).
 fn nelder_mead(
     problem: &Problem,
     x0: &[f64],
     s0: Score,
     radius: &[f64],
     iterations: usize,
-) -> (Vec<f64>, Score, usize) {
+    cancel: &Cancel,
+) -> Result<(Vec<f64>, Score, usize), crate::cancel::Stopped> {
     let m = x0.len();
     let mut simplex: Vec<(Vec<f64>, Score)> = vec![(x0.to_vec(), s0)];
     let mut evals = 0;
@@ -551,6 +562,7 @@ fn nelder_mead(
         c.iter().zip(w).map(|(ci, wi)| ci + t * (wi - ci)).collect()
     };
     for _ in 0..iterations {
+        cancel.check()?;
         order(&mut simplex);
         let size: f64 = simplex[1..]
             .iter()
@@ -612,7 +624,7 @@ fn nelder_mead(
     }
     order(&mut simplex);
     let (x, s) = simplex.swap_remove(0);
-    (x, s, evals)
+    Ok((x, s, evals))
 }
 
 #[cfg(test)]

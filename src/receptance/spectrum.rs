@@ -66,7 +66,30 @@ impl Default for SpectrumSettings {
     }
 }
 
+/// Largest collocation matrix of the spectrum, `d (n + 1)` for `d` states and degree `n`: one
+/// eigenvalue problem of this size (Hessenberg reduction and QR iteration, which do not check a
+/// deadline) takes about a second; 20 coordinates at the default degree 40 would be 1640 states
+/// and half a minute, so the degree must come down for large plants.
+pub const MAX_GENERATOR_STATES: usize = 1000;
+
 impl SpectrumSettings {
+    /// The collocation matrix for a plant of `states` first-order states must stay within
+    /// [`MAX_GENERATOR_STATES`] (its eigenvalues are computed in one piece, before any deadline
+    /// check could stop them).
+    pub fn check_size(&self, states: usize) -> Result<(), ReceptanceError> {
+        let size = states.saturating_mul(self.collocation_degree + 1);
+        if size > MAX_GENERATOR_STATES {
+            return Err(ReceptanceError::Setting {
+                setting: "collocation_degree",
+                message: format!(
+                    "the spectrum's collocation matrix would have {size} rows ({states} states x (degree + 1)), beyond the scale computed in one piece ({MAX_GENERATOR_STATES}); use a degree of at most {} for this plant",
+                    (MAX_GENERATOR_STATES / states.max(1)).saturating_sub(1)
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// Checks the ranges: `2 <= collocation_degree <= 200`, `1 <= max_roots <= 200`.
     pub fn validate(&self) -> Result<(), ReceptanceError> {
         if !(2..=200).contains(&self.collocation_degree) {

@@ -18,6 +18,9 @@ use crate::sim::SimError;
 pub(crate) const MAX_OUTPUT_SAMPLES: f64 = 200_000.0;
 /// Longest trajectory (s), a day: past it, a request is a mistake rather than a plan.
 const MAX_DURATION: f64 = 86_400.0;
+/// Largest coordinate or radius of a path (m): beyond it no crane exists, and the plan's
+/// arithmetic (squares of lengths, `g / h` ratios) leaves the range where it means anything.
+pub(crate) const MAX_LENGTH: f64 = 1.0e6;
 
 /// Validate the crane at `ptr` (e.g. `/crane`).
 pub(crate) fn crane_from_wire(w: &CraneWire, ptr: &str, c: &mut Check) -> Option<Crane> {
@@ -88,7 +91,17 @@ pub(crate) fn reference_from_wire(
             }
         }
     };
-    let point = |c: &mut Check, ptr: &str, p: &[f64; 2]| c.all_finite(ptr, p);
+    let in_scale = |c: &mut Check, ptr: &str, v: f64| {
+        c.require(
+            !(v.abs() > MAX_LENGTH),
+            ptr,
+            format!("{v:e} m is beyond the scale of any crane (at most {MAX_LENGTH:e} m); check the units"),
+        )
+    };
+    let point = |c: &mut Check, ptr: &str, p: &[f64; 2]| {
+        c.all_finite(ptr, p)
+            && in_scale(c, &format!("{ptr}/0"), p[0]) & in_scale(c, &format!("{ptr}/1"), p[1])
+    };
     match path {
         PathWire::Circle {
             center,
@@ -98,7 +111,7 @@ pub(crate) fn reference_from_wire(
             clockwise,
         } => {
             let ok = point(c, "/path/center", center)
-                & c.positive("/path/radius", *radius)
+                & (c.positive("/path/radius", *radius) && in_scale(c, "/path/radius", *radius))
                 & c.finite("/path/start_angle", *start_angle)
                 & c.positive("/path/turns", *turns)
                 & c.require(*turns <= 1000.0, "/path/turns", "must be at most 1000");
@@ -130,8 +143,10 @@ pub(crate) fn reference_from_wire(
             clockwise,
         } => {
             let ok = point(c, "/path/center", center)
-                & c.non_negative("/path/radius_start", *radius_start)
-                & c.non_negative("/path/radius_end", *radius_end)
+                & (c.non_negative("/path/radius_start", *radius_start)
+                    && in_scale(c, "/path/radius_start", *radius_start))
+                & (c.non_negative("/path/radius_end", *radius_end)
+                    && in_scale(c, "/path/radius_end", *radius_end))
                 & c.finite("/path/start_angle", *start_angle)
                 & c.positive("/path/turns", *turns)
                 & c.require(*turns <= 1000.0, "/path/turns", "must be at most 1000")
@@ -245,6 +260,11 @@ pub(crate) fn reference_from_wire(
             ok &= c.require(x.len() >= 2, "/path/x", "needs at least two samples");
             ok &= c.require(x.len() <= 2_000_000, "/path/x", "at most 2000000 samples");
             ok &= c.all_finite("/path/x", x);
+            for (name, v) in [("x", x), ("y", y)] {
+                if let Some(i) = v.iter().position(|v| v.abs() > MAX_LENGTH) {
+                    ok &= in_scale(c, &format!("/path/{name}/{i}"), v[i]);
+                }
+            }
             let n = x.len();
             let series = |name: &str, v: &Option<Vec<f64>>, c: &mut Check| -> bool {
                 match v {

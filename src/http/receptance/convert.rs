@@ -172,10 +172,14 @@ pub(crate) fn plant_from_wire(w: &SystemWire) -> Result<ReceptancePlant, ApiErro
         }
     }
     c.finish()?;
+    // `finish` has refused a request that lacks any of the three matrices.
+    let (Some(mass), Some(damping), Some(stiffness)) = (&w.mass, &w.damping, &w.stiffness) else {
+        return Err(ApiError::Internal("a checked system lacks a matrix".into()));
+    };
     let sys = SecondOrderSystem::new(
-        matrix(w.mass.as_ref().unwrap()),
-        matrix(w.damping.as_ref().unwrap()),
-        matrix(w.stiffness.as_ref().unwrap()),
+        matrix(mass),
+        matrix(damping),
+        matrix(stiffness),
         DVector::from_column_slice(input),
     )
     .map_err(|e| at("/system", e))?;
@@ -242,7 +246,11 @@ pub(super) fn complete_grid(
     Ok(Some(g))
 }
 
-pub(super) fn spectrum_from_wire(w: Option<SpectrumWire>) -> Result<SpectrumSettings, ApiError> {
+/// The spectrum's settings for a plant of `states` first-order states.
+pub(super) fn spectrum_from_wire(
+    w: Option<SpectrumWire>,
+    states: usize,
+) -> Result<SpectrumSettings, ApiError> {
     let d = SpectrumSettings::default();
     let w = w.unwrap_or_default();
     let s = SpectrumSettings {
@@ -251,6 +259,7 @@ pub(super) fn spectrum_from_wire(w: Option<SpectrumWire>) -> Result<SpectrumSett
         ..d
     };
     s.validate().map_err(|e| at("/spectrum", e))?;
+    s.check_size(states).map_err(|e| at("/spectrum", e))?;
     Ok(s)
 }
 

@@ -91,7 +91,7 @@ impl Endpoint for DesignEndpoint {
             &plant,
             &poles,
         )?;
-        let spectrum = spectrum_from_wire(req.spectrum)?;
+        let spectrum = spectrum_from_wire(req.spectrum, plant.states())?;
         let sw = req.search.unwrap_or_default();
         let search = search_from_wire(&sw, req.seed)?;
         let population = if search.population == 0 {
@@ -222,7 +222,7 @@ impl Endpoint for AnalyzeEndpoint {
         let gains = gains_from_wire(&req.gains, n)?;
         check_scale(&plant, delays, &[])?;
         let grid = complete_grid(frequency_grid_from_wire(req.frequency_range)?, &plant, &[])?;
-        let spectrum = spectrum_from_wire(req.spectrum)?;
+        let spectrum = spectrum_from_wire(req.spectrum, plant.states())?;
         let impulse = impulse_from_wire(req.impulse.unwrap_or_default())?;
         budget.admit(
             impulse.steps(delays),
