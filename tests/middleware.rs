@@ -65,6 +65,21 @@ async fn a_wrong_method_is_a_problem_json_405_with_allow() {
         let v: serde_json::Value = serde_json::from_slice(&body).unwrap();
         assert_eq!(v["status"], 405);
     }
+    // A POST to a GET-only route is a 405 too, whatever its Content-Type (not a 415: the route
+    // takes no body at all).
+    for uri in ["/v1/examples", "/v1/examples/shapers-zv-crane", "/healthz"] {
+        let (status, headers, _) = call(
+            Request::builder()
+                .method("POST")
+                .uri(uri)
+                .body(Body::empty())
+                .unwrap(),
+        )
+        .await;
+        assert_eq!(status, StatusCode::METHOD_NOT_ALLOWED, "POST {uri}");
+        assert_eq!(headers["content-type"], "application/problem+json");
+        assert!(headers["allow"].to_str().unwrap().contains("GET"), "{uri}");
+    }
 }
 
 #[tokio::test]

@@ -145,10 +145,11 @@ pub async fn authorize(State(state): State<AppState>, req: Request, next: Next) 
 /// 415 for a `POST` whose `Content-Type` is not JSON (`application/json`, or any `+json` type).
 /// Applies to the computations (`/v1/...`, all `POST`); a `POST` to a `GET` route stays a 405.
 pub async fn json_only(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    // Only a route that takes POST computes: a POST to a GET-only route goes on to its 405.
     let computation = req
         .extensions()
         .get::<MatchedPath>()
-        .is_some_and(|p| p.as_str().starts_with("/v1/"));
+        .is_some_and(|p| accepts_post(p.as_str()));
     if computation && req.method() == Method::POST {
         let ct = req
             .headers()
@@ -171,6 +172,22 @@ pub async fn json_only(State(state): State<AppState>, req: Request, next: Next) 
         }
     }
     next.run(req).await
+}
+
+/// Whether the documented route `path` (a route template) takes POST.
+fn accepts_post(path: &str) -> bool {
+    static POST: std::sync::OnceLock<std::collections::HashSet<String>> =
+        std::sync::OnceLock::new();
+    POST.get_or_init(|| {
+        super::openapi()
+            .paths
+            .paths
+            .into_iter()
+            .filter(|(_, item)| item.post.is_some())
+            .map(|(p, _)| p)
+            .collect()
+    })
+    .contains(path)
 }
 
 /// Whether a media type is JSON: `application/json` or `application/<x>+json`, any parameters.

@@ -63,6 +63,9 @@ pub mod server;
 pub mod shapers;
 pub mod studies;
 
+#[cfg(test)]
+mod openapi_tests;
+
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -207,25 +210,36 @@ pub const ANSWER_MARGIN: Duration = Duration::from_millis(500);
 )]
 struct ApiDoc;
 
+/// Every documented operation: its route, its handler and the schemas it brings (the unit test
+/// of unique component names walks these before they are merged into one map).
+fn operations() -> Vec<utoipa_axum::router::UtoipaMethodRouter<AppState>> {
+    vec![
+        routes!(healthz),
+        routes!(readyz),
+        routes!(metrics_text),
+        routes!(crane::plan),
+        routes!(shapers::shapers),
+        routes!(crane::shape),
+        routes!(crane::compare),
+        routes!(feedforward::feedforward),
+        routes!(feedforward::robustness),
+        routes!(studies::merge_studies),
+        routes!(receptance::design),
+        routes!(receptance::analyze),
+        routes!(mpc::design_handler),
+        routes!(mpc::simulate_handler),
+        routes!(cspr::simulate_cspr),
+        routes!(playground::list_examples),
+        routes!(playground::get_example),
+    ]
+}
+
 fn api_router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::with_openapi(ApiDoc::openapi())
-        .routes(routes!(healthz))
-        .routes(routes!(readyz))
-        .routes(routes!(metrics_text))
-        .routes(routes!(crane::plan))
-        .routes(routes!(shapers::shapers))
-        .routes(routes!(crane::shape))
-        .routes(routes!(crane::compare))
-        .routes(routes!(feedforward::feedforward))
-        .routes(routes!(feedforward::robustness))
-        .routes(routes!(studies::merge_studies))
-        .routes(routes!(receptance::design))
-        .routes(routes!(receptance::analyze))
-        .routes(routes!(mpc::design_handler))
-        .routes(routes!(mpc::simulate_handler))
-        .routes(routes!(cspr::simulate_cspr))
-        .routes(routes!(playground::list_examples))
-        .routes(routes!(playground::get_example))
+    operations()
+        .into_iter()
+        .fold(OpenApiRouter::with_openapi(ApiDoc::openapi()), |r, op| {
+            r.routes(op)
+        })
 }
 
 /// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).
@@ -382,13 +396,17 @@ pub struct FormatQuery {
     pub format: Option<FormatParam>,
     /// `true`: refuse (422 `outside-limits`) a result that misses its limits instead of answering
     /// 200 with `Tiptrack-Within-Limits: false`.
+    #[param(pattern = "^(true|false|TRUE|FALSE|True|False|1|0|)$")]
     pub strict: Option<String>,
     /// CSV: `all` (default) or `command` (only what a controller executes: time and platform
     /// position, velocity, acceleration).
+    #[param(pattern = "^(all|command|ALL|COMMAND)$")]
     pub columns: Option<String>,
     /// CSV: `si` (default: m, rad) or `mm` (millimetres and degrees); the header names the unit.
+    #[param(pattern = "^(si|m|mm|SI|M|MM)$")]
     pub units: Option<String>,
     /// CSV: digits after the decimal point, 0 to 17; default the shortest round-trip form.
+    #[param(pattern = "^([0-9]|1[0-7])$")]
     pub precision: Option<String>,
 }
 

@@ -15,14 +15,18 @@ use crate::motion::Law;
 #[schema(example = json!({"cable_length": 0.9624, "load_mass": 0.2011, "swing_damping": 0.001, "gravity": 9.81}))]
 pub struct CraneWire {
     /// Cable length h (m), from the platform attachment to the load.
+    #[schema(exclusive_minimum = 0)]
     pub cable_length: f64,
     /// Load mass m (kg).
+    #[schema(exclusive_minimum = 0)]
     pub load_mass: f64,
     /// Viscous friction of the swing c_theta (N m s/rad); default 0.
     #[serde(default)]
+    #[schema(minimum = 0)]
     pub swing_damping: f64,
     /// Gravity (m/s^2); default 9.81.
     #[serde(default = "default_gravity")]
+    #[schema(exclusive_minimum = 0)]
     pub gravity: f64,
     /// Platform masses M_X, M_Y (kg); only needed for the platform forces (Eq. 153).
     #[serde(default)]
@@ -65,12 +69,14 @@ pub enum PathWire {
         /// Centre (m).
         center: [f64; 2],
         /// Radius (m).
+        #[schema(exclusive_minimum = 0, maximum = 1000000)]
         radius: f64,
         /// Angle of the start point (rad); default 0.
         #[serde(default)]
         start_angle: f64,
         /// Turns; default 1.
         #[serde(default = "one")]
+        #[schema(exclusive_minimum = 0, maximum = 1000)]
         turns: f64,
         /// Clockwise; default false.
         #[serde(default)]
@@ -79,6 +85,7 @@ pub enum PathWire {
     /// Vertices joined by rest-to-rest moves (the load rests at each vertex).
     Polyline {
         /// Vertices (m).
+        #[schema(min_items = 2, max_items = 10000)]
         points: Vec<[f64; 2]>,
         /// Return to the first vertex; default false.
         #[serde(default)]
@@ -94,10 +101,13 @@ pub enum PathWire {
         #[serde(default)]
         center: [f64; 2],
         /// Radius at the start (m).
+        #[schema(minimum = 0, maximum = 1000000)]
         radius_start: f64,
         /// Radius at the end (m).
+        #[schema(minimum = 0, maximum = 1000000)]
         radius_end: f64,
         /// Turns.
+        #[schema(exclusive_minimum = 0, maximum = 1000)]
         turns: f64,
         /// Angle of the start point (rad); default 0.
         #[serde(default)]
@@ -110,8 +120,10 @@ pub enum PathWire {
     /// they come from a clamped cubic spline (zero end slopes), after optional Whittaker smoothing.
     Samples {
         /// Sample step (s).
+        #[schema(exclusive_minimum = 0)]
         step: f64,
         /// x positions (m).
+        #[schema(min_items = 2, max_items = 2000000)]
         x: Vec<f64>,
         /// y positions (m).
         y: Vec<f64>,
@@ -129,6 +141,7 @@ pub enum PathWire {
         ay: Option<Vec<f64>>,
         /// Whittaker-Henderson smoothing weight (0: interpolate the samples); default 0.
         #[serde(default)]
+        #[schema(minimum = 0)]
         smoothing: f64,
     },
 }
@@ -147,12 +160,15 @@ pub struct TimingWire {
     pub law: Option<LawWire>,
     /// Idle time before the motion (s); default 0.
     #[serde(default)]
+    #[schema(minimum = 0)]
     pub start: f64,
     /// Motion time (s); required except for `samples` and for a polyline with `segment_durations`.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub duration: Option<f64>,
     /// Idle time after the motion (s); default 0.
     #[serde(default)]
+    #[schema(minimum = 0)]
     pub hold: f64,
 }
 
@@ -162,9 +178,11 @@ pub struct TimingWire {
 pub struct LimitsWire {
     /// Max platform speed (norm of the planar velocity) (m/s).
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub platform_speed: Option<f64>,
     /// Max platform acceleration (norm) (m/s^2).
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub platform_acceleration: Option<f64>,
 }
 
@@ -189,22 +207,27 @@ pub struct PlanRequest {
     /// Output redefinition ratio beta = h~/h in (0, 1) (Eq. 150); default: chosen automatically
     /// (the largest beta with `step |lambda| <= rk4_margin`, lowered to respect `limits`).
     #[serde(default)]
+    #[schema(exclusive_minimum = 0, exclusive_maximum = 1)]
     pub beta: Option<f64>,
     /// RK4 step of the internal dynamics (s); default 0.001.
     #[serde(default = "default_step")]
+    #[schema(exclusive_minimum = 0, maximum = 0.1)]
     pub step: f64,
     /// Step of the returned series (s), a whole multiple of `step` (e.g. the 16 ms of a robot
     /// controller); default `step`.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub output_step: Option<f64>,
     /// Platform limits.
     #[serde(default)]
     pub limits: Option<LimitsWire>,
     /// Bound on `step |lambda|` for the automatic beta; default 0.5.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0, maximum = 2.5)]
     pub rk4_margin: Option<f64>,
     /// RK4 substeps per `step` of the verification simulation; default 2.
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 64)]
     pub verification_substeps: Option<u32>,
 }
 
@@ -349,6 +372,7 @@ pub struct ShaperSpecWire {
     pub kind: ShaperKindWire,
     /// Design frequency (Hz); default `sqrt(g / h) / (2 pi)`.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0, maximum = 10000)]
     pub frequency: Option<f64>,
     /// Design damping ratio; default `c_theta / (2 m h^2 omega_n)`.
     #[serde(default)]
@@ -379,15 +403,18 @@ pub struct ShapeRequest {
     pub shaper: ShaperSpecWire,
     /// Sample step of the platform command (s); default 0.001.
     #[serde(default = "default_step")]
+    #[schema(exclusive_minimum = 0, maximum = 0.1)]
     pub step: f64,
     /// Step of the returned series (s), a whole multiple of `step`; default `step`.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub output_step: Option<f64>,
     /// Platform limits (checked, reported in `metrics`).
     #[serde(default)]
     pub limits: Option<LimitsWire>,
     /// RK4 substeps per `step` of the verification simulation; default 2.
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 64)]
     pub verification_substeps: Option<u32>,
 }
 
@@ -463,24 +490,30 @@ pub struct CompareRequest {
     pub timing: TimingWire,
     /// Shapers to compare (at most 8); default `[{"kind": "zv"}]`. The unshaped command is always added.
     #[serde(default)]
+    #[schema(max_items = 8)]
     pub shapers: Option<Vec<ShaperSpecWire>>,
     /// beta of the plan (see crane/plan); default automatic.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0, exclusive_maximum = 1)]
     pub beta: Option<f64>,
     /// Step (s); default 0.001.
     #[serde(default = "default_step")]
+    #[schema(exclusive_minimum = 0, maximum = 0.1)]
     pub step: f64,
     /// Output step (s); default `step`.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub output_step: Option<f64>,
     /// Platform limits.
     #[serde(default)]
     pub limits: Option<LimitsWire>,
     /// Bound on `step |lambda|` for the automatic beta of the plan; default 0.5.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0, maximum = 2.5)]
     pub rk4_margin: Option<f64>,
     /// RK4 substeps per step of the verification simulations; default 2.
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 64)]
     pub verification_substeps: Option<u32>,
 }
 

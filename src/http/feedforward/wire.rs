@@ -13,6 +13,7 @@ pub enum PlantWire {
     /// `mass z'' + damping z' + stiffness z = input u`, `y = output z` (thesis Eq. 118).
     Linear {
         /// Mass matrix M (n x n, symmetric positive definite) (kg, kg m^2).
+        #[schema(min_items = 2, max_items = 200)]
         mass: Vec<Vec<f64>>,
         /// Damping matrix C (n x n) (N s/m, ...).
         damping: Vec<Vec<f64>>,
@@ -117,6 +118,7 @@ pub struct MoveWire {
     /// Target of every output (m or rad, as the output).
     pub to: Vec<f64>,
     /// Duration (s), positive.
+    #[schema(exclusive_minimum = 0)]
     pub duration: f64,
     /// Motion law; default `poly5`.
     #[serde(default)]
@@ -128,6 +130,7 @@ pub struct MoveWire {
 #[serde(deny_unknown_fields)]
 pub struct DwellWire {
     /// Duration (s).
+    #[schema(minimum = 0)]
     pub dwell: f64,
 }
 
@@ -217,20 +220,25 @@ pub struct FeedforwardRequest {
     /// smaller of (1 - alpha_margin) times the largest alpha that keeps the internal dynamics stable
     /// and the largest alpha whose poles satisfy `step |lambda| <= 0.5` (accurate RK4).
     #[serde(default)]
+    #[schema(exclusive_minimum = 0, maximum = 1)]
     pub alpha: Option<f64>,
     /// Relative margin of the automatic alpha below its limit; default 0.01.
     #[serde(default)]
+    #[schema(minimum = 0, exclusive_maximum = 0.5)]
     pub alpha_margin: Option<f64>,
     /// RK4 step of the internal dynamics (s).
+    #[schema(exclusive_minimum = 0, maximum = 1)]
     pub step: f64,
     /// Step of the returned series (s), a whole multiple of `step`; default `step`.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub output_step: Option<f64>,
     /// `exact` (default) or `benchmark`.
     #[serde(default)]
     pub mode: FeedforwardMode,
     /// RK4 substeps per `step` of the verification simulation; default 2.
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 16)]
     pub verification_substeps: Option<u32>,
 }
 
@@ -240,8 +248,10 @@ pub struct FeedforwardRequest {
 #[schema(example = json!({"runs": 200, "relative_std": 0.05, "actuator_bandwidth": [500.0, 5000.0], "seed": 1}))]
 pub struct StudyWire {
     /// Number of runs (the thesis uses 2000).
+    #[schema(minimum = 1, maximum = 20000)]
     pub runs: u32,
     /// Relative standard deviation of the Gaussian parameter perturbations (the thesis uses 0.05).
+    #[schema(minimum = 0, maximum = 0.5)]
     pub relative_std: f64,
     /// Range of the actuator's first-order bandwidth (Hz), drawn uniformly (the thesis uses
     /// 500-5000 Hz); default: ideal actuator.
@@ -275,14 +285,18 @@ pub struct RobustnessRequest {
     pub reference: ReferenceWire,
     /// As in `/v1/feedforward`.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0, maximum = 1)]
     pub alpha: Option<f64>,
     /// As in `/v1/feedforward`.
     #[serde(default)]
+    #[schema(minimum = 0, exclusive_maximum = 0.5)]
     pub alpha_margin: Option<f64>,
     /// RK4 step (s).
+    #[schema(exclusive_minimum = 0, maximum = 1)]
     pub step: f64,
     /// Output step of the band (s); default `step`.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub output_step: Option<f64>,
     /// `exact` (default) or `benchmark`.
     #[serde(default)]
@@ -291,6 +305,7 @@ pub struct RobustnessRequest {
     /// the smallest number with `(step / substeps) |lambda_max| <= 0.1` for the fastest pole of
     /// the linearised nominal plant (1 for the arm at `step` = 1 ms).
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 16)]
     pub verification_substeps: Option<u32>,
     /// The study.
     pub study: StudyWire,

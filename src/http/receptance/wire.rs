@@ -23,6 +23,7 @@ use crate::receptance::Gains;
 pub struct SystemWire {
     /// Mass matrix M (N x N, symmetric positive definite) (kg, kg m^2).
     #[serde(default)]
+    #[schema(min_items = 1, max_items = 20)]
     pub mass: Option<Vec<Vec<f64>>>,
     /// Damping matrix D (N x N) (N s/m, N m s/rad).
     #[serde(default)]
@@ -32,6 +33,7 @@ pub struct SystemWire {
     pub stiffness: Option<Vec<Vec<f64>>>,
     /// Input column B (N entries; for an underactuated system some are zero).
     #[serde(default)]
+    #[schema(min_items = 1, max_items = 20)]
     pub input: Option<Vec<f64>>,
     /// Modal model: the open-loop poles (rad/s), each complex one standing for its conjugate pair.
     #[serde(default)]
@@ -49,9 +51,11 @@ pub struct SystemWire {
 pub struct DelaysWire {
     /// `tau_f`: delay of the velocity measurement (s), >= 0.
     #[serde(default)]
+    #[schema(minimum = 0)]
     pub velocity: f64,
     /// `tau_g`: delay of the displacement measurement (s), >= 0.
     #[serde(default)]
+    #[schema(minimum = 0)]
     pub displacement: f64,
 }
 
@@ -82,12 +86,15 @@ impl From<&Gains> for GainsWire {
 pub struct FrequencyRangeWire {
     /// Lowest frequency (rad/s); 0 (default) includes the static gain.
     #[serde(default)]
+    #[schema(minimum = 0)]
     pub min_frequency: f64,
     /// Highest frequency (rad/s); default 10 x the largest pole modulus (open-loop or requested).
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub max_frequency: Option<f64>,
     /// Samples, logarithmically spaced; default 2000.
     #[serde(default)]
+    #[schema(minimum = 16, maximum = 200000)]
     pub points: Option<usize>,
 }
 
@@ -113,18 +120,23 @@ pub struct SearchWire {
     pub objective: ObjectiveWire,
     /// Population; default max(24, 12 m) for m free parameters.
     #[serde(default)]
+    #[schema(maximum = 2000)]
     pub population: Option<usize>,
     /// Generations of the global stage; default 100 (as the thesis's GA).
     #[serde(default)]
+    #[schema(maximum = 100000)]
     pub generations: Option<usize>,
     /// Largest change of the loop gain per null-space direction in the initial population; default 4.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub span: Option<f64>,
     /// Relative spread of the population's objective at which the search stops; default 1e-10.
     #[serde(default)]
+    #[schema(minimum = 0)]
     pub tolerance: Option<f64>,
     /// Nelder-Mead iterations of the local stage; default 400.
     #[serde(default)]
+    #[schema(maximum = 100000)]
     pub local_iterations: Option<usize>,
 }
 
@@ -134,9 +146,11 @@ pub struct SearchWire {
 pub struct SpectrumWire {
     /// Collocation degree n (n + 1 nodes); default 40.
     #[serde(default)]
+    #[schema(minimum = 2, maximum = 200)]
     pub collocation_degree: Option<usize>,
     /// Roots reported (one per conjugate pair), rightmost first; default 12.
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 200)]
     pub max_roots: Option<usize>,
 }
 
@@ -160,8 +174,10 @@ pub struct DesignRequest {
     #[serde(default)]
     pub delays: DelaysWire,
     /// Poles to assign (rad/s), each standing for its conjugate pair; at most 2N counting conjugates.
+    #[schema(min_items = 1)]
     pub poles: Vec<ComplexWire>,
     /// Target maximum sensitivity Ms > 1 (the Nyquist curve stays outside the circle of radius 1/Ms around -1).
+    #[schema(exclusive_minimum = 1)]
     pub max_sensitivity: f64,
     /// Seed of the search; default 1.
     #[serde(default = "default_seed")]
@@ -187,9 +203,11 @@ fn default_seed() -> u64 {
 pub struct ImpulseResponseRequest {
     /// Simulated time (s); default 3.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub duration: Option<f64>,
     /// Largest RK4 step (s), reduced to the shortest delay; default 0.001.
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub step: Option<f64>,
     /// Size of the input impulse (N m s for a torque); default 0.001.
     #[serde(default)]

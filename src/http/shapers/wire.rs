@@ -54,10 +54,12 @@ impl From<ShaperKindWire> for ShaperKind {
 #[schema(example = json!({"frequency": 0.5081, "damping_ratio": 0.00084}))]
 pub struct ModeWire {
     /// Undamped natural frequency (Hz).
+    #[schema(exclusive_minimum = 0, maximum = 10000)]
     pub frequency: f64,
     /// Damping ratio in [0, 1) (EI: [0, 0.4], 2-hump EI [0, 0.3], 3-hump EI [0, 0.2], Klipper's
     /// ranges); default 0 (Klipper assumes 0.1 for a printer; give it here to match).
     #[serde(default)]
+    #[schema(minimum = 0, exclusive_maximum = 1)]
     pub damping_ratio: f64,
 }
 
@@ -67,15 +69,18 @@ pub struct ModeWire {
 pub struct SensitivityWire {
     /// Lowest frequency, as a ratio to the first mode's frequency; default 0.5.
     #[serde(default = "half")]
+    #[schema(exclusive_minimum = 0)]
     pub ratio_min: f64,
     /// Highest frequency ratio; default 1.5.
     #[serde(default = "one_and_half")]
     pub ratio_max: f64,
     /// Number of points, 2 to 10000; default 201.
     #[serde(default = "default_points")]
+    #[schema(minimum = 2, maximum = 10000)]
     pub points: usize,
     /// Damping ratio of the plant the curve is for; default the first mode's.
     #[serde(default)]
+    #[schema(minimum = 0, exclusive_maximum = 1)]
     pub damping_ratio: Option<f64>,
 }
 
@@ -98,6 +103,7 @@ pub struct ShapersRequest {
     /// Shaper family.
     pub kind: ShaperKindWire,
     /// Modes to cancel (1 to 4); the shapers for each are convolved.
+    #[schema(min_items = 1, max_items = 4)]
     pub modes: Vec<ModeWire>,
     /// Vibration tolerance of the EI family, a fraction in (0, 0.15]; default 0.05. The damped
     /// EI2 and EI3 fits exist for 0.05 only.
