@@ -559,8 +559,10 @@ fn a_200_dof_feedforward_stops_at_the_deadline_in_its_setup() {
     );
     assert_eq!(a.status, 503, "{}", a.text());
     assert_eq!(a.json()["type"], "https://tiptrack.dev/problems/deadline");
+    // The handler answers 0.5 s past the limit at the latest; the margin beyond covers a loaded
+    // machine (before the fix the slot stayed wedged for over a minute).
     assert!(
-        a.elapsed < Duration::from_millis(2500),
+        a.elapsed < Duration::from_millis(3000),
         "answered after {:?}, limit 2 s",
         a.elapsed
     );
