@@ -83,14 +83,16 @@ impl Endpoint for DesignEndpoint {
 
     fn validate(req: &DesignRequest) -> Vec<Violation> {
         // Each part on its own, so that every part's violations are reported together.
-        let mut v = violations_of(plant_from_wire(&req.system));
+        let plant = plant_from_wire(&req.system);
+        let states = plant.as_ref().map_or(0, |p| p.states());
+        let mut v = violations_of(plant);
         v.extend(violations_of(delays_from_wire(&req.delays)));
         v.extend(violations_of(poles_from_wire(
             &req.poles,
             req.max_sensitivity,
         )));
         v.extend(violations_of(frequency_grid_from_wire(req.frequency_range)));
-        v.extend(violations_of(spectrum_from_wire(req.spectrum)));
+        v.extend(violations_of(spectrum_from_wire(req.spectrum, states)));
         v.extend(violations_of(search_from_wire(
             &req.search.unwrap_or_default(),
             req.seed,
@@ -238,6 +240,7 @@ impl Endpoint for AnalyzeEndpoint {
 
     fn validate(req: &AnalyzeRequest) -> Vec<Violation> {
         let plant = plant_from_wire(&req.system);
+        let states = plant.as_ref().map_or(0, |p| p.states());
         let mut v = Vec::new();
         if let Ok(p) = &plant {
             v.extend(violations_of(gains_from_wire(&req.gains, p.coordinates())));
@@ -245,7 +248,7 @@ impl Endpoint for AnalyzeEndpoint {
         v.splice(0..0, violations_of(plant));
         v.extend(violations_of(delays_from_wire(&req.delays)));
         v.extend(violations_of(frequency_grid_from_wire(req.frequency_range)));
-        v.extend(violations_of(spectrum_from_wire(req.spectrum)));
+        v.extend(violations_of(spectrum_from_wire(req.spectrum, states)));
         v.extend(violations_of(impulse_from_wire(
             req.impulse.unwrap_or_default(),
         )));
