@@ -16,16 +16,7 @@ import jsonschema
 # Examples whose operation's published 200 schema is known to be wrong; their failures are reported but do
 # not fail the check. Remove an entry as soon as it passes: the script fails when a known failure
 # no longer happens.
-# - /v1/mpc/*: `settings.plant` echoes the internally tagged `MpcPlant`; utoipa writes the
-#   `two_link_arm` variant as allOf[MpcArm, {kind}] with MpcArm's additionalProperties false (from
-#   serde's deny_unknown_fields), so the tag itself reads as an extra property. The response is
-#   right; the published schema needs the tag inside MpcArm's properties.
-KNOWN: set[str] = {
-    "mpc-design-arm-erd.json",
-    "mpc-simulate-fig10-1s.json",
-    "mpc-simulate-fig4-3s.json",
-    "mpc-simulate-issue-request.json",
-}
+KNOWN: set[str] = set()
 
 
 def main() -> int:

@@ -56,7 +56,8 @@ pub fn matrix_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
 
 fn plant_from_wire(w: &MpcPlant, c: &mut Check) -> Option<(Box<dyn Plant>, bool, MpcPlant)> {
     match w {
-        MpcPlant::TwoLinkArm(a) => {
+        MpcPlant::TwoLinkArm { .. } => {
+            let a = w.arm()?;
             let d = TwoLinkArm::default();
             let pick = |v: Option<f64>, def: f64| v.unwrap_or(def);
             let arm = TwoLinkArm {
@@ -81,7 +82,7 @@ fn plant_from_wire(w: &MpcPlant, c: &mut Check) -> Option<(Box<dyn Plant>, bool,
                 c.fail(model_pointer(&e), e.to_string());
                 return None;
             }
-            let echo = MpcPlant::TwoLinkArm(MpcArm {
+            let echo = MpcPlant::from(MpcArm {
                 link1_length: Some(arm.link1_length),
                 link2_length: Some(arm.link2_length),
                 link1_mass: Some(arm.link1_mass),

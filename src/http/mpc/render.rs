@@ -283,7 +283,7 @@ mod tests {
         MpcSimulateResponse {
             runs: vec![run],
             settings: MpcSettingsEcho {
-                plant: MpcPlant::TwoLinkArm(MpcArm::default()),
+                plant: MpcPlant::from(MpcArm::default()),
                 sample_time: 0.001,
                 controller: MpcController {
                     formulation: None,

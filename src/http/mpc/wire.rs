@@ -14,7 +14,58 @@ use utoipa::ToSchema;
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum MpcPlant {
     /// Absolute link angles from the downward vertical; output: the tip's horizontal position (m).
-    TwoLinkArm(MpcArm),
+    /// Every parameter (SI units) defaults to Table 1.
+    TwoLinkArm {
+        /// `l1` (m); default 0.16.
+        #[serde(default)]
+        link1_length: Option<f64>,
+        /// `l2` (m); default 0.15.
+        #[serde(default)]
+        #[schema(example = 0.15)]
+        link2_length: Option<f64>,
+        /// `m1` (kg); default 0.05.
+        #[serde(default)]
+        link1_mass: Option<f64>,
+        /// `m2` (kg); default 0.021.
+        #[serde(default)]
+        link2_mass: Option<f64>,
+        /// `J1` about joint A (kg m^2); default 4.27e-4.
+        #[serde(default)]
+        link1_inertia: Option<f64>,
+        /// `J2` about joint B (kg m^2); default 1.58e-4.
+        #[serde(default)]
+        link2_inertia: Option<f64>,
+        /// `J_m` (kg m^2); default 2.70e-5.
+        #[serde(default)]
+        motor_inertia: Option<f64>,
+        /// `J_d` (kg m^2); default 1.08e-5.
+        #[serde(default)]
+        coupling_inertia: Option<f64>,
+        /// `m_enc`, encoder of joint B at the end of link 1 (kg); default 0.10.
+        #[serde(default)]
+        encoder_mass: Option<f64>,
+        /// `m_b`, its bracket (kg); default 0.025.
+        #[serde(default)]
+        bracket_mass: Option<f64>,
+        /// `k_s` (N m/rad); default 0.1772.
+        #[serde(default)]
+        joint_stiffness: Option<f64>,
+        /// `d11` (N m s/rad); default 6.30e-3.
+        #[serde(default)]
+        damping_11: Option<f64>,
+        /// `d12` (N m s/rad); default 4.00e-4.
+        #[serde(default)]
+        damping_12: Option<f64>,
+        /// `d21` (N m s/rad); default 4.00e-4.
+        #[serde(default)]
+        damping_21: Option<f64>,
+        /// `d22` (N m s/rad); default 3.00e-4.
+        #[serde(default)]
+        damping_22: Option<f64>,
+        /// `g` (m/s^2); default 9.81.
+        #[serde(default)]
+        gravity: Option<f64>,
+    },
     /// `mass z'' + damping z' + stiffness z = input u`, `y = output z`.
     Linear {
         /// Mass matrix (n x n, symmetric positive definite).
@@ -30,59 +81,127 @@ pub enum MpcPlant {
     },
 }
 
-/// Parameters of the Chapter 2 arm (SI units); each defaults to Table 1.
-#[derive(Debug, Clone, Deserialize, Serialize, ToSchema, Default, PartialEq)]
-#[serde(deny_unknown_fields)]
+/// The Chapter 2 arm's parameters as given (`None`: the Table 1 default): the fields of
+/// [`MpcPlant::TwoLinkArm`] as one value.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct MpcArm {
-    /// `l1` (m); default 0.16.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub link1_length: Option<f64>,
-    /// `l2` (m); default 0.15.
-    #[serde(default)]
-    #[schema(example = 0.15)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub link2_length: Option<f64>,
-    /// `m1` (kg); default 0.05.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub link1_mass: Option<f64>,
-    /// `m2` (kg); default 0.021.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub link2_mass: Option<f64>,
-    /// `J1` about joint A (kg m^2); default 4.27e-4.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub link1_inertia: Option<f64>,
-    /// `J2` about joint B (kg m^2); default 1.58e-4.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub link2_inertia: Option<f64>,
-    /// `J_m` (kg m^2); default 2.70e-5.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub motor_inertia: Option<f64>,
-    /// `J_d` (kg m^2); default 1.08e-5.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub coupling_inertia: Option<f64>,
-    /// `m_enc`, encoder of joint B at the end of link 1 (kg); default 0.10.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub encoder_mass: Option<f64>,
-    /// `m_b`, its bracket (kg); default 0.025.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub bracket_mass: Option<f64>,
-    /// `k_s` (N m/rad); default 0.1772.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub joint_stiffness: Option<f64>,
-    /// `d11` (N m s/rad); default 6.30e-3.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub damping_11: Option<f64>,
-    /// `d12` (N m s/rad); default 4.00e-4.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub damping_12: Option<f64>,
-    /// `d21` (N m s/rad); default 4.00e-4.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub damping_21: Option<f64>,
-    /// `d22` (N m s/rad); default 3.00e-4.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub damping_22: Option<f64>,
-    /// `g` (m/s^2); default 9.81.
-    #[serde(default)]
+    /// See [`MpcPlant::TwoLinkArm`].
     pub gravity: Option<f64>,
+}
+
+impl From<MpcArm> for MpcPlant {
+    fn from(a: MpcArm) -> Self {
+        let MpcArm {
+            link1_length,
+            link2_length,
+            link1_mass,
+            link2_mass,
+            link1_inertia,
+            link2_inertia,
+            motor_inertia,
+            coupling_inertia,
+            encoder_mass,
+            bracket_mass,
+            joint_stiffness,
+            damping_11,
+            damping_12,
+            damping_21,
+            damping_22,
+            gravity,
+        } = a;
+        MpcPlant::TwoLinkArm {
+            link1_length,
+            link2_length,
+            link1_mass,
+            link2_mass,
+            link1_inertia,
+            link2_inertia,
+            motor_inertia,
+            coupling_inertia,
+            encoder_mass,
+            bracket_mass,
+            joint_stiffness,
+            damping_11,
+            damping_12,
+            damping_21,
+            damping_22,
+            gravity,
+        }
+    }
+}
+
+impl MpcPlant {
+    /// The arm's parameters, when this is the arm.
+    pub fn arm(&self) -> Option<MpcArm> {
+        match *self {
+            MpcPlant::TwoLinkArm {
+                link1_length,
+                link2_length,
+                link1_mass,
+                link2_mass,
+                link1_inertia,
+                link2_inertia,
+                motor_inertia,
+                coupling_inertia,
+                encoder_mass,
+                bracket_mass,
+                joint_stiffness,
+                damping_11,
+                damping_12,
+                damping_21,
+                damping_22,
+                gravity,
+            } => Some(MpcArm {
+                link1_length,
+                link2_length,
+                link1_mass,
+                link2_mass,
+                link1_inertia,
+                link2_inertia,
+                motor_inertia,
+                coupling_inertia,
+                encoder_mass,
+                bracket_mass,
+                joint_stiffness,
+                damping_11,
+                damping_12,
+                damping_21,
+                damping_22,
+                gravity,
+            }),
+            MpcPlant::Linear { .. } => None,
+        }
+    }
 }
 
 /// A weight: one number for every channel, or one per channel (the diagonal).
