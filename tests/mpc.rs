@@ -100,12 +100,14 @@ fn fig4_standard_mpc_and_erd() {
     eprintln!("Fig. 4: ei {e_max:.2}/{e_rms:.2} mm, erd(p,s) {p_max:.2}/{p_rms:.3} mm, erd(p,s,a) {a_max:.2}/{a_rms:.3} mm");
     assert!((e_max - 15.5).abs() < 0.15 * 15.5, "ei max {e_max}");
     assert!((e_rms - 9.5).abs() < 0.15 * 9.5, "ei rms {e_rms}");
+    // "about": within 25 % of the thesis's figures on both sides
+    let about = |v: f64, thesis: f64| (v - thesis).abs() <= 0.25 * thesis;
     assert!(
-        p_max < 2.8 * 1.3 && p_rms < 0.61 * 1.3,
+        about(p_max, 2.8) && about(p_rms, 0.61),
         "erd(p,s) {p_max} / {p_rms}"
     );
     assert!(
-        a_max <= 3.3 && a_rms < 0.53 * 1.3,
+        a_max <= 3.3 && about(a_rms, 0.53),
         "erd(p,s,a) {a_max} / {a_rms}"
     );
     for (m, r) in [(p_max, p_rms), (a_max, a_rms)] {
@@ -146,21 +148,23 @@ fn fig10_one_second_task() {
     assert!(a_max <= 4.0 && a_rms <= 1.2, "erd {a_max} / {a_rms}");
 }
 
-/// Finer encoders never make the tracking worse (Fig. 5): 2000 -> 16000 counts -> exact state.
+/// Finer encoders never make the tracking worse (Fig. 5: 500 ppr and 4000 ppr, read x4): 2000 ->
+/// 4000 -> 16000 counts -> exact state, for standard MPC and both ERD variants, max and RMS (2 %
+/// slack for the quantisation's sample-to-sample luck).
 #[test]
 fn finer_encoders_never_make_it_worse() {
-    for kind in [PS, PSA] {
-        let rms: Vec<f64> = [Some(2000.0), Some(16000.0), None]
+    for (f, kind) in [(Formulation::Ei, PS), (Formulation::Erd, PS), (Formulation::Erd, PSA)] {
+        let errors: Vec<(f64, f64)> = [Some(2000.0), Some(4000.0), Some(16000.0), None]
             .iter()
             .map(|c| {
-                arm_run(Formulation::Erd, kind, 3.0, *c)
-                    .metrics
-                    .rms_tracking_error
+                let m = arm_run(f, kind, 3.0, *c).metrics;
+                (m.max_tracking_error, m.rms_tracking_error)
             })
             .collect();
-        eprintln!("{kind:?}: rms by resolution {rms:?}");
-        for w in rms.windows(2) {
-            assert!(w[1] <= w[0] * 1.02, "{rms:?}");
+        eprintln!("{f:?} {kind:?}: (max, rms) by resolution {errors:?}");
+        for w in errors.windows(2) {
+            assert!(w[1].1 <= w[0].1 * 1.02, "rms {errors:?}");
+            assert!(w[1].0 <= w[0].0 * 1.02, "max {errors:?}");
         }
     }
 }
@@ -224,11 +228,30 @@ fn enumerate_qp(p: &QpProblem) -> DVector<f64> {
     best.expect("a feasible strictly convex QP has a KKT point")
 }
 
-/// The exported parametric QP (Hessian, gradient maps, rows and bound maps), re-solved from each
-/// step's `(x, ρ, u(k−1))` by an independent exact solver, reproduces the simulated moves to 1e-9
-/// (arm, ERD, N_c = 3 with active input and move bounds).
-#[test]
-fn exported_qp_reproduces_the_moves() {
+fn rows_of(v: &serde_json::Value) -> DMatrix<f64> {
+    let rows = v.as_array().expect("a matrix");
+    let ncols = rows.first().and_then(|r| r.as_array()).map_or(0, |r| r.len());
+    DMatrix::from_fn(rows.len(), ncols, |i, j| {
+        rows[i][j].as_f64().expect("a number")
+    })
+}
+
+fn vector_of(v: &serde_json::Value, missing: f64) -> DVector<f64> {
+    let items = v.as_array().expect("a vector");
+    DVector::from_iterator(
+        items.len(),
+        items.iter().map(|x| x.as_f64().unwrap_or(missing)),
+    )
+}
+
+/// The parametric QP that `POST /v1/mpc/design` exports (Hessian, gradient maps, constraint
+/// matrix and bound maps, read back from the JSON response), re-solved from each step's
+/// `(x, ρ, u(k−1))` by an independent exact solver (enumeration of active sets), reproduces the
+/// simulated moves to 1e-9 (arm, ERD, N_c = 3 with active input and move bounds). A negative
+/// control shows the check can fail: the same QP with one Hessian entry changed by 1 % no longer
+/// reproduces the moves.
+#[tokio::test]
+async fn exported_qp_reproduces_the_moves() {
     let arm = TwoLinkArm::default();
     let mut s = table2(Formulation::Erd, PSA);
     s.control_horizon = 3;
@@ -240,6 +263,43 @@ fn exported_qp_reproduces_the_moves() {
         min: vec![-1.5e-4],
         max: vec![1.5e-4],
     });
+    let x_pick = 0.31 * 20f64.to_radians().sin();
+    let request = serde_json::json!({
+        "plant": { "kind": "two_link_arm" },
+        "sample_time": 0.001,
+        "controller": {
+            "formulation": "erd", "reference_model": "position_velocity_acceleration",
+            "prediction_horizon": 140, "control_horizon": 3,
+            "output_weight": 1.0, "move_weight": 50.0,
+            "input_bounds": { "min": [-0.15], "max": [0.1] },
+            "move_bounds": { "min": [-1.5e-4], "max": [1.5e-4] }
+        },
+        "reference": { "kind": "moves", "start": [-x_pick], "segments": [
+            { "to": [x_pick], "duration": 1.0, "law": "poly5" },
+            { "to": [-x_pick], "duration": 1.0, "law": "poly5" } ] }
+    });
+    let reply = crate::support::post("/v1/mpc/design", &request).await;
+    assert_eq!(reply.status, 200, "{}", &reply.body[..reply.body.len().min(500)]);
+    let qp = reply.json()["qp"].clone();
+    let h = rows_of(&qp["hessian"]);
+    let (g0, gx, gr) = (
+        vector_of(&qp["gradient_constant"], f64::NAN),
+        rows_of(&qp["gradient_state"]),
+        rows_of(&qp["gradient_reference"]),
+    );
+    let a = rows_of(&qp["constraints"]);
+    let (l0, u0) = (
+        vector_of(&qp["lower"], f64::NEG_INFINITY),
+        vector_of(&qp["upper"], f64::INFINITY),
+    );
+    let (sx, sr, su) = (
+        rows_of(&qp["shift_state"]),
+        rows_of(&qp["shift_reference"]),
+        rows_of(&qp["shift_input"]),
+    );
+    assert_eq!(h.nrows(), 3);
+    assert_eq!(a.nrows(), qp["rows"].as_array().unwrap().len());
+
     let mut sim = fig4_sim(None);
     sim.record_trace = true;
     let r = cycle(1.0);
@@ -252,21 +312,25 @@ fn exported_qp_reproduces_the_moves() {
         "{:?}",
         out.metrics
     );
-    let q = &prep.condensed;
-    let mut checked = 0;
-    for (k, tr) in out.trace.iter().enumerate().step_by(7) {
+    let problem = |h: &DMatrix<f64>, tr: &tiptrack::mpc::simulate::TraceStep| {
         let x = DVector::from_column_slice(&tr.x);
         let rho = DVector::from_column_slice(&tr.rho);
         let up = DVector::from_column_slice(&tr.u_prev);
-        let shift = &q.shift_state * &x + &q.shift_reference * &rho + &q.shift_input * &up;
-        let p = QpProblem {
-            h: q.hessian.clone(),
-            g: &q.gradient_constant + &q.gradient_state * &x + &q.gradient_reference * &rho,
-            a: q.rows.clone(),
-            l: &q.lower + &shift,
-            u: &q.upper + &shift,
-        };
-        let v = enumerate_qp(&p);
+        let shift = &sx * &x + &sr * &rho + &su * &up;
+        QpProblem {
+            h: h.clone(),
+            g: &g0 + &gx * &x + &gr * &rho,
+            a: a.clone(),
+            l: &l0 + &shift,
+            u: &u0 + &shift,
+        }
+    };
+    let mut wrong = h.clone();
+    wrong[(0, 1)] *= 1.01;
+    wrong[(1, 0)] *= 1.01;
+    let (mut checked, mut active, mut detected) = (0, 0, 0);
+    for (k, tr) in out.trace.iter().enumerate().step_by(7) {
+        let v = enumerate_qp(&problem(&h, tr));
         assert!(
             (v[0] - out.moves[0][k]).abs() < 1e-9,
             "step {k}: {} vs {}",
@@ -274,8 +338,18 @@ fn exported_qp_reproduces_the_moves() {
             out.moves[0][k]
         );
         checked += 1;
+        if out.active_constraints[k] > 0 {
+            active += 1;
+        }
+        let w = enumerate_qp(&problem(&wrong, tr));
+        if (w[0] - out.moves[0][k]).abs() > 1e-9 {
+            detected += 1;
+        }
     }
-    assert!(checked > 200);
+    eprintln!("exported QP: {checked} steps re-solved ({active} with active bounds); a 1 % Hessian error shows at {detected}");
+    assert!(checked > 200 && active > 10);
+    // (where the first move sits at a bound, the Hessian does not change it)
+    assert!(detected > 20, "{detected} of {checked}");
 }
 
 /// A 3-mass chain driven at two masses, two outputs: N_c = 4 with input, move and hard output
@@ -424,4 +498,111 @@ fn bad_settings_are_errors() {
         simulate(&arm, &s, &sim, &r, &c),
         Err(MpcError::Unstable { .. })
     ));
+}
+
+/// The issue's example request (`examples/mpc-simulate-issue-request.json`): Table 2 plus move
+/// bounds ±0.05 N m and soft output bounds ±12 mm relative to the reference, one 3 s move and a
+/// 0.5 s dwell, 2000-count encoders. Its large errors are the behaviour of those bounds on
+/// quantised increments, explained in docs/mpc.md ("Bounds and encoder quantisation"); this test
+/// asserts each part of the explanation.
+#[test]
+fn issue_request_bounds_on_quantised_increments() {
+    let x = 0.106;
+    let reference = Moves::new(
+        vec![-x],
+        &[
+            Segment::Move {
+                to: vec![x],
+                duration: 3.0,
+                law: Law::Poly5,
+            },
+            Segment::Dwell(0.5),
+        ],
+    )
+    .unwrap();
+    let go = |f: Formulation, counts: Option<f64>, moves: bool, outputs: bool| {
+        let mut s = table2(f, PSA);
+        if moves {
+            s.move_bounds = Some(Bounds {
+                min: vec![-0.05],
+                max: vec![0.05],
+            });
+        }
+        if outputs {
+            s.output_bounds = Some(OutputBounds {
+                bounds: Bounds {
+                    min: vec![-0.012],
+                    max: vec![0.012],
+                },
+                relative_to_reference: true,
+                soft: Some(SoftPenalty { l1: 1e3, l2: 1e4 }),
+            });
+        }
+        let run = simulate(
+            &TwoLinkArm::default(),
+            &s,
+            &fig4_sim(counts),
+            &reference,
+            &Cancel::never(),
+        )
+        .unwrap();
+        assert_eq!(run.metrics.qp_failures, 0);
+        assert!(run.metrics.max_input <= 0.4 + 1e-12);
+        if moves {
+            assert!(run.metrics.max_move <= 0.05 + 1e-12);
+        }
+        let m = &run.metrics;
+        eprintln!(
+            "issue request {f:?} counts {counts:?} move bounds {moves} output bounds {outputs}: {:.2} / {:.3} mm, max move {:.3}, violation {:.2} mm",
+            m.max_tracking_error * 1e3,
+            m.rms_tracking_error * 1e3,
+            m.max_move,
+            m.worst_bound_violation * 1e3
+        );
+        (m.max_tracking_error, m.rms_tracking_error, run)
+    };
+    let erd_cuts = |erd: (f64, f64), ei: (f64, f64)| {
+        assert!(erd.0 <= 0.25 * ei.0, "max {} vs {}", erd.0, ei.0);
+        assert!(erd.1 <= 0.10 * ei.1, "rms {} vs {}", erd.1, ei.1);
+    };
+    // 1. Without the two extra bounds (Table 2 alone) the same task and encoders give
+    //    thesis-like numbers: ERD cuts standard MPC's max by >= 75 %, its RMS by >= 90 %.
+    let (a, b, _) = go(Formulation::Ei, Some(2000.0), false, false);
+    let (c, d, _) = go(Formulation::Erd, Some(2000.0), false, false);
+    assert!(a > 0.010 && a < 0.020, "standard MPC max {a}");
+    erd_cuts((c, d), (a, b));
+    // 2. With the exact state the full request behaves: ERD within its band, cuts as above.
+    let (a, b, _) = go(Formulation::Ei, None, true, true);
+    let (c, d, erd) = go(Formulation::Erd, None, true, true);
+    erd_cuts((c, d), (a, b));
+    assert_eq!(erd.metrics.worst_bound_violation, 0.0);
+    // 3. With 2000-count encoders each extra bound alone degrades both formulations to tens of
+    //    millimetres, and both together to over 100 mm.
+    for f in [Formulation::Ei, Formulation::Erd] {
+        assert!(go(f, Some(2000.0), true, false).0 > 0.1);
+        assert!(go(f, Some(2000.0), false, true).0 > 0.05);
+        let (worst, _, _) = go(f, Some(2000.0), true, true);
+        assert!(worst > 0.1);
+        // 4. Finer encoders shrink the effect (8x finer: at most a quarter of the error).
+        let (finer, _, _) = go(f, Some(16000.0), true, true);
+        assert!(finer < 0.25 * worst, "{finer} vs {worst}");
+    }
+    // 5. The mechanism of the output bounds: one encoder count of link 1 (2π/2000 rad in Δθ1)
+    //    and the 15 Hz filter's answer to it in Δθ1' (1 − α times the count over T_s) are read
+    //    by the embedded-integrator model as a speed and an acceleration, and move the free
+    //    prediction `F x` of the tip over the 140-step horizon far outside the ±12 mm band.
+    let s = table2(Formulation::Erd, PSA);
+    let prep = prepare(&TwoLinkArm::default(), &s, &reference, 3500, &Cancel::never()).unwrap();
+    let count = 2.0 * std::f64::consts::PI / 2000.0;
+    let alpha = (-2.0 * std::f64::consts::PI * 15.0 * 1e-3).exp();
+    let x = DVector::from_row_slice(&[count, 0.0, (1.0 - alpha) * count / 1e-3, 0.0, 0.0]);
+    let excursion = (&prep.condensed.f * &x).amax();
+    eprintln!("one count moves the predicted tip by up to {excursion:.3} m");
+    assert!(excursion > 20.0 * 0.012, "{excursion}");
+    // The mechanism of the move bounds: the unconstrained answer to one count is a move far
+    // beyond ±0.05 N m (the first, large move is clipped, the small opposite ones after it are
+    // not, so the command keeps part of every count's response).
+    let first_move = (prep.condensed.state_gain.row(0) * &x)[0].abs();
+    eprintln!("unconstrained move for one count: {first_move:.3} N m");
+    assert!(first_move > 2.0 * 0.05, "{first_move}");
 }

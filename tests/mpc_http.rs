@@ -246,3 +246,74 @@ async fn infeasible_hard_constraints_name_step_and_row() {
     let v = ok(&post(SIMULATE, &b).await);
     assert_eq!(v["runs"][0]["metrics"]["qp_failures"], 0);
 }
+
+/// The bad inputs of the list not covered above, each a problem+json answer with a
+/// pointer: an unstabilisable plant (its output does not see the input), an unstable tuning on
+/// `/simulate` too, wrong matrix shapes of a linear plant, wrong-length disturbances, `null`
+/// where a number is required, a prediction horizon over the cap, and a run too long for the
+/// work budget (413).
+#[tokio::test]
+async fn more_bad_input_is_problem_json() {
+    // two decoupled masses, the input on the first, the output on the second: no move can
+    // change the output, so the integrator of the embedded model stays on the unit circle
+    let unstabilisable = json!({
+        "plant": { "kind": "linear",
+                   "mass": [[1.0, 0.0], [0.0, 1.0]],
+                   "damping": [[0.1, 0.0], [0.0, 0.1]],
+                   "stiffness": [[1.0, 0.0], [0.0, 1.0]],
+                   "input": [[1.0], [0.0]],
+                   "output": [[0.0, 1.0]] },
+        "sample_time": 0.01,
+        "controller": { "prediction_horizon": 20, "move_weight": 1.0 },
+        "reference": { "kind": "moves", "start": [0.0],
+                       "segments": [ { "to": [0.1], "duration": 1.0 } ] }
+    });
+    for uri in [DESIGN, SIMULATE] {
+        let r = post(uri, &unstabilisable).await;
+        assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+        assert_eq!(r.content_type, "application/problem+json");
+        assert!(r.pointers().iter().any(|p| p == "/controller"), "{}", r.body);
+        assert!(r.body.contains("unstable"), "{}", r.body);
+    }
+    let mut b = small();
+    b["controller"]["prediction_horizon"] = json!(1);
+    b["controller"]["move_weight"] = json!(1e-9);
+    assert_points_at(SIMULATE, &b, "/controller").await;
+    let mut b = unstabilisable.clone();
+    b["plant"]["stiffness"] = json!([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]);
+    assert_points_under(DESIGN, &b, "/plant/stiffness").await;
+    let mut b = unstabilisable.clone();
+    b["plant"]["output"] = json!([[0.0, 1.0], [1.0, 0.0]]);
+    assert_points_under(SIMULATE, &b, "/plant/output").await;
+    let mut b = small();
+    b["simulation"] = json!({ "disturbances": [ { "time": 0.1, "value": [0.01, 0.02] } ] });
+    assert_points_under(SIMULATE, &b, "/simulation/disturbances/0").await;
+    let mut b = small();
+    b["sample_time"] = json!(null);
+    let r = post(SIMULATE, &b).await;
+    assert!(r.status.is_client_error(), "{}", r.body);
+    assert_eq!(r.content_type, "application/problem+json");
+    let mut b = small();
+    b["controller"]["prediction_horizon"] = json!(1_000_000);
+    assert_points_at(DESIGN, &b, "/controller/prediction_horizon").await;
+    let mut b = small();
+    b["sample_time"] = json!(1e-7);
+    let r = post(SIMULATE, &b).await;
+    assert_eq!(r.status, StatusCode::PAYLOAD_TOO_LARGE, "{}", r.body);
+    assert_eq!(r.content_type, "application/problem+json");
+    assert!(!r.pointers().is_empty(), "{}", r.body);
+}
+
+/// A 422 problem+json answer with a pointer at `prefix` or inside it.
+async fn assert_points_under(uri: &str, body: &Value, prefix: &str) {
+    let r = post(uri, body).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{prefix}: {}", r.body);
+    assert_eq!(r.content_type, "application/problem+json");
+    assert!(
+        r.pointers()
+            .iter()
+            .any(|p| p == prefix || p.starts_with(&format!("{prefix}/"))),
+        "expected a pointer under {prefix}: {}",
+        r.body
+    );
+}
