@@ -251,7 +251,7 @@ async fn infeasible_hard_constraints_name_step_and_row() {
 /// pointer: an unstabilisable plant (its output does not see the input), an unstable tuning on
 /// `/simulate` too, wrong matrix shapes of a linear plant, wrong-length disturbances, `null`
 /// where a number is required, a prediction horizon over the cap, and a run too long for the
-/// work budget (413).
+/// work budget (422, `too-large`).
 #[tokio::test]
 async fn more_bad_input_is_problem_json() {
     // two decoupled masses, the input on the first, the output on the second: no move can
@@ -272,7 +272,11 @@ async fn more_bad_input_is_problem_json() {
         let r = post(uri, &unstabilisable).await;
         assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
         assert_eq!(r.content_type, "application/problem+json");
-        assert!(r.pointers().iter().any(|p| p == "/controller"), "{}", r.body);
+        assert!(
+            r.pointers().iter().any(|p| p == "/controller"),
+            "{}",
+            r.body
+        );
         assert!(r.body.contains("unstable"), "{}", r.body);
     }
     let mut b = small();
@@ -299,7 +303,8 @@ async fn more_bad_input_is_problem_json() {
     let mut b = small();
     b["sample_time"] = json!(1e-7);
     let r = post(SIMULATE, &b).await;
-    assert_eq!(r.status, StatusCode::PAYLOAD_TOO_LARGE, "{}", r.body);
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+    assert!(r.body.contains("problems/too-large"), "{}", r.body);
     assert_eq!(r.content_type, "application/problem+json");
     assert!(!r.pointers().is_empty(), "{}", r.body);
 }
@@ -307,7 +312,12 @@ async fn more_bad_input_is_problem_json() {
 /// A 422 problem+json answer with a pointer at `prefix` or inside it.
 async fn assert_points_under(uri: &str, body: &Value, prefix: &str) {
     let r = post(uri, body).await;
-    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{prefix}: {}", r.body);
+    assert_eq!(
+        r.status,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "{prefix}: {}",
+        r.body
+    );
     assert_eq!(r.content_type, "application/problem+json");
     assert!(
         r.pointers()
@@ -316,4 +326,23 @@ async fn assert_points_under(uri: &str, body: &Value, prefix: &str) {
         "expected a pointer under {prefix}: {}",
         r.body
     );
+}
+
+/// The OpenAPI document carries every `examples/mpc-*.json` request as a named example of its
+/// operation.
+#[tokio::test]
+async fn openapi_has_the_mpc_examples() {
+    let doc = ok(&send("GET", "/openapi.json", "", None).await);
+    for (path, name) in [
+        (SIMULATE, "mpc-simulate-fig4-3s"),
+        (SIMULATE, "mpc-simulate-issue-request"),
+        (SIMULATE, "mpc-simulate-linear-constrained"),
+        (DESIGN, "mpc-design-arm-erd"),
+        (DESIGN, "mpc-design-linear-constrained"),
+    ] {
+        let named = &doc["paths"][path]["post"]["requestBody"]["content"]["application/json"]
+            ["examples"][name];
+        let file = format!("{name}.json");
+        assert_eq!(named["value"], example(&file), "{path} {name}");
+    }
 }

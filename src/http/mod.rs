@@ -230,7 +230,9 @@ fn api_router() -> OpenApiRouter<AppState> {
 
 /// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    api_router().split_for_parts().1
+    let mut doc = api_router().split_for_parts().1;
+    mpc::document_examples(&mut doc);
+    doc
 }
 
 /// The application with default limits.
@@ -246,7 +248,8 @@ pub fn app_with(config: Config) -> Router {
 /// The application on a given state (the server shares its registry of computations).
 pub fn app_with_state(state: AppState) -> Router {
     let config = Arc::clone(&state.config);
-    let (router, doc) = api_router().split_for_parts();
+    let (router, mut doc) = api_router().split_for_parts();
+    mpc::document_examples(&mut doc);
     let router = router
         .route_layer(axum::middleware::from_fn_with_state(
             state.clone(),

@@ -335,3 +335,38 @@ post_endpoint! {
     ok "Models, gains, parametric QP, reference model, closed loop and margins",
     invalid "Invalid request or an unstable tuning"
 }
+
+/// Adds the `examples/mpc-*.json` requests (embedded at build time) to the two MPC operations of
+/// the OpenAPI document as named examples (the file name without `.json`).
+pub fn document_examples(doc: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::example::ExampleBuilder;
+    use utoipa::openapi::RefOr;
+    for (file, text) in super::playground::EXAMPLES {
+        let Some(endpoint) = super::playground::endpoint_of(file).filter(|e| e.starts_with("mpc/"))
+        else {
+            continue;
+        };
+        let Ok(value) = serde_json::from_str::<serde_json::Value>(text) else {
+            continue;
+        };
+        let path = format!("/v1/{endpoint}");
+        let content = doc
+            .paths
+            .paths
+            .get_mut(&path)
+            .and_then(|item| item.post.as_mut())
+            .and_then(|op| op.request_body.as_mut())
+            .and_then(|body| match body {
+                RefOr::T(body) => body.content.get_mut("application/json"),
+                RefOr::Ref(_) => None,
+            });
+        if let Some(RefOr::T(content)) = content {
+            let name = file.trim_end_matches(".json").to_string();
+            let example = ExampleBuilder::new()
+                .summary(format!("examples/{file}"))
+                .value(Some(value))
+                .build();
+            content.examples.insert(name, RefOr::T(example));
+        }
+    }
+}
