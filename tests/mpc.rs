@@ -153,7 +153,11 @@ fn fig10_one_second_task() {
 /// slack for the quantisation's sample-to-sample luck).
 #[test]
 fn finer_encoders_never_make_it_worse() {
-    for (f, kind) in [(Formulation::Ei, PS), (Formulation::Erd, PS), (Formulation::Erd, PSA)] {
+    for (f, kind) in [
+        (Formulation::Ei, PS),
+        (Formulation::Erd, PS),
+        (Formulation::Erd, PSA),
+    ] {
         let errors: Vec<(f64, f64)> = [Some(2000.0), Some(4000.0), Some(16000.0), None]
             .iter()
             .map(|c| {
@@ -230,7 +234,10 @@ fn enumerate_qp(p: &QpProblem) -> DVector<f64> {
 
 fn rows_of(v: &serde_json::Value) -> DMatrix<f64> {
     let rows = v.as_array().expect("a matrix");
-    let ncols = rows.first().and_then(|r| r.as_array()).map_or(0, |r| r.len());
+    let ncols = rows
+        .first()
+        .and_then(|r| r.as_array())
+        .map_or(0, |r| r.len());
     DMatrix::from_fn(rows.len(), ncols, |i, j| {
         rows[i][j].as_f64().expect("a number")
     })
@@ -279,7 +286,12 @@ async fn exported_qp_reproduces_the_moves() {
             { "to": [-x_pick], "duration": 1.0, "law": "poly5" } ] }
     });
     let reply = crate::support::post("/v1/mpc/design", &request).await;
-    assert_eq!(reply.status, 200, "{}", &reply.body[..reply.body.len().min(500)]);
+    assert_eq!(
+        reply.status,
+        200,
+        "{}",
+        &reply.body[..reply.body.len().min(500)]
+    );
     let qp = reply.json()["qp"].clone();
     let h = rows_of(&qp["hessian"]);
     let (g0, gx, gr) = (
@@ -592,7 +604,14 @@ fn issue_request_bounds_on_quantised_increments() {
     //    by the embedded-integrator model as a speed and an acceleration, and move the free
     //    prediction `F x` of the tip over the 140-step horizon far outside the ±12 mm band.
     let s = table2(Formulation::Erd, PSA);
-    let prep = prepare(&TwoLinkArm::default(), &s, &reference, 3500, &Cancel::never()).unwrap();
+    let prep = prepare(
+        &TwoLinkArm::default(),
+        &s,
+        &reference,
+        3500,
+        &Cancel::never(),
+    )
+    .unwrap();
     let count = 2.0 * std::f64::consts::PI / 2000.0;
     let alpha = (-2.0 * std::f64::consts::PI * 15.0 * 1e-3).exp();
     let x = DVector::from_row_slice(&[count, 0.0, (1.0 - alpha) * count / 1e-3, 0.0, 0.0]);
