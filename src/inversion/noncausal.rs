@@ -462,6 +462,7 @@ pub fn solve(
         bwd.step(&mut state);
         xi_u[i * nu..(i + 1) * nu].copy_from_slice(state.as_slice());
         cancel.check()?;
+        cancel.report(0.3 * (steps - i) as f64 / steps as f64);
     }
     // The stable part forward over [0, T] from its rest state at 0.
     let mut xi_s = vec![0.0; (steps + 1) * ns];
@@ -475,6 +476,7 @@ pub fn solve(
         fwd.step(&mut state);
         xi_s[(i + 1) * ns..(i + 2) * ns].copy_from_slice(state.as_slice());
         cancel.check()?;
+        cancel.report(0.3 + 0.3 * (i + 1) as f64 / steps as f64);
     }
 
     // Ranges of x and u over the reference's span set the scale of the tails.
@@ -759,6 +761,7 @@ pub fn solve(
             }
         }
         cancel.check()?;
+        cancel.report(0.6 + 0.4 * g as f64 / total.max(1) as f64);
     }
     let tails = (if preview_binds { 0.0 } else { pre_tail }, post_tail);
 

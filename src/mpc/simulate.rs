@@ -439,6 +439,7 @@ pub fn run(
 
     for k in 0..samples {
         cancel.check()?;
+        cancel.report(k as f64 / samples as f64);
         let t = k as f64 * t_s;
         // true output
         zvec.as_mut_slice().copy_from_slice(&state[..n]);

@@ -139,7 +139,17 @@ pub fn choose_beta(
     cancel: &Cancel,
 ) -> Result<BetaChoice, PlanningError> {
     let bound = integrator_bound(crane, step, margin).ok_or(PlanningError::StepTooLarge)?;
-    let top = plan_on(crane, reference, table, bound, step, n_steps, cancel)?;
+    // Progress: plan `i` of the search covers slice `i` of `MAX_LIMIT_PLANS` (the search's worst
+    // case; a search that ends sooner jumps to the end); without limits the one plan covers all.
+    let searching = limits.platform_speed.is_some() || limits.platform_acceleration.is_some();
+    let slices = if searching { MAX_LIMIT_PLANS as f64 } else { 1.0 };
+    let mut planned = 0.0;
+    let mut next_stage = || {
+        let stage = cancel.stage(planned / slices, (planned + 1.0) / slices);
+        planned += 1.0;
+        stage
+    };
+    let top = plan_on(crane, reference, table, bound, step, n_steps, &next_stage())?;
     if limits.respected_by(&top) {
         return Ok(BetaChoice {
             plan: top,
@@ -160,14 +170,30 @@ pub fn choose_beta(
             break None;
         }
         s = (s - LIMIT_SCAN_STEP).max(s_floor);
-        let p = plan_on(crane, reference, table, beta_of(s), step, n_steps, cancel)?;
+        let p = plan_on(
+            crane,
+            reference,
+            table,
+            beta_of(s),
+            step,
+            n_steps,
+            &next_stage(),
+        )?;
         if limits.respected_by(&p) {
             break Some((s, p));
         }
         hi = s;
     };
     let Some((mut lo, mut best)) = found else {
-        let floor = plan_on(crane, reference, table, BETA_FLOOR, step, n_steps, cancel)?;
+        let floor = plan_on(
+            crane,
+            reference,
+            table,
+            BETA_FLOOR,
+            step,
+            n_steps,
+            &next_stage(),
+        )?;
         return Ok(BetaChoice {
             plan: floor,
             beta: BETA_FLOOR,
@@ -177,7 +203,15 @@ pub fn choose_beta(
     };
     for _ in 0..LIMIT_BISECTIONS {
         let mid = 0.5 * (lo + hi);
-        let p = plan_on(crane, reference, table, beta_of(mid), step, n_steps, cancel)?;
+        let p = plan_on(
+            crane,
+            reference,
+            table,
+            beta_of(mid),
+            step,
+            n_steps,
+            &next_stage(),
+        )?;
         if limits.respected_by(&p) {
             lo = mid;
             best = p;

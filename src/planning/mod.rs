@@ -228,6 +228,7 @@ pub fn plan_on(
         }
         if k % 8192 == 0 {
             cancel.check()?;
+            cancel.report(k as f64 / n as f64);
         }
         // RK4 (as `numeric::rk4_step`, operation for operation).
         let k1 = [wx, wy, qdd_u[0], qdd_u[1]];

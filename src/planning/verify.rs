@@ -98,7 +98,7 @@ pub fn verify_positions(
 ) -> Result<Verified, SimError> {
     let h = grid.verification_step();
     let index = sim::reference_path_on(reference, table, grid.step);
-    let run = |spline: &PlatformSpline| {
+    let run = |spline: &PlatformSpline, cancel: &Cancel| {
         sim::verify_crane_on(
             crane,
             reference,
@@ -111,24 +111,29 @@ pub fn verify_positions(
             cancel,
         )
     };
-    let fine = || run(&PlatformSpline::through(0.0, grid.step, x, y));
-    let coarse = || {
+    let fine = |cancel: &Cancel| run(&PlatformSpline::through(0.0, grid.step, x, y), cancel);
+    let coarse = |cancel: &Cancel| {
         let xd: Vec<f64> = x.iter().step_by(grid.ratio).copied().collect();
         let yd: Vec<f64> = y.iter().step_by(grid.ratio).copied().collect();
-        run(&PlatformSpline::through(0.0, grid.output_step, &xd, &yd))
+        run(
+            &PlatformSpline::through(0.0, grid.output_step, &xd, &yd),
+            cancel,
+        )
     };
     let (_running, alone) = Running::enter();
+    // Progress: side by side, both simulations report on the whole slice (the overall progress
+    // is the further of the two); one after the other, each on its half.
     let (fine, coarse) = if alone && has_spare_core() {
         std::thread::scope(|s| {
-            let fine = s.spawn(fine);
-            let coarse = coarse();
+            let fine = s.spawn(|| fine(cancel));
+            let coarse = coarse(cancel);
             let fine = fine
                 .join()
                 .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
             (fine, coarse)
         })
     } else {
-        (fine(), coarse())
+        (fine(&cancel.stage(0.0, 0.5)), coarse(&cancel.stage(0.5, 1.0)))
     };
     let (metrics_at_step, _) = fine?;
     let (metrics, simulated) = coarse?;
@@ -212,6 +217,12 @@ pub fn plan_and_verify(
     }
     // The reference once, at the planner's half steps, for every plan and the verification.
     let table = reference_table(reference, grid.step, grid.n_steps);
+    // Progress: the plans, then the two verifying simulations (each `substeps` times the plan's
+    // steps), in proportion to their integration steps.
+    let plans = spec.plans() as f64;
+    let share = plans / (plans + 2.0 * grid.substeps as f64);
+    let planning = cancel.stage(0.0, share);
+    let verifying = cancel.stage(share, 1.0);
     let (plan, beta, rule, bound) = match spec.beta {
         Some(beta) => {
             let p = plan_on(
@@ -221,7 +232,7 @@ pub fn plan_and_verify(
                 beta,
                 grid.step,
                 grid.n_steps,
-                cancel,
+                &planning,
             )?;
             (
                 p,
@@ -239,14 +250,14 @@ pub fn plan_and_verify(
                 grid.n_steps,
                 spec.rk4_margin,
                 &spec.limits,
-                cancel,
+                &planning,
             )?;
             (c.plan, c.beta, c.rule, Some(c.integrator_bound))
         }
     };
     let x: Vec<f64> = plan.platform[0].iter().map(|k| k.p).collect();
     let y: Vec<f64> = plan.platform[1].iter().map(|k| k.p).collect();
-    let verified = verify_positions(crane, reference, Some(&table), grid, &x, &y, cancel)?;
+    let verified = verify_positions(crane, reference, Some(&table), grid, &x, &y, &verifying)?;
     Ok(VerifiedPlan {
         plan,
         beta,

@@ -142,6 +142,7 @@ pub fn simulate_swing(
         }
         if k % 8192 == 0 {
             cancel.check()?;
+            cancel.report(k as f64 / n as f64);
         }
         // RK4 (as `numeric::rk4_step`, operation for operation).
         let qdd = acc([(sx, cx), (sy, cy)], x[2], x[3], [ax, ay]);

@@ -303,7 +303,17 @@ impl Endpoint for CompareEndpoint {
             req.rk4_margin,
             req.verification_substeps,
         )?;
-        let plan = plan_response(inputs, budget)?;
+        // Progress: each method's slice in proportion to its admitted work (above).
+        let weights: Vec<f64> = std::iter::once(12.0 + 2.0 * substeps)
+            .chain(specs.iter().map(|_| 1.0 + 2.0 * substeps))
+            .collect();
+        let total: f64 = weights.iter().sum();
+        let stage = |i: usize| {
+            let from: f64 = weights.iter().take(i).sum::<f64>() / total;
+            let to = from + weights.get(i).copied().unwrap_or(0.0) / total;
+            Budget::with_cancel(budget.max_steps, budget.cancel().stage(from, to))
+        };
+        let plan = plan_response(inputs, &stage(0))?;
         let mut methods = vec![CompareEntry {
             method: "plan".into(),
             delay: 0.0,
@@ -325,7 +335,7 @@ impl Endpoint for CompareEndpoint {
                 req.limits,
                 req.verification_substeps,
             )?;
-            let shaped = shape_response(inputs, spec.kind, budget)?;
+            let shaped = shape_response(inputs, spec.kind, &stage(i + 1))?;
             methods.push(CompareEntry {
                 method: ShaperKind::from(spec.kind).name().into(),
                 delay: shaped.settings.delay,
