@@ -117,6 +117,8 @@ fn serve(args: &[String]) -> ExitCode {
             time_limit_seconds = config.time_limit.as_secs_f64(),
             max_concurrent = config.max_concurrent,
             cors_origins = ?config.cors_origins,
+            max_jobs = config.jobs.max_jobs,
+            job_ttl_seconds = config.jobs.ttl.as_secs_f64(),
             ?settings,
             "limits"
         );
@@ -163,7 +165,9 @@ fn init_logging() -> Result<(), String> {
 
 /// Service limits from the environment: `TIPTRACK_BODY_LIMIT` (bytes), `TIPTRACK_MAX_STEPS`,
 /// `TIPTRACK_TIME_LIMIT` (seconds), `TIPTRACK_MAX_CONCURRENT`, `TIPTRACK_TOKEN`,
-/// `TIPTRACK_CORS_ORIGINS` (comma-separated), and the connection timeouts (seconds)
+/// `TIPTRACK_CORS_ORIGINS` (comma-separated), the jobs' limits `TIPTRACK_MAX_JOBS`,
+/// `TIPTRACK_JOB_TTL` (seconds), `TIPTRACK_JOB_RESULT_BYTES`, `TIPTRACK_JOB_TIME_LIMIT`
+/// (seconds; default the synchronous limit), and the connection timeouts (seconds)
 /// `TIPTRACK_HEADER_TIMEOUT`, `TIPTRACK_BODY_TIMEOUT`, `TIPTRACK_IDLE_TIMEOUT`,
 /// `TIPTRACK_SHUTDOWN_GRACE`.
 fn config_from_env() -> Result<(http::Config, http::ServerSettings), String> {
@@ -222,6 +226,18 @@ fn config_from_env() -> Result<(http::Config, http::ServerSettings), String> {
     }
     if let Some(v) = seconds("TIPTRACK_BODY_TIMEOUT")? {
         c.body_timeout = v;
+    }
+    if let Some(v) = var::<usize>("TIPTRACK_MAX_JOBS")? {
+        c.jobs.max_jobs = v;
+    }
+    if let Some(v) = seconds("TIPTRACK_JOB_TTL")? {
+        c.jobs.ttl = v;
+    }
+    if let Some(v) = var::<usize>("TIPTRACK_JOB_RESULT_BYTES")? {
+        c.jobs.max_result_bytes = v;
+    }
+    if let Some(v) = seconds("TIPTRACK_JOB_TIME_LIMIT")? {
+        c.jobs.time_limit = Some(v);
     }
     let mut s = http::ServerSettings::default();
     if let Some(v) = seconds("TIPTRACK_HEADER_TIMEOUT")? {
@@ -341,7 +357,11 @@ fn run(args: &[String]) -> ExitCode {
         Ok(o) => o,
         Err(e) => return usage_error(&e),
     };
-    match f(&body, &options, &Budget::default()) {
+    let budget = Budget::default();
+    let bar = progress::Bar::start(&name, budget.cancel().clone());
+    let result = f(&body, &options, &budget);
+    drop(bar);
+    match result {
         Ok(rendered) => {
             if let Some(v) = rendered.verdict.as_ref().filter(|v| !v.within_limits) {
                 eprintln!(
@@ -371,6 +391,91 @@ fn run(args: &[String]) -> ExitCode {
             );
             ExitCode::from(if problem.status < 500 { 2 } else { 1 })
         }
+    }
+}
+
+mod progress {
+    //! The progress bar of `tiptrack run`: on standard error, only when it is a terminal, and only
+    //! for a computation still running after [`DELAY`]. A thread polls the computation's
+    //! [`Cancel`] (the solvers report into it) every [`TICK`].
+
+    use std::io::IsTerminal;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    use std::thread::JoinHandle;
+    use std::time::{Duration, Instant};
+
+    use tiptrack::cancel::Cancel;
+
+    /// A computation shorter than this shows no bar.
+    pub const DELAY: Duration = Duration::from_millis(1000);
+    /// Redraw interval.
+    pub const TICK: Duration = Duration::from_millis(100);
+    /// Resolution of the bar (positions for progress 0 to 1).
+    const STEPS: u64 = 1000;
+
+    /// The bar's thread; dropping it clears the bar and joins the thread.
+    pub struct Bar {
+        done: Arc<AtomicBool>,
+        thread: Option<JoinHandle<()>>,
+    }
+
+    impl Bar {
+        /// Watch `cancel` for computation `name`; no thread at all when stderr is not a terminal
+        /// or `TIPTRACK_PROGRESS=never`.
+        pub fn start(name: &str, cancel: Cancel) -> Option<Bar> {
+            let never = std::env::var("TIPTRACK_PROGRESS").is_ok_and(|v| v == "never");
+            if never || !std::io::stderr().is_terminal() {
+                return None;
+            }
+            let done = Arc::new(AtomicBool::new(false));
+            let flag = Arc::clone(&done);
+            let name = name.to_string();
+            let thread = std::thread::Builder::new()
+                .name("progress".into())
+                .spawn(move || draw(&name, &cancel, &flag))
+                .ok()?;
+            Some(Bar {
+                done,
+                thread: Some(thread),
+            })
+        }
+    }
+
+    impl Drop for Bar {
+        fn drop(&mut self) {
+            self.done.store(true, Ordering::Relaxed);
+            if let Some(t) = self.thread.take() {
+                t.thread().unpark();
+                let _ = t.join();
+            }
+        }
+    }
+
+    fn draw(name: &str, cancel: &Cancel, done: &AtomicBool) {
+        let t0 = Instant::now();
+        while t0.elapsed() < DELAY {
+            if done.load(Ordering::Relaxed) {
+                return;
+            }
+            std::thread::park_timeout(TICK.min(DELAY.saturating_sub(t0.elapsed())));
+        }
+        let bar = indicatif::ProgressBar::with_draw_target(
+            Some(STEPS),
+            indicatif::ProgressDrawTarget::stderr_with_hz(10),
+        );
+        let style = indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:40}] {percent:>3}%  {elapsed} elapsed, ~{eta} left",
+        )
+        .map(|s| s.progress_chars("=> "))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+        bar.set_style(style);
+        bar.set_message(name.to_string());
+        while !done.load(Ordering::Relaxed) {
+            bar.set_position((cancel.progress() * STEPS as f64).round() as u64);
+            std::thread::park_timeout(TICK);
+        }
+        bar.finish_and_clear();
     }
 }
 

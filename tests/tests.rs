@@ -59,3 +59,5 @@ mod studies;
 mod cspr;
 /// The playground page at `/` and the embedded examples behind `/v1/examples`.
 mod playground;
+/// Jobs (`Prefer: respond-async`): 202, polling, progress, DELETE, limits, expiry; the CLI bar.
+mod jobs;

@@ -21,19 +21,22 @@ macro_rules! post_endpoint {
             post,
             path = $path,
             tag = $tag,
-            params(FormatQuery),
+            params(FormatQuery, $crate::http::jobs::PreferHeader),
             request_body = $request,
             responses(
                 (status = 200, description = $ok, content(
                     ($response = "application/json"),
                     (String = "text/csv"),
                     (String = "image/svg+xml"))),
+                (status = 202, description = "Accepted as a job (`Prefer: respond-async`): poll `Location`", body = $crate::http::jobs::JobResource,
+                    headers(("Location" = String, description = "The job, `/v1/jobs/{id}`"),
+                            ("Preference-Applied" = String, description = "`respond-async`"))),
                 (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
                 (status = 401, description = "Missing or wrong bearer token (only when the service has one)", body = Problem, content_type = "application/problem+json"),
                 (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
                 (status = 415, description = "The body is not declared `application/json`", body = Problem, content_type = "application/problem+json"),
                 (status = 422, description = $invalid, body = Problem, content_type = "application/problem+json"),
-                (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
+                (status = 503, description = "Overloaded, past the time limit, or (with `Prefer: respond-async`) too many jobs", body = Problem, content_type = "application/problem+json"),
             )
         )]
         pub async fn $name(
@@ -52,6 +55,7 @@ pub mod crane;
 pub mod cspr;
 pub mod csv;
 pub mod feedforward;
+pub mod jobs;
 pub mod metrics;
 pub mod middleware;
 pub mod mpc;
@@ -124,6 +128,8 @@ pub struct Config {
     pub cors_origins: Vec<String>,
     /// Time a client has to send its whole body once the head arrived; 408 after.
     pub body_timeout: Duration,
+    /// Limits of the jobs (`Prefer: respond-async`).
+    pub jobs: jobs::JobsConfig,
 }
 
 impl Default for Config {
@@ -138,6 +144,7 @@ impl Default for Config {
             token: None,
             cors_origins: Vec::new(),
             body_timeout: Duration::from_secs(10),
+            jobs: jobs::JobsConfig::default(),
         }
     }
 }
@@ -149,6 +156,7 @@ pub struct AppState {
     slots: Arc<Semaphore>,
     running: Arc<Running>,
     metrics: Arc<metrics::Metrics>,
+    jobs: Arc<jobs::Jobs>,
 }
 
 impl AppState {
@@ -157,6 +165,7 @@ impl AppState {
     pub fn new(config: Config, running: Arc<Running>) -> Self {
         AppState {
             slots: Arc::new(Semaphore::new(config.max_concurrent)),
+            jobs: Arc::new(jobs::Jobs::new(config.jobs.clone())),
             config: Arc::new(config),
             running,
             metrics: Arc::default(),
@@ -201,6 +210,7 @@ pub const ANSWER_MARGIN: Duration = Duration::from_millis(500);
         (name = "receptance", description = "Receptance-designed feedback gains for systems with time delay (thesis Chapter 3)"),
         (name = "mpc", description = "Model predictive control with embedded reference dynamics (thesis Chapter 2)"),
         (name = "cspr", description = "Cable-suspended parallel robot under MPC on the cable tensions (thesis Chapters 4-5)"),
+        (name = "jobs", description = "Long computations as jobs: `Prefer: respond-async` on any computation, then poll `/v1/jobs/{id}`"),
         (name = "service", description = "Health and documentation")
     ),
     components(schemas(Problem, FieldError, Readiness, playground::ExampleInfo))
@@ -226,6 +236,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(cspr::simulate_cspr))
         .routes(routes!(playground::list_examples))
         .routes(routes!(playground::get_example))
+        .routes(routes!(jobs::get_job, jobs::delete_job))
+        .routes(routes!(jobs::get_job_result))
 }
 
 /// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).
@@ -255,6 +267,7 @@ pub fn app_with_state(state: AppState) -> Router {
         .merge(SwaggerUi::new("/docs").url("/openapi.json", doc))
         .route("/", axum::routing::get(playground::index))
         .route("/playground/app.js", axum::routing::get(playground::app_js))
+        .route("/playground/jobs.js", axum::routing::get(playground::jobs_js))
         .route(
             "/playground/style.css",
             axum::routing::get(playground::style_css),
@@ -283,8 +296,21 @@ pub fn app_with_state(state: AppState) -> Router {
         router.layer(
             CorsLayer::new()
                 .allow_origin(AllowOrigin::list(origins))
-                .allow_methods([axum::http::Method::GET, axum::http::Method::POST])
-                .allow_headers([header::CONTENT_TYPE, header::AUTHORIZATION, header::ACCEPT])
+                .allow_methods([
+                    axum::http::Method::GET,
+                    axum::http::Method::POST,
+                    axum::http::Method::DELETE,
+                ])
+                .allow_headers([
+                    header::CONTENT_TYPE,
+                    header::AUTHORIZATION,
+                    header::ACCEPT,
+                    header::HeaderName::from_static("prefer"),
+                ])
+                .expose_headers([
+                    header::LOCATION,
+                    header::HeaderName::from_static("preference-applied"),
+                ])
                 .max_age(Duration::from_secs(600)),
         )
     };
@@ -533,6 +559,9 @@ pub async fn compute<E: Endpoint>(
         Ok(o) => o,
         Err(e) => return e.into_response(),
     };
+    if jobs::prefers_async(&headers) {
+        return jobs::submit::<E>(&state, body, output);
+    }
     let Ok(permit) = state.slots.clone().try_acquire_owned() else {
         state.metrics.reject("overloaded");
         return unavailable(

@@ -13,6 +13,8 @@ use super::Problem;
 const INDEX_HTML: &str = include_str!("index.html");
 /// Its script, served at `/playground/app.js`.
 const APP_JS: &str = include_str!("app.js");
+/// Its jobs script (progress bar and Cancel of long computations), at `/playground/jobs.js`.
+const JOBS_JS: &str = include_str!("jobs.js");
 /// Its style, served at `/playground/style.css`.
 const STYLE_CSS: &str = include_str!("style.css");
 
@@ -71,6 +73,15 @@ pub async fn app_js() -> Response {
     (
         [(header::CONTENT_TYPE, "text/javascript; charset=utf-8")],
         APP_JS,
+    )
+        .into_response()
+}
+
+/// The playground's jobs script.
+pub async fn jobs_js() -> Response {
+    (
+        [(header::CONTENT_TYPE, "text/javascript; charset=utf-8")],
+        JOBS_JS,
     )
         .into_response()
 }
