@@ -48,10 +48,15 @@ async fn submit(app: &axum::Router, path: &str, body: &str) -> String {
     assert_eq!(r.headers["preference-applied"], "respond-async");
     let location = r.headers["location"].to_str().unwrap().to_string();
     let job = r.json();
-    assert_eq!(location, format!("/v1/jobs/{}", job["id"].as_str().unwrap()));
-    assert_eq!(job["endpoint"], path.trim_start_matches("/v1/"));
+    assert_eq!(
+        location,
+        format!("/v1/jobs/{}", job["id"].as_str().unwrap())
+    );
+    let endpoint = path.trim_start_matches("/v1/").split('?').next().unwrap();
+    assert_eq!(job["endpoint"], endpoint);
+    // A malformed body can fail before the 202 is written.
     assert!(
-        job["state"] == "queued" || job["state"] == "running",
+        ["queued", "running", "failed"].contains(&job["state"].as_str().unwrap()),
         "{job}"
     );
     location
@@ -98,7 +103,13 @@ async fn a_job_answers_202_and_ends_with_the_synchronous_result() {
     let sync = call(&app, "POST", "/v1/crane/plan", &body, false).await;
     assert_eq!(sync.status, 200, "{}", sync.body);
     let url = submit(&app, "/v1/crane/plan", &body).await;
-    let seen = poll(&app, &url, Duration::from_millis(50), Duration::from_secs(60)).await;
+    let seen = poll(
+        &app,
+        &url,
+        Duration::from_millis(50),
+        Duration::from_secs(60),
+    )
+    .await;
     let last = seen.last().unwrap();
     assert_eq!(last["state"], "succeeded", "{last}");
     assert_eq!(last["progress"], 1.0);
@@ -129,7 +140,13 @@ async fn a_csv_job_holds_the_csv_text() {
     let sync = call(&app, "POST", "/v1/crane/plan?format=csv", &body, false).await;
     assert_eq!(sync.status, 200);
     let url = submit(&app, "/v1/crane/plan?format=csv", &body).await;
-    let seen = poll(&app, &url, Duration::from_millis(50), Duration::from_secs(60)).await;
+    let seen = poll(
+        &app,
+        &url,
+        Duration::from_millis(50),
+        Duration::from_secs(60),
+    )
+    .await;
     let last = seen.last().unwrap();
     assert_eq!(last["state"], "succeeded", "{last}");
     assert!(last["media_type"].as_str().unwrap().starts_with("text/csv"));
@@ -148,7 +165,13 @@ async fn progress_comes_from_the_solver_rises_monotonically_and_reaches_one() {
     let app = tiptrack::http::app();
     // About 2 s alone: plan, then the two verifying simulations report into the job's Cancel.
     let url = submit(&app, "/v1/crane/plan", &long_plan(300.0)).await;
-    let seen = poll(&app, &url, Duration::from_millis(20), Duration::from_secs(120)).await;
+    let seen = poll(
+        &app,
+        &url,
+        Duration::from_millis(20),
+        Duration::from_secs(120),
+    )
+    .await;
     let progress: Vec<f64> = seen
         .iter()
         .map(|j| j["progress"].as_f64().unwrap())
@@ -171,9 +194,9 @@ async fn progress_comes_from_the_solver_rises_monotonically_and_reaches_one() {
         "the solver's loops must report intermediate progress: {progress:?}"
     );
     // While running with some progress, the remaining time is an estimate, not null.
-    assert!(between
-        .iter()
-        .all(|j| j["estimated_remaining_seconds"].as_f64().is_some_and(|s| s >= 0.0)));
+    assert!(between.iter().all(|j| j["estimated_remaining_seconds"]
+        .as_f64()
+        .is_some_and(|s| s >= 0.0)));
     let elapsed: Vec<f64> = seen
         .iter()
         .map(|j| j["elapsed_seconds"].as_f64().unwrap())
@@ -196,7 +219,11 @@ async fn delete_cancels_a_running_job_and_frees_its_slot_promptly() {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     let busy = call(&app, "GET", "/readyz", "", false).await;
-    assert_eq!(busy.status, 503, "the job holds the one slot: {}", busy.body);
+    assert_eq!(
+        busy.status, 503,
+        "the job holds the one slot: {}",
+        busy.body
+    );
     let deleted = call(&app, "DELETE", &url, "", false).await;
     assert_eq!(deleted.status, 200, "{}", deleted.body);
     assert_eq!(deleted.json()["state"], "cancelled");
@@ -219,7 +246,10 @@ async fn delete_cancels_a_running_job_and_frees_its_slot_promptly() {
     let j = call(&app, "GET", &url, "", false).await.json();
     assert_eq!(j["state"], "cancelled");
     assert!(j["result"].is_null());
-    assert_eq!(j["problem"]["type"], "https://tiptrack.dev/problems/cancelled");
+    assert_eq!(
+        j["problem"]["type"],
+        "https://tiptrack.dev/problems/cancelled"
+    );
     let p = j["progress"].as_f64().unwrap();
     assert!(p > 0.0 && p < 1.0, "stopped part way: {p}");
     eprintln!("slot free {freed_after:?} after the DELETE");
@@ -230,7 +260,12 @@ async fn a_queued_job_waits_for_a_slot_and_can_be_cancelled_before_it_starts() {
     let app = tiptrack::http::app_with(config(1, JobsConfig::default()));
     let first = submit(&app, "/v1/crane/plan", &long_plan(1500.0)).await;
     let second = submit(&app, "/v1/crane/plan", &long_plan(1500.0)).await;
-    tokio::time::sleep(Duration::from_millis(100)).await;
+    // The first runs (past its reference table, which has no check yet) and holds the one slot.
+    let t0 = Instant::now();
+    while call(&app, "GET", &first, "", false).await.json()["progress"] == 0.0 {
+        assert!(t0.elapsed() < Duration::from_secs(30));
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     let j = call(&app, "GET", &second, "", false).await.json();
     assert_eq!(j["state"], "queued", "{j}");
     assert_eq!(j["progress"], 0.0);
@@ -266,11 +301,21 @@ async fn a_failed_job_carries_the_problem_with_its_pointers() {
     let sync = call(&app, "POST", "/v1/crane/plan", &bad.to_string(), false).await;
     assert_eq!(sync.status, 422);
     let url = submit(&app, "/v1/crane/plan", &bad.to_string()).await;
-    let seen = poll(&app, &url, Duration::from_millis(20), Duration::from_secs(30)).await;
+    let seen = poll(
+        &app,
+        &url,
+        Duration::from_millis(20),
+        Duration::from_secs(30),
+    )
+    .await;
     let last = seen.last().unwrap();
     assert_eq!(last["state"], "failed", "{last}");
     assert!(last["result"].is_null());
-    assert_eq!(last["problem"], sync.json(), "the synchronous call's problem");
+    assert_eq!(
+        last["problem"],
+        sync.json(),
+        "the synchronous call's problem"
+    );
     let pointers: Vec<&str> = last["problem"]["errors"]
         .as_array()
         .unwrap()
@@ -280,10 +325,15 @@ async fn a_failed_job_carries_the_problem_with_its_pointers() {
     assert!(pointers.contains(&"/crane/cable_length"), "{pointers:?}");
     // Malformed JSON fails the job with the 400 problem.
     let url = submit(&app, "/v1/crane/plan", "{\"crane\": ").await;
-    let last = poll(&app, &url, Duration::from_millis(20), Duration::from_secs(30))
-        .await
-        .pop()
-        .unwrap();
+    let last = poll(
+        &app,
+        &url,
+        Duration::from_millis(20),
+        Duration::from_secs(30),
+    )
+    .await
+    .pop()
+    .unwrap();
     assert_eq!(last["state"], "failed");
     assert_eq!(last["problem"]["status"], 400);
     // The result of a failed job is a 409 problem.
@@ -304,7 +354,10 @@ async fn the_number_of_jobs_is_capped() {
     let full = call(&app, "POST", "/v1/crane/plan", &long_plan(1500.0), true).await;
     assert_eq!(full.status, 503, "{}", full.body);
     assert_eq!(full.content_type, "application/problem+json");
-    assert_eq!(full.json()["type"], "https://tiptrack.dev/problems/jobs-full");
+    assert_eq!(
+        full.json()["type"],
+        "https://tiptrack.dev/problems/jobs-full"
+    );
     assert!(full.headers.contains_key("retry-after"));
     // A cancelled job still counts until it is forgotten; DELETE of an ended job forgets it.
     call(&app, "DELETE", &a, "", false).await;
@@ -325,10 +378,15 @@ async fn finished_jobs_expire_after_their_ttl() {
     let app = tiptrack::http::app_with(config(2, jobs));
     let body = example("shapers-zv-crane.json").to_string();
     let url = submit(&app, "/v1/shapers", &body).await;
-    let last = poll(&app, &url, Duration::from_millis(10), Duration::from_secs(30))
-        .await
-        .pop()
-        .unwrap();
+    let last = poll(
+        &app,
+        &url,
+        Duration::from_millis(10),
+        Duration::from_secs(30),
+    )
+    .await
+    .pop()
+    .unwrap();
     assert_eq!(last["state"], "succeeded", "{last}");
     // Still there within the TTL...
     assert_eq!(call(&app, "GET", &url, "", false).await.status, 200);
@@ -406,8 +464,14 @@ fn the_cli_progress_bar_shows_on_a_terminal_only() {
         "the computation must outlast the bar's delay to test anything: {took:?}"
     );
     let stderr = String::from_utf8_lossy(&piped.stderr);
-    assert!(!stderr.contains('\u{1b}'), "escape codes on a pipe: {stderr:?}");
-    assert!(!stderr.contains("crane/plan ["), "a bar on a pipe: {stderr:?}");
+    assert!(
+        !stderr.contains('\u{1b}'),
+        "escape codes on a pipe: {stderr:?}"
+    );
+    assert!(
+        !stderr.contains("crane/plan ["),
+        "a bar on a pipe: {stderr:?}"
+    );
     assert!(!stderr.contains('%'), "{stderr:?}");
 
     // On a terminal: `script` runs the command on a pseudo-terminal and logs what it wrote.
@@ -452,7 +516,12 @@ async fn the_page_loads_its_jobs_script() {
     assert_eq!(js.status, 200);
     assert!(js.content_type.starts_with("text/javascript"));
     // It posts computations as jobs, cancels with DELETE, and is driven by the keyboard too.
-    for needle in ["respond-async", "\"DELETE\"", "Escape", "estimated_remaining_seconds"] {
+    for needle in [
+        "respond-async",
+        "\"DELETE\"",
+        "Escape",
+        "estimated_remaining_seconds",
+    ] {
         assert!(js.body.contains(needle), "{needle}");
     }
 }

@@ -57,7 +57,7 @@ mod studies;
 
 /// The cable-suspended robot (Chapters 4-5): golden cases of Section 4.4, formulations, bad input.
 mod cspr;
-/// The playground page at `/` and the embedded examples behind `/v1/examples`.
-mod playground;
 /// Jobs (`Prefer: respond-async`): 202, polling, progress, DELETE, limits, expiry; the CLI bar.
 mod jobs;
+/// The playground page at `/` and the embedded examples behind `/v1/examples`.
+mod playground;

@@ -306,7 +306,10 @@ impl Jobs {
                 .filter_map(|j| j.finished)
                 .min()
                 .map(|f| {
-                    let left = self.config.ttl.saturating_sub(now.saturating_duration_since(f));
+                    let left = self
+                        .config
+                        .ttl
+                        .saturating_sub(now.saturating_duration_since(f));
                     left.as_secs_f64().ceil().max(1.0) as u64
                 })
                 .unwrap_or(1);
@@ -624,8 +627,7 @@ pub async fn get_job_result(State(state): State<AppState>, Path(id): Path<String
     match state.jobs.result(&id) {
         None => unknown(&id),
         Some((_, Some(r))) => {
-            let mut res =
-                ([(header::CONTENT_TYPE, r.media_type)], r.body.clone()).into_response();
+            let mut res = ([(header::CONTENT_TYPE, r.media_type)], r.body.clone()).into_response();
             if let Some(v) = &r.verdict {
                 super::verdict_headers(res.headers_mut(), v);
             }
@@ -658,7 +660,10 @@ mod tests {
         assert!(!prefers_async(&h));
         h.insert("prefer", HeaderValue::from_static("return=minimal"));
         assert!(!prefers_async(&h));
-        h.append("prefer", HeaderValue::from_static("Respond-Async; foo, wait=10"));
+        h.append(
+            "prefer",
+            HeaderValue::from_static("Respond-Async; foo, wait=10"),
+        );
         assert!(prefers_async(&h));
         let mut h = HeaderMap::new();
         h.insert("prefer", HeaderValue::from_static("wait=5, respond-async"));
@@ -722,7 +727,10 @@ mod tests {
         assert!(jobs.insert("x").is_err());
         jobs.start(&a, Cancel::never());
         jobs.finish(&a, Ok(rendered(10)));
-        assert!(jobs.insert("x").is_err(), "a finished job counts until it expires");
+        assert!(
+            jobs.insert("x").is_err(),
+            "a finished job counts until it expires"
+        );
         std::thread::sleep(Duration::from_millis(40));
         assert!(jobs.get(&a).is_none(), "expired after the TTL");
         assert_eq!(jobs.lock().result_bytes, 0);

@@ -267,7 +267,10 @@ pub fn app_with_state(state: AppState) -> Router {
         .merge(SwaggerUi::new("/docs").url("/openapi.json", doc))
         .route("/", axum::routing::get(playground::index))
         .route("/playground/app.js", axum::routing::get(playground::app_js))
-        .route("/playground/jobs.js", axum::routing::get(playground::jobs_js))
+        .route(
+            "/playground/jobs.js",
+            axum::routing::get(playground::jobs_js),
+        )
         .route(
             "/playground/style.css",
             axum::routing::get(playground::style_css),

@@ -142,7 +142,11 @@ pub fn choose_beta(
     // Progress: plan `i` of the search covers slice `i` of `MAX_LIMIT_PLANS` (the search's worst
     // case; a search that ends sooner jumps to the end); without limits the one plan covers all.
     let searching = limits.platform_speed.is_some() || limits.platform_acceleration.is_some();
-    let slices = if searching { MAX_LIMIT_PLANS as f64 } else { 1.0 };
+    let slices = if searching {
+        MAX_LIMIT_PLANS as f64
+    } else {
+        1.0
+    };
     let mut planned = 0.0;
     let mut next_stage = || {
         let stage = cancel.stage(planned / slices, (planned + 1.0) / slices);

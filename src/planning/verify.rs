@@ -133,7 +133,10 @@ pub fn verify_positions(
             (fine, coarse)
         })
     } else {
-        (fine(&cancel.stage(0.0, 0.5)), coarse(&cancel.stage(0.5, 1.0)))
+        (
+            fine(&cancel.stage(0.0, 0.5)),
+            coarse(&cancel.stage(0.5, 1.0)),
+        )
     };
     let (metrics_at_step, _) = fine?;
     let (metrics, simulated) = coarse?;
