@@ -69,8 +69,11 @@
     const hadFocus = document.activeElement === panel.cancel;
     panel.box.hidden = true;
     if (hadFocus) {
-      const run = document.getElementById("run");
-      if (run) run.focus();
+      // The page re-enables its Run button once the answer is handled: focus it then.
+      setTimeout(() => {
+        const run = document.getElementById("run");
+        if (run) run.focus();
+      }, 0);
     }
   }
 
