@@ -6,7 +6,7 @@
 //!   fuzzer's random paths cannot grow the label set.
 //! - `tiptrack_compute_seconds{endpoint}`: histogram of the computations' wall time.
 //! - `tiptrack_rejections_total{reason}`: requests refused before any computation
-//!   (`overloaded`, `draining`, `body_too_large`, `unsupported_media_type`, `unauthorized`).
+//!   (`overloaded`, `draining`, `body_too_large`, `unsupported_media_type`, `unauthorized`, `jobs_full`).
 //! - `tiptrack_deadline_hits_total{endpoint}`, `tiptrack_cancelled_total{endpoint}`.
 //! - gauges `tiptrack_slots_total`, `tiptrack_slots_in_use`, `tiptrack_computations_running`,
 //!   `tiptrack_computations_wedged`, `tiptrack_ready`.
