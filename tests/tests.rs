@@ -62,5 +62,7 @@ mod cspr;
 /// Issue 11: per-axis and jerk limits, the Nyquist warning and bound, value errors beside missing
 /// fields, CORS-exposed verdict headers, and every published example answered with 200.
 mod outputs;
+/// Jobs (`Prefer: respond-async`): 202, polling, progress, DELETE, limits, expiry; the CLI bar.
+mod jobs;
 /// The playground page at `/` and the embedded examples behind `/v1/examples`.
 mod playground;
