@@ -487,6 +487,92 @@ fn internal_equilibrium(work: &mut Work, x: &mut DVector<f64>) -> Result<(), Inv
     }
 }
 
+/// Eq. 112 for a plant of 4 coordinates and 2 inputs in its own coordinates (the crane), with
+/// stack arrays and [`Plant::mass_and_bias4`]: the generic path's operations on 2 x 2 blocks,
+/// without its dynamic matrices.
+#[derive(Debug, Clone, Copy)]
+struct Small {
+    /// `Gamma_A^{-1}` (rows).
+    ga_inv: [[f64; 2]; 2],
+    /// `G = Gamma_A^{-1} Gamma_U~` (rows).
+    g: [[f64; 2]; 2],
+}
+
+impl Small {
+    /// `q_A = Gamma_A^{-1} y - G q_U` (Eq. 109 with the redefined output).
+    #[inline]
+    fn combine(&self, y: [f64; 2], qu: [f64; 2]) -> [f64; 2] {
+        let (a, g) = (&self.ga_inv, &self.g);
+        std::array::from_fn(|i| {
+            (a[i][0] * y[0] + a[i][1] * y[1]) - (g[i][0] * qu[0] + g[i][1] * qu[1])
+        })
+    }
+
+    /// `q_U''` of Eq. 112 at the reference `y, y', y''` and the internal state
+    /// `x = [q_U; q_U']`: `M_ID q_U'' = -b_U - M_UA Gamma_A^{-1} y''`, `M_ID = M_UU - M_UA G`,
+    /// solved with partial pivoting as [`solve_in_place`]; `None` where it is singular.
+    fn acceleration(
+        &self,
+        plant: &dyn Plant,
+        y: [f64; 2],
+        yd: [f64; 2],
+        ydd: [f64; 2],
+        x: [f64; 4],
+    ) -> Option<[f64; 2]> {
+        let (qu, qud) = ([x[0], x[1]], [x[2], x[3]]);
+        let (qa, qad) = (self.combine(y, qu), self.combine(yd, qud));
+        let (mm, b) = plant.mass_and_bias4(
+            &[qa[0], qa[1], qu[0], qu[1]],
+            &[qad[0], qad[1], qud[0], qud[1]],
+        )?;
+        let (g, ai) = (&self.g, &self.ga_inv);
+        let a: [[f64; 2]; 2] = std::array::from_fn(|i| {
+            std::array::from_fn(|j| {
+                mm[(2 + i, 2 + j)] - (mm[(2 + i, 0)] * g[0][j] + mm[(2 + i, 1)] * g[1][j])
+            })
+        });
+        let tmp: [f64; 2] = std::array::from_fn(|i| ai[i][0] * ydd[0] + ai[i][1] * ydd[1]);
+        let r: [f64; 2] = std::array::from_fn(|i| {
+            -b[2 + i] - (mm[(2 + i, 0)] * tmp[0] + mm[(2 + i, 1)] * tmp[1])
+        });
+        solve2(a, r)
+    }
+}
+
+/// `a x = r` for a 2 x 2 `a` (rows) by elimination with partial pivoting, as
+/// [`solve_in_place`] (the same singularity test: a pivot at most `1e-14` of the largest entry).
+#[inline]
+fn solve2(a: [[f64; 2]; 2], r: [f64; 2]) -> Option<[f64; 2]> {
+    let scale = a[0][0]
+        .abs()
+        .max(a[1][0].abs())
+        .max(a[0][1].abs())
+        .max(a[1][1].abs());
+    if !(scale > 0.0 && scale.is_finite()) {
+        return None;
+    }
+    let (u, l, r0, r1) = if a[1][0].abs() > a[0][0].abs() {
+        (a[1], a[0], r[1], r[0])
+    } else {
+        (a[0], a[1], r[0], r[1])
+    };
+    if u[0].abs() <= 1e-14 * scale {
+        return None;
+    }
+    let f = l[0] / u[0];
+    let (l1, r1) = if f != 0.0 {
+        (l[1] - f * u[1], r1 - f * r0)
+    } else {
+        (l[1], r1)
+    };
+    if l1.abs() <= 1e-14 * scale {
+        return None;
+    }
+    let x1 = r1 / l1;
+    let x0 = (r0 - u[1] * x1) / u[0];
+    Some([x0, x1])
+}
+
 /// Buffers and the two halves of the method: the internal-dynamics right-hand side and the
 /// algebraic inversion.
 struct Work<'a> {
@@ -496,10 +582,13 @@ struct Work<'a> {
     m: usize,
     k: usize,
     linear: Option<IdMatrices>,
+    small: Option<Small>,
     ga_inv: DMatrix<f64>,
     gamma_u: DMatrix<f64>,
     g: DMatrix<f64>,
     kin: Vec<Kinematics>,
+    /// The instant (bits) at which `kin`, `y`, `yd` and `ydd` hold the reference.
+    kin_at: Option<u64>,
     y: DVector<f64>,
     yd: DVector<f64>,
     ydd: DVector<f64>,
@@ -533,17 +622,33 @@ impl<'a> Work<'a> {
         let n = plant.dofs();
         let m = plant.inputs();
         let k = n - m;
+        let g = internal.g(alpha);
+        let ga_inv = internal.gamma_a_inv().clone();
+        let small = (n == 4
+            && m == 2
+            && partition.identity
+            && plant.as_linear().is_none()
+            && plant.mass_and_bias4(&[0.0; 4], &[0.0; 4]).is_some())
+        .then(|| Small {
+            ga_inv: [
+                [ga_inv[(0, 0)], ga_inv[(0, 1)]],
+                [ga_inv[(1, 0)], ga_inv[(1, 1)]],
+            ],
+            g: [[g[(0, 0)], g[(0, 1)]], [g[(1, 0)], g[(1, 1)]]],
+        });
         Work {
+            small,
             pp: PartitionedPlant::new(plant, partition),
             reference,
             mode,
             m,
             k,
             linear: plant.as_linear().and_then(|_| internal.matrices(alpha)),
-            ga_inv: internal.gamma_a_inv().clone(),
+            ga_inv,
             gamma_u: internal.gamma_u.clone(),
-            g: internal.g(alpha),
+            g,
             kin: vec![Kinematics::default(); m],
+            kin_at: None,
             y: DVector::zeros(m),
             yd: DVector::zeros(m),
             ydd: DVector::zeros(m),
@@ -567,6 +672,12 @@ impl<'a> Work<'a> {
     }
 
     fn set_reference(&mut self, t: f64) {
+        // RK4's middle stages share their instant, and the algebraic part reads the first
+        // stage's: the reference is evaluated once per instant.
+        if self.kin_at == Some(t.to_bits()) {
+            return;
+        }
+        self.kin_at = Some(t.to_bits());
         self.reference.eval(t, &mut self.kin);
         for (i, kin) in self.kin.iter().enumerate() {
             self.y[i] = kin.p;
@@ -604,13 +715,26 @@ impl<'a> Work<'a> {
             acc.gemv(1.0, &id.e_p, &self.y, 1.0);
             acc.gemv(1.0, &id.e_v, &self.yd, 1.0);
             acc.gemv(1.0, &id.e_a, &self.ydd, 1.0);
+        } else if let Some(small) = &self.small {
+            let (y, yd, ydd) = (&self.y, &self.yd, &self.ydd);
+            let Some(acc) = small.acceleration(
+                self.pp.plant(),
+                [y[0], y[1]],
+                [yd[0], yd[1]],
+                [ydd[0], ydd[1]],
+                [x[0], x[1], x[2], x[3]],
+            ) else {
+                return false;
+            };
+            out[2] = acc[0];
+            out[3] = acc[1];
         } else {
             Self::combine(&self.ga_inv, &self.g, &self.y, qu, m, &mut self.q);
             self.q.rows_mut(m, k).copy_from(qu);
             Self::combine(&self.ga_inv, &self.g, &self.yd, qud, m, &mut self.qd);
             self.qd.rows_mut(m, k).copy_from(qud);
-            self.pp.mass(&self.q, &mut self.mass);
-            self.pp.bias(&self.q, &self.qd, &mut self.bias);
+            self.pp
+                .mass_and_bias(&self.q, &self.qd, &mut self.mass, &mut self.bias);
             // M_ID = M_UU - M_UA G; rhs = -b_U - M_UA Gamma_A^{-1} y''.
             self.a_kk.copy_from(&self.mass.view((m, m), (k, k)));
             self.a_kk
@@ -687,8 +811,8 @@ impl<'a> Work<'a> {
             }
         }
         // Eq. 116: u = B_A^{-1} (M_AA q_A'' + M_AU q_U'' + b_A).
-        self.pp.mass(&self.q, &mut self.mass);
-        self.pp.bias(&self.q, &self.qd, &mut self.bias);
+        self.pp
+            .mass_and_bias(&self.q, &self.qd, &mut self.mass, &mut self.bias);
         self.pp.input_matrix(&self.q, &mut self.bmat);
         self.r_m.copy_from(&self.bias.rows(0, m));
         self.r_m.gemv(

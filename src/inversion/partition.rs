@@ -160,6 +160,25 @@ impl<'a> PartitionedPlant<'a> {
         }
     }
 
+    /// [`PartitionedPlant::mass`] and [`PartitionedPlant::bias`] at once
+    /// ([`Plant::mass_and_bias`]).
+    pub fn mass_and_bias(
+        &mut self,
+        q: &DVector<f64>,
+        qd: &DVector<f64>,
+        mass: &mut DMatrix<f64>,
+        bias: &mut DVector<f64>,
+    ) {
+        if self.identity {
+            self.set_z(q);
+            self.set_zd(qd);
+            self.plant.mass_and_bias(&self.z, &self.zd, mass, bias);
+        } else {
+            self.mass(q, mass);
+            self.bias(q, qd, bias);
+        }
+    }
+
     /// `Q^T B_z(z)`; its first `m` rows are `B_A`.
     pub fn input_matrix(&mut self, q: &DVector<f64>, out: &mut DMatrix<f64>) {
         self.set_z(q);

@@ -193,9 +193,13 @@ impl Crane {
 
     /// Full mass matrix `M(q_U)` of Eq. 126 (needs the platform masses).
     pub fn mass_matrix(&self, q_u: &Vector2<f64>, platform: &Platform) -> Matrix4<f64> {
+        self.mass_matrix_sc([q_u[0].sin_cos(), q_u[1].sin_cos()], platform)
+    }
+
+    /// [`Crane::mass_matrix`] from `sc = [(sin, cos) of theta_x, (sin, cos) of theta_y]`.
+    pub fn mass_matrix_sc(&self, sc: [(f64, f64); 2], platform: &Platform) -> Matrix4<f64> {
         let (m, h) = (self.load_mass, self.cable_length);
-        let (sx, cx) = q_u[0].sin_cos();
-        let (sy, cy) = q_u[1].sin_cos();
+        let [(sx, cx), (sy, cy)] = sc;
         let mut M = Matrix4::zeros();
         M[(0, 0)] = platform.mass[0] + m;
         M[(1, 1)] = platform.mass[1] + m;
@@ -212,9 +216,18 @@ impl Crane {
 
     /// Speed-dependent terms `C(q_U, q')` of Eq. 126 (left-hand side; inertial and viscous).
     pub fn bias(&self, q_u: &Vector2<f64>, qd: &Vector4<f64>, platform: &Platform) -> Vector4<f64> {
+        self.bias_sc([q_u[0].sin_cos(), q_u[1].sin_cos()], qd, platform)
+    }
+
+    /// [`Crane::bias`] from the sines and cosines of the swing angles (as [`Crane::mass_matrix_sc`]).
+    pub fn bias_sc(
+        &self,
+        sc: [(f64, f64); 2],
+        qd: &Vector4<f64>,
+        platform: &Platform,
+    ) -> Vector4<f64> {
         let (m, h, c) = (self.load_mass, self.cable_length, self.swing_damping);
-        let (sx, cx) = q_u[0].sin_cos();
-        let (sy, cy) = q_u[1].sin_cos();
+        let [(sx, cx), (sy, cy)] = sc;
         let (vx, vy, wx, wy) = (qd[0], qd[1], qd[2], qd[3]);
         Vector4::new(
             -m * h * (wx * wx + wy * wy) * sx * cy - 2.0 * m * h * wx * wy * cx * sy
@@ -227,9 +240,13 @@ impl Crane {
 
     /// Gravity forces `F(q_U)` of Eq. 126 (right-hand side).
     pub fn gravity_forces(&self, q_u: &Vector2<f64>) -> Vector4<f64> {
+        self.gravity_forces_sc([q_u[0].sin_cos(), q_u[1].sin_cos()])
+    }
+
+    /// [`Crane::gravity_forces`] from the sines and cosines of the swing angles.
+    pub fn gravity_forces_sc(&self, sc: [(f64, f64); 2]) -> Vector4<f64> {
         let (m, h, g) = (self.load_mass, self.cable_length, self.gravity);
-        let (sx, cx) = q_u[0].sin_cos();
-        let (sy, cy) = q_u[1].sin_cos();
+        let [(sx, cx), (sy, cy)] = sc;
         Vector4::new(0.0, 0.0, -m * h * g * sx * cy, -m * h * g * cx * sy)
     }
 

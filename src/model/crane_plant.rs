@@ -8,10 +8,11 @@
 //! The equations are those of [`super::crane::Crane`]: this type only adapts them to the
 //! [`Plant`] trait of the inversion (dynamic vectors, the gravity forces on the left-hand side).
 
-use nalgebra::{DMatrix, DVector, Vector2, Vector4};
+use nalgebra::{DMatrix, DVector, Matrix4, Vector2, Vector4};
 
 use super::crane::{Crane, Platform};
 use super::{ModelError, Plant};
+use crate::numeric::trig::small_sin_cos;
 
 /// The swing angles `q_U = [theta_x, theta_y]` of a state `z`.
 fn swing(z: &DVector<f64>) -> Vector2<f64> {
@@ -60,6 +61,13 @@ impl CranePlant {
     /// The platform's masses and damping.
     pub fn platform(&self) -> &Platform {
         &self.platform
+    }
+
+    /// Eq. 126's bias with the gravity forces moved to the left-hand side, from `sc`.
+    fn bias_sc(&self, sc: [(f64, f64); 2], zd: &DVector<f64>, out: &mut DVector<f64>) {
+        let (crane, platform) = (&self.crane, &self.platform);
+        let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
+        out.copy_from(&(crane.bias_sc(sc, &qd, platform) - crane.gravity_forces_sc(sc)));
     }
 
     fn validate(&self) -> Result<(), ModelError> {
@@ -119,21 +127,40 @@ impl Plant for CranePlant {
         out.copy_from(&self.crane.mass_matrix(&swing(z), &self.platform));
     }
     fn bias(&self, z: &DVector<f64>, zd: &DVector<f64>, out: &mut DVector<f64>) {
+        let sc = [z[2].sin_cos(), z[3].sin_cos()];
+        self.bias_sc(sc, zd, out);
+    }
+    /// The mass matrix and the bias from one sine and cosine per swing angle.
+    fn mass_and_bias(
+        &self,
+        z: &DVector<f64>,
+        zd: &DVector<f64>,
+        mass: &mut DMatrix<f64>,
+        bias: &mut DVector<f64>,
+    ) {
+        let sc = [z[2].sin_cos(), z[3].sin_cos()];
+        mass.copy_from(&self.crane.mass_matrix_sc(sc, &self.platform));
+        self.bias_sc(sc, zd, bias);
+    }
+    fn mass_and_bias4(&self, z: &[f64; 4], zd: &[f64; 4]) -> Option<(Matrix4<f64>, Vector4<f64>)> {
         let (crane, platform) = (&self.crane, &self.platform);
-        let q_u = swing(z);
-        // Eq. 126 with the gravity forces moved to the left-hand side.
+        let sc = [z[2].sin_cos(), z[3].sin_cos()];
         let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
-        out.copy_from(&(crane.bias(&q_u, &qd, platform) - crane.gravity_forces(&q_u)));
+        Some((
+            crane.mass_matrix_sc(sc, platform),
+            crane.bias_sc(sc, &qd, platform) - crane.gravity_forces_sc(sc),
+        ))
     }
     /// Eq. 126 solved for the accelerations with fixed-size matrices (the mass matrix is positive
-    /// definite: Cholesky), for the verification's hot path.
+    /// definite: Cholesky), for the verification's hot path; the terms from one sine and cosine per
+    /// swing angle ([`small_sin_cos`]: within one ulp of the standard library's).
     fn acceleration(&self, z: &[f64], zd: &[f64], u: &[f64], zdd: &mut [f64]) -> bool {
         let (crane, platform) = (&self.crane, &self.platform);
-        let q_u = Vector2::new(z[2], z[3]);
+        let sc = [small_sin_cos(z[2]), small_sin_cos(z[3])];
         let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
-        let rhs = Vector4::new(u[0], u[1], 0.0, 0.0) - crane.bias(&q_u, &qd, platform)
-            + crane.gravity_forces(&q_u);
-        match crane.mass_matrix(&q_u, platform).cholesky() {
+        let rhs = Vector4::new(u[0], u[1], 0.0, 0.0) - crane.bias_sc(sc, &qd, platform)
+            + crane.gravity_forces_sc(sc);
+        match crane.mass_matrix_sc(sc, platform).cholesky() {
             Some(m) => zdd.copy_from_slice(m.solve(&rhs).as_slice()),
             None => zdd.fill(f64::NAN),
         }

@@ -116,6 +116,27 @@ pub trait Plant: Send + Sync {
     fn mass(&self, z: &DVector<f64>, out: &mut DMatrix<f64>);
     /// Bias forces `b(z, z') = c + K z - f` (everything but `M z''` and `B u`).
     fn bias(&self, z: &DVector<f64>, zd: &DVector<f64>, out: &mut DVector<f64>);
+    /// [`Plant::mass`] and [`Plant::bias`] at once (a plant overrides it to share the work of
+    /// both, e.g. the sines and cosines of its angles).
+    fn mass_and_bias(
+        &self,
+        z: &DVector<f64>,
+        zd: &DVector<f64>,
+        mass: &mut DMatrix<f64>,
+        bias: &mut DVector<f64>,
+    ) {
+        self.mass(z, mass);
+        self.bias(z, zd, bias);
+    }
+    /// [`Plant::mass_and_bias`] in fixed-size form for a plant of 4 coordinates (the crane),
+    /// for the internal dynamics' inner loop; `None` (the default) where the plant has no such form.
+    fn mass_and_bias4(
+        &self,
+        _z: &[f64; 4],
+        _zd: &[f64; 4],
+    ) -> Option<(nalgebra::Matrix4<f64>, nalgebra::Vector4<f64>)> {
+        None
+    }
     /// Input matrix `B(z)` (`n x m`).
     fn input_matrix(&self, z: &DVector<f64>, out: &mut DMatrix<f64>);
     /// Output map `y = h(z)` (`m`).

@@ -9,6 +9,7 @@ pub mod qp;
 pub mod rk4;
 pub mod spline;
 pub mod summary;
+pub mod trig;
 
 pub use dense::solve_in_place;
 pub use eigen::eigenvalues;

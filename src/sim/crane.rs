@@ -12,6 +12,7 @@ use super::ContourIndex;
 use crate::cancel::{Cancel, Stopped};
 use crate::model::Crane;
 use crate::motion::{Kinematics, Reference, ReferenceTable};
+use crate::numeric::trig::small_sin_cos;
 use crate::numeric::CubicSpline;
 
 /// Platform motion through uniformly sampled positions (x and y), as a controller would execute it.
@@ -80,7 +81,9 @@ pub struct SwingSimulation {
 /// The swing acceleration is `Crane::swing_acceleration` written out with one sine and cosine per
 /// angle, shared with the load position of the same step; the platform spline is evaluated once
 /// per RK4 stage time (the two middle stages share theirs). The arithmetic is the generic code's,
-/// operation for operation.
+/// operation for operation, except the sines and cosines: the small-angle polynomials of
+/// [`small_sin_cos`], within one ulp of the standard library's (the metrics of every crane
+/// example move by less than 1e-9 relative, `tests/crane_metrics.rs`).
 pub fn simulate_swing(
     crane: &Crane,
     platform: &PlatformSpline,
@@ -113,7 +116,7 @@ pub fn simulate_swing(
         [r0 / u00, r1 / u11]
     };
     let f = |x: &[f64; 4], a: [f64; 2]| -> [f64; 4] {
-        let q = acc([x[0].sin_cos(), x[1].sin_cos()], x[2], x[3], a);
+        let q = acc([small_sin_cos(x[0]), small_sin_cos(x[1])], x[2], x[3], a);
         [x[2], x[3], q[0], q[1]]
     };
     let accel = |t: f64| {
@@ -129,8 +132,8 @@ pub fn simulate_swing(
         let t = k as f64 * h;
         let (px, _, ax) = platform.axes[0].eval(t);
         let (py, _, ay) = platform.axes[1].eval(t);
-        let (sx, cx) = x[0].sin_cos();
-        let (sy, cy) = x[1].sin_cos();
+        let (sx, cx) = small_sin_cos(x[0]);
+        let (sy, cy) = small_sin_cos(x[1]);
         out.t.push(t);
         // The load position of Eq. 142.
         out.load[0].push(px + l * (sx * cy));
