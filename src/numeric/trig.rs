@@ -16,6 +16,9 @@
 /// Largest `|x|` served by the polynomials (rad); beyond it, `f64::sin_cos`.
 pub const SMALL_ANGLE: f64 = 0.75;
 
+/// `2^-27`: below it `x^3 / 6` and `x^2 / 2` are under half an ulp of `x` and of 1.
+const TINY: f64 = 7.450_580_596_923_828e-9;
+
 const S1: f64 = f64::from_bits(0xbfc55555_55555549); // -1.66666666666666324348e-1
 const S2: f64 = f64::from_bits(0x3f811111_1110f8a6); // 8.33333333332248946124e-3
 const S3: f64 = f64::from_bits(0xbf2a01a0_19c161d5); // -1.98412698298579493134e-4
@@ -36,6 +39,10 @@ pub fn small_sin_cos(x: f64) -> (f64, f64) {
     // NaN takes the polynomial path and gives NaN, as `f64::sin_cos`.
     if x.abs() > SMALL_ANGLE {
         return x.sin_cos();
+    }
+    if x.abs() < TINY {
+        // sin x rounds to x and cos x to 1 (as fdlibm's, which also keeps the sign of -0).
+        return (x, 1.0);
     }
     let z = x * x;
     let w = z * z;
