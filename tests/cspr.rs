@@ -120,7 +120,8 @@ fn within(name: &str, got: f64, thesis: f64, lo: f64, hi: f64) {
 }
 
 /// Test 1 (Section 4.4.2.1): the descending step drives the tensions to their lower bound, which
-/// holds; the rigid model settles on the target (no static error), EI beats classic.
+/// holds; the rigid model settles on the target (no static error), EI beats classic with both
+/// cable models.
 #[test]
 fn thesis_test1_step_lower_bound_active_and_respected() {
     for model in [CableModel::Rigid, CableModel::Flexible] {
@@ -156,9 +157,12 @@ fn thesis_test2_triangle_contour_errors() {
     let rigid = run(triangle_path(), CableModel::Rigid, Formulation::Ei);
     let flexible = run(triangle_path(), CableModel::Flexible, Formulation::Ei);
     let classic = run(triangle_path(), CableModel::Rigid, Formulation::Classic);
+    let classic_flexible = run(triangle_path(), CableModel::Flexible, Formulation::Classic);
     show("triangle rigid", &rigid);
     show("triangle flexible", &flexible);
-    for r in [&rigid, &flexible, &classic] {
+    show("triangle rigid classic", &classic);
+    show("triangle flexible classic", &classic_flexible);
+    for r in [&rigid, &flexible, &classic, &classic_flexible] {
         assert_feasible("triangle", r);
         assert!(r.metrics.planar_contour);
     }
@@ -193,8 +197,12 @@ fn thesis_test2_triangle_contour_errors() {
     assert!(flexible.metrics.rms_contour_error > rigid.metrics.rms_contour_error);
     assert!(flexible.metrics.max_contour_error > rigid.metrics.max_contour_error);
     assert!(flexible.metrics.static_deflection < 1e-3 && rigid.metrics.static_deflection < 1e-5);
-    assert!(rigid.metrics.rms_contour_error < classic.metrics.rms_contour_error);
-    assert!(rigid.metrics.max_contour_error < classic.metrics.max_contour_error);
+    // MPC-EI beats the classic benchmark (no integrator, `R_u = 5e-6`, no tension-rate bound:
+    // ERRATA item 20) with both cable models, by about an order of magnitude as the thesis says.
+    for (ei, classic) in [(&rigid, &classic), (&flexible, &classic_flexible)] {
+        assert!(ei.metrics.rms_contour_error < 0.2 * classic.metrics.rms_contour_error);
+        assert!(ei.metrics.max_contour_error < 0.2 * classic.metrics.max_contour_error);
+    }
 }
 
 /// Test 3 (Section 4.4.2.4): the rising spiral, 3-D contour error. Thesis: rigid 8.2 / 2.8 mm,
@@ -379,7 +387,10 @@ fn explore() {
                     tension_rate: env("CSPR_RATE", 1000.0),
                     rate_weight: env("CSPR_RDU", 1e-3),
                     input_weight: env("CSPR_RU", 5e-6),
+                    prediction_horizon: env("CSPR_NP", 120.0) as usize,
                     erd_window: env("CSPR_WIN", 0.0) as usize,
+                    erd_rank_tolerance: env("CSPR_TOL", 1e-6),
+                    classic_rate_bound: env("CSPR_CLASSIC_RATE", 0.0) > 0.5,
                     ..MpcSettings::default()
                 };
                 let sensors = Sensors {

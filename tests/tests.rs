@@ -57,5 +57,7 @@ mod studies;
 
 /// The cable-suspended robot (Chapters 4-5): golden cases of Section 4.4, formulations, bad input.
 mod cspr;
+/// `POST /v1/cspr/simulate` through the router: Test 1's fields, CSV, SVG, problem+json at the field.
+mod cspr_http;
 /// The playground page at `/` and the embedded examples behind `/v1/examples`.
 mod playground;

@@ -5,7 +5,8 @@
 //!   difference variables (Eqs. 84-88), cost on the tracking error and the tension variations
 //!   (Eq. 91), reference held constant over the horizon (Eq. 92).
 //! - `classic`: the benchmark of Section 4.4.2.3.2: the Euler model of Eq. 83 with the tensions
-//!   themselves as decision variables, gravity as a known input, and an input weight `R_u`.
+//!   themselves as decision variables, gravity as a known input, an input weight `R_u`, and the
+//!   tension bounds (the tension-rate bound only with `classic_rate_bound`).
 //! - `erd` (Chapter 5): the `ei` model with the reference over the horizon predicted by an
 //!   autonomous model `x_r(k+1) = A_r x_r(k)` of `x_r = [p; p'; p'']` fitted by DMD (Eqs. 20-36).
 //!
@@ -97,6 +98,14 @@ pub struct MpcSettings {
     /// erd: samples of the reference each DMD fit sees, from the current step on (0: the whole
     /// path, one model).
     pub erd_window: usize,
+    /// erd: singular values of the DMD snapshots below this fraction of the largest are cut
+    /// (truncated DMD, Eqs. 22-32 with rank `r`), so that a short window's nearly dependent
+    /// directions do not make the model extrapolate unstably.
+    pub erd_rank_tolerance: f64,
+    /// classic: whether the tension-rate bound `|u(k) - u(k-1)| <= rate dt` applies; default false:
+    /// the thesis presents that bound as a feature of the `Delta u` formulation (Section 4.3.3.4)
+    /// and gives its benchmark the same horizons and a tuned `R_u` only (ERRATA item 20).
+    pub classic_rate_bound: bool,
     /// QP solver: the dense active-set method (warm-started) or Clarabel.
     pub qp_method: QpMethod,
 }
@@ -115,6 +124,8 @@ impl Default for MpcSettings {
             input_weight: 5e-6,
             motor_envelope: None,
             erd_window: 0,
+            erd_rank_tolerance: 1e-6,
+            classic_rate_bound: false,
             qp_method: QpMethod::ActiveSet,
         }
     }
@@ -129,11 +140,24 @@ pub struct ReferenceModel {
     pub mean: [f64; 3],
 }
 
-/// DMD fit of the snapshots `x_r(k)` (Eqs. 22-32, by the mpc core's [`Dmd`]).
+impl ReferenceModel {
+    /// The reference held at `p` over the horizon (`A_r = 0` on the deviation from `p`): what a
+    /// window without motion (a rest) predicts.
+    pub fn hold(p: [f64; 3]) -> Self {
+        ReferenceModel {
+            a: DMatrix::zeros(9, 9),
+            mean: p,
+        }
+    }
+}
+
+/// DMD fit of the snapshots `x_r(k)` (Eqs. 22-32, by the mpc core's [`Dmd`]), truncated to the
+/// singular values above `tolerance` times the largest.
 ///
 /// The positions are fitted as deviations from their mean (mean-subtracted DMD): a linear map
-/// cannot carry the constant offset of a path that is not centred on the origin.
-pub fn fit_dmd(snapshots: &[[f64; 9]]) -> Option<ReferenceModel> {
+/// cannot carry the constant offset of a path that is not centred on the origin. Snapshots without
+/// motion (all equal) give the hold model.
+pub fn fit_dmd(snapshots: &[[f64; 9]], tolerance: f64) -> Option<ReferenceModel> {
     let n = snapshots.len();
     if n < 3 {
         return None;
@@ -147,7 +171,22 @@ pub fn fit_dmd(snapshots: &[[f64; 9]]) -> Option<ReferenceModel> {
     let x = DMatrix::from_fn(9, n, |r, c| {
         snapshots[c][r] - if r < 3 { mean[r] } else { 0.0 }
     });
+    if x.amax() < 1e-12 {
+        return Some(ReferenceModel::hold(mean));
+    }
     let dmd = Dmd::fit(&x, 3, None).ok()?;
+    let smax = dmd.singular_values.first().copied().unwrap_or(0.0);
+    let rank = dmd
+        .singular_values
+        .iter()
+        .filter(|s| **s > tolerance * smax)
+        .count()
+        .max(1);
+    let dmd = if rank < dmd.rank {
+        Dmd::fit(&x, 3, Some(rank)).ok()?
+    } else {
+        dmd
+    };
     let a = dmd.a_r;
     a.iter()
         .all(|v| v.is_finite())
@@ -469,8 +508,13 @@ impl TensionMpc {
                 } else {
                     0.0
                 };
-                lower[n + row] = -du + rate_shift;
-                upper[n + row] = du + rate_shift;
+                if classic && !s.classic_rate_bound {
+                    lower[n + row] = f64::NEG_INFINITY;
+                    upper[n + row] = f64::INFINITY;
+                } else {
+                    lower[n + row] = -du + rate_shift;
+                    upper[n + row] = du + rate_shift;
+                }
             }
         }
         QpProblem {
@@ -496,8 +540,12 @@ impl TensionMpc {
             }
         };
         let (lo, hi) = input.bounds[0];
-        let du = self.settings.tension_rate * self.settings.sample_time;
         let classic = self.settings.formulation == Formulation::Classic;
+        let du = if classic && !self.settings.classic_rate_bound {
+            f64::INFINITY
+        } else {
+            self.settings.tension_rate * self.settings.sample_time
+        };
         let mut raw = Vector3::zeros();
         for k in 0..3 {
             raw[k] = if classic {

@@ -290,7 +290,7 @@ pub fn simulate(s: &Scenario, cancel: &Cancel) -> Result<RunResult, CsprError> {
         } else {
             &snaps[..window.max(3).min(snaps.len())]
         };
-        Some(fit_dmd(fit).ok_or(CsprError::ReferenceModel)?)
+        Some(fit_dmd(fit, s.mpc.erd_rank_tolerance).ok_or(CsprError::ReferenceModel)?)
     } else {
         None
     };
@@ -376,7 +376,8 @@ pub fn simulate(s: &Scenario, cancel: &Cancel) -> Result<RunResult, CsprError> {
         if erd && window > 0 && k > 0 {
             // The DMD window moves with the step (Eqs. 22-25 on the samples k .. k + window).
             let hi = (k + window.max(3)).min(snaps.len());
-            let model = fit_dmd(&snaps[k.min(hi - 3)..hi]).ok_or(CsprError::ReferenceModel)?;
+            let model = fit_dmd(&snaps[k.min(hi - 3)..hi], s.mpc.erd_rank_tolerance)
+                .ok_or(CsprError::ReferenceModel)?;
             mpc.set_reference_model(&model);
         }
         let vmat_now = rb.cables(&p_est).v;

@@ -294,6 +294,8 @@ fn controller_from_wire(w: &CsprControllerWire, c: &mut Check) -> MpcSettings {
         input_weight: w.input_weight.unwrap_or(d.input_weight),
         motor_envelope: None,
         erd_window: w.erd_window.unwrap_or(d.erd_window),
+        erd_rank_tolerance: w.erd_rank_tolerance.unwrap_or(d.erd_rank_tolerance),
+        classic_rate_bound: w.classic_rate_bound.unwrap_or(d.classic_rate_bound),
         qp_method: match w.qp_solver {
             Some(CsprQpSolverWire::Clarabel) => QpMethod::Clarabel,
             _ => QpMethod::ActiveSet,
@@ -327,6 +329,11 @@ fn controller_from_wire(w: &CsprControllerWire, c: &mut Check) -> MpcSettings {
     c.positive("/controller/output_weight", s.output_weight);
     c.positive("/controller/rate_weight", s.rate_weight);
     c.positive("/controller/input_weight", s.input_weight);
+    c.require(
+        s.erd_rank_tolerance.is_finite() && (0.0..1.0).contains(&s.erd_rank_tolerance),
+        "/controller/erd_rank_tolerance",
+        "must be in [0, 1)",
+    );
     c.require(
         s.erd_window == 0 || s.erd_window >= 3,
         "/controller/erd_window",

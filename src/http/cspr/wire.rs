@@ -175,6 +175,11 @@ pub struct CsprControllerWire {
     pub motor_envelope: Option<CsprMotorEnvelopeWire>,
     /// erd: DMD window in samples from the current step, 0 for one model of the whole path; default 0.
     pub erd_window: Option<usize>,
+    /// erd: relative singular-value cut-off of the truncated DMD; default 1e-6 (ERRATA item 22).
+    pub erd_rank_tolerance: Option<f64>,
+    /// classic: whether the tension-rate bound applies to the benchmark too; default false
+    /// (ERRATA item 20).
+    pub classic_rate_bound: Option<bool>,
     /// QP solver; default `active_set`.
     pub qp_solver: Option<CsprQpSolverWire>,
 }
