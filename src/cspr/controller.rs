@@ -17,7 +17,10 @@
 //!
 //! Constraints on every step of the control horizon: tension bounds `T_min <= u <= T_max`
 //! (optionally tightened by the motor envelope, Chapter 5's time-varying bounds) and tension-rate
-//! bounds `|u(k) - u(k-1)| <= rate dt`.
+//! bounds `|u(k) - u(k-1)| <= rate dt`. The step-0 rate row has the same coefficients as the
+//! step-0 tension row (`Delta u(k)` resp. `u(k)` itself), so the two are one row with the
+//! intersection of their bounds: `6 N_c - 3` rows (15 for `N_c = 3`). Moves past `N_c` are zero and
+//! the input is held, so no rows are built past the control horizon.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
@@ -261,6 +264,12 @@ pub struct StepOutput {
     pub raw_violation: f64,
 }
 
+/// Constraint rows of the QP: `3 N_c` tension rows and `3 (N_c - 1)` rate rows (the step-0 rate
+/// row coincides with the step-0 tension row and is merged into it).
+fn constraint_rows(nc: usize) -> usize {
+    6 * nc - 3
+}
+
 /// `A^k` products for the model, built once.
 fn powers(a: &DMatrix<f64>, count: usize) -> Vec<DMatrix<f64>> {
     let mut out = Vec::with_capacity(count + 1);
@@ -399,20 +408,26 @@ impl TensionMpc {
         } else {
             DVector::zeros(3 * nc)
         };
-        let mut a_con = DMatrix::zeros(6 * nc, 3 * nc);
+        // Rows: the tensions of steps 0..N_c, then the rates of steps 1..N_c. The rate row of
+        // step 0 is the unit row `e_k` of the step-0 tension row (in both variable sets), so it is
+        // folded into that row's bounds (their intersection) instead of repeating it.
+        let rows = constraint_rows(nc);
+        let mut a_con = DMatrix::zeros(rows, 3 * nc);
         for j in 0..nc {
             for k in 0..3 {
                 if classic {
                     a_con[(3 * j + k, 3 * j + k)] = 1.0;
-                    a_con[(3 * nc + 3 * j + k, 3 * j + k)] = 1.0;
-                    if j > 0 {
-                        a_con[(3 * nc + 3 * j + k, 3 * (j - 1) + k)] = -1.0;
-                    }
                 } else {
                     for i in 0..=j {
                         a_con[(3 * j + k, 3 * i + k)] = 1.0;
                     }
-                    a_con[(3 * nc + 3 * j + k, 3 * j + k)] = 1.0;
+                }
+                if j > 0 {
+                    let r = 3 * nc + 3 * (j - 1) + k;
+                    a_con[(r, 3 * j + k)] = 1.0;
+                    if classic {
+                        a_con[(r, 3 * (j - 1) + k)] = -1.0;
+                    }
                 }
             }
         }
@@ -427,9 +442,9 @@ impl TensionMpc {
             theta0t: t0t,
             tdes,
             mean,
-            solver: QpSolver::new(method, 3 * nc, 6 * nc),
+            solver: QpSolver::new(method, 3 * nc, rows),
             warm: Vec::new(),
-            qp: QpProblem::new(3 * nc, 6 * nc),
+            qp: QpProblem::new(3 * nc, rows),
         }
     }
 
@@ -494,8 +509,9 @@ impl TensionMpc {
             h[(i, i)] += 2.0 * reg;
         }
         let du = s.tension_rate * s.sample_time;
-        let mut lower = DVector::zeros(2 * n);
-        let mut upper = DVector::zeros(2 * n);
+        let rows = constraint_rows(nc);
+        let mut lower = DVector::zeros(rows);
+        let mut upper = DVector::zeros(rows);
         for j in 0..nc {
             let (lo, hi) = input.bounds[j.min(input.bounds.len() - 1)];
             for k in 0..3 {
@@ -508,12 +524,18 @@ impl TensionMpc {
                 } else {
                     0.0
                 };
-                if classic && !s.classic_rate_bound {
-                    lower[n + row] = f64::NEG_INFINITY;
-                    upper[n + row] = f64::INFINITY;
+                let (rate_lo, rate_hi) = if classic && !s.classic_rate_bound {
+                    (f64::NEG_INFINITY, f64::INFINITY)
                 } else {
-                    lower[n + row] = -du + rate_shift;
-                    upper[n + row] = du + rate_shift;
+                    (-du + rate_shift, du + rate_shift)
+                };
+                if j == 0 {
+                    // Same row as the tension row: intersect the bounds.
+                    lower[row] = lower[row].max(rate_lo);
+                    upper[row] = upper[row].min(rate_hi);
+                } else {
+                    lower[n + row - 3] = rate_lo;
+                    upper[n + row - 3] = rate_hi;
                 }
             }
         }
