@@ -64,5 +64,7 @@ mod cspr;
 mod outputs;
 /// Jobs (`Prefer: respond-async`): 202, polling, progress, DELETE, limits, expiry; the CLI bar.
 mod jobs;
+/// `POST /v1/cspr/simulate` through the router: Test 1's fields, CSV, SVG, problem+json at the field.
+mod cspr_http;
 /// The playground page at `/` and the embedded examples behind `/v1/examples`.
 mod playground;
