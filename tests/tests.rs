@@ -59,3 +59,5 @@ mod studies;
 mod cspr;
 /// The playground page at `/` and the embedded examples behind `/v1/examples`.
 mod playground;
+/// The SVG plots of every endpoint kind: well-formed XML, labelled axes, rendered to a non-blank PNG.
+mod svg_plots;

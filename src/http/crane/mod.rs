@@ -123,14 +123,17 @@ impl Endpoint for PlanEndpoint {
     }
 
     fn svg(r: &PlanResponse) -> Option<String> {
-        Some(render::crane_paths_svg(
-            "Crane plan (stable inversion)",
-            "platform",
-            &r.t,
-            &r.load_reference,
-            &r.platform,
-            &r.load_simulated,
-        ))
+        let columns = render::CsvColumns {
+            t: &r.t,
+            platform: &r.platform,
+            load_reference: &r.load_reference,
+            load_simulated: &r.load_simulated,
+            swing: &r.swing,
+            forces: r.forces.as_ref(),
+            output_step: r.settings.output_step,
+        };
+        let title = format!("Crane plan, stable inversion (beta {:.6})", r.settings.beta);
+        Some(render::crane_svg(&title, "platform", columns, &r.metrics))
     }
 }
 
@@ -226,14 +229,24 @@ impl Endpoint for ShapeEndpoint {
 
     fn svg(r: &ShapeResponse) -> Option<String> {
         let name = ShaperKind::from(r.settings.shaper).name().to_uppercase();
-        Some(render::crane_paths_svg(
-            &format!("Crane, {name} shaped command"),
-            "platform (shaped)",
-            &r.t,
-            &r.load_reference,
-            &r.platform,
-            &r.load_simulated,
-        ))
+        let columns = render::CsvColumns {
+            t: &r.t,
+            platform: &r.platform,
+            load_reference: &r.load_reference,
+            load_simulated: &r.load_simulated,
+            swing: &r.swing,
+            forces: r.forces.as_ref(),
+            output_step: r.settings.output_step,
+        };
+        let title = if name == "UNSHAPED" {
+            "Crane, unshaped command".to_string()
+        } else {
+            format!(
+                "Crane, {name}-shaped command (delay {:.3} s)",
+                r.settings.delay
+            )
+        };
+        Some(render::crane_svg(&title, "platform", columns, &r.metrics))
     }
 }
 

@@ -7,8 +7,8 @@ use super::wire::{
 use crate::contract::{CsvOptions, Verdict};
 use crate::http::csv::{Quantity, Table};
 use crate::planning::{CranePlan, Grid, Limits, Verified};
-use crate::plot::{self, Chart, Series, Style};
-use crate::sim::{CraneMetrics, SwingSimulation};
+use crate::plot::{self, Chart, LegendAt, Series, Style};
+use crate::sim::{ContourIndex, CraneMetrics, SwingSimulation};
 
 /// The assumed controller reconstruction, stated in every response.
 pub(crate) const RECONSTRUCTION: &str =
@@ -57,6 +57,10 @@ pub(crate) fn metrics_wire(m: &CraneMetrics, plan: &CranePlan, limits: &Limits) 
         peak_force: plan.peak_force,
         within_limits: violations.is_empty(),
         limit_violations: violations,
+        limits: super::wire::LimitsWire {
+            platform_speed: limits.platform_speed,
+            platform_acceleration: limits.platform_acceleration,
+        },
     }
 }
 
@@ -160,60 +164,180 @@ pub(crate) fn verdict(m: &MetricsWire) -> Verdict {
     }
 }
 
-/// The crane chart every crane endpoint draws: reference, platform and simulated load in the
-/// plane, and the load tracking error (mm) over time.
-pub(crate) fn crane_paths_svg(
+/// Per-axis tracking errors, their norm and the contour error (distance to the reference path,
+/// a polyline through the reference samples) of `load` against `reference` (mm).
+struct Errors {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    norm: Vec<f64>,
+    contour: Vec<f64>,
+}
+
+fn errors(reference: &XySeries, load: &XySeries) -> Errors {
+    let n = reference.x.len().min(reference.y.len());
+    let m = load.x.len().min(load.y.len());
+    let path: Vec<[f64; 2]> = (0..n).map(|i| [reference.x[i], reference.y[i]]).collect();
+    let index = (n > 0).then(|| ContourIndex::new(path));
+    let mut e = Errors {
+        x: Vec::with_capacity(m),
+        y: Vec::with_capacity(m),
+        norm: Vec::with_capacity(m),
+        contour: Vec::with_capacity(m),
+    };
+    let mut hint = 0;
+    for i in 0..m {
+        // A shaped command outlasts the reference: the reference holds its end point.
+        let k = i.min(n.saturating_sub(1));
+        let (ex, ey) = match (reference.x.get(k), reference.y.get(k)) {
+            (Some(rx), Some(ry)) => (load.x[i] - rx, load.y[i] - ry),
+            _ => (f64::NAN, f64::NAN),
+        };
+        e.x.push(1e3 * ex);
+        e.y.push(1e3 * ey);
+        e.norm.push(1e3 * ex.hypot(ey));
+        e.contour.push(index.as_ref().map_or(f64::NAN, |c| {
+            1e3 * c.distance_from([load.x[i], load.y[i]], &mut hint)
+        }));
+    }
+    e
+}
+
+/// Central differences of `v` sampled at `h` (one-sided at the ends).
+fn derivative(v: &[f64], h: f64) -> Vec<f64> {
+    let n = v.len();
+    (0..n)
+        .map(|i| match (i.checked_sub(1), (i + 1 < n).then_some(i + 1)) {
+            (Some(a), Some(b)) => (v[b] - v[a]) / (2.0 * h),
+            (None, Some(b)) => (v[b] - v[i]) / h,
+            (Some(a), None) => (v[i] - v[a]) / h,
+            (None, None) => 0.0,
+        })
+        .collect()
+}
+
+fn norm(a: &[f64], b: &[f64]) -> Vec<f64> {
+    a.iter().zip(b).map(|(x, y)| x.hypot(*y)).collect()
+}
+
+fn time_chart(title: &str, y_label: &str, series: Vec<Series>) -> Chart {
+    Chart {
+        title: title.into(),
+        x_label: "time (s)".into(),
+        y_label: y_label.into(),
+        series,
+        ..Default::default()
+    }
+}
+
+/// The charts of a crane plan or shaped command: the paths in the plane; the tracking errors per
+/// axis and the contour error; platform position, velocity and acceleration (with the limit on
+/// their norms) and jerk; swing angles; platform forces when the masses are given.
+pub(crate) fn crane_svg(
     title: &str,
     platform_label: &str,
-    t: &[f64],
-    reference: &XySeries,
-    platform: &PlatformSeries,
-    simulated: &XySeries,
+    r: CsvColumns<'_>,
+    metrics: &MetricsWire,
 ) -> String {
-    let err: Vec<f64> = (0..t.len())
-        .map(|i| 1e3 * (simulated.x[i] - reference.x[i]).hypot(simulated.y[i] - reference.y[i]))
-        .collect();
-    plot::render(
-        &[
-            Chart {
-                title: title.into(),
-                x_label: "x [m]".into(),
-                y_label: "y [m]".into(),
-                series: vec![
-                    Series::new(
-                        "load reference",
-                        reference.x.clone(),
-                        reference.y.clone(),
-                        Style::Line,
-                    ),
-                    Series::new(
-                        platform_label,
-                        platform.x.clone(),
-                        platform.y.clone(),
-                        Style::Dashed,
-                    ),
-                    Series::new(
-                        "load (simulated)",
-                        simulated.x.clone(),
-                        simulated.y.clone(),
-                        Style::Line,
-                    ),
-                ],
-                circles: vec![],
-                equal_aspect: true,
-            },
-            Chart {
-                title: "Load tracking error".into(),
-                x_label: "t [s]".into(),
-                y_label: "|load - reference| [mm]".into(),
-                series: vec![Series::new("tracking error", t.to_vec(), err, Style::Line)],
-                circles: vec![],
-                equal_aspect: false,
-            },
+    let t = r.t.to_vec();
+    let p = r.platform;
+    let e = errors(r.load_reference, r.load_simulated);
+    let line = |name: &str, y: &[f64], style: Style, color: usize| {
+        Series::new(name, t.clone(), y.to_vec(), style).color(color)
+    };
+    let mut charts = vec![
+        Chart {
+            title: title.into(),
+            x_label: "x (m)".into(),
+            y_label: "y (m)".into(),
+            series: vec![
+                Series::new(
+                    "load reference",
+                    r.load_reference.x.clone(),
+                    r.load_reference.y.clone(),
+                    Style::Dashed,
+                ),
+                Series::new(platform_label, p.x.clone(), p.y.clone(), Style::Dotted),
+                Series::new(
+                    "load (simulated)",
+                    r.load_simulated.x.clone(),
+                    r.load_simulated.y.clone(),
+                    Style::Line,
+                ),
+            ],
+            equal_aspect: true,
+            ..Default::default()
+        },
+        time_chart(
+            "Load tracking error per axis and contour error",
+            "error (mm)",
+            vec![
+                line("x error", &e.x, Style::Line, 0),
+                line("y error", &e.y, Style::Line, 1),
+                line("contour error", &e.contour, Style::Dashed, 2),
+            ],
+        ),
+        time_chart(
+            "Platform position",
+            "position (m)",
+            vec![
+                line("x", &p.x, Style::Line, 0),
+                line("y", &p.y, Style::Line, 1),
+            ],
+        ),
+    ];
+    let limit = |name: &str, v: Option<f64>| v.map(|v| Series::hlines(name, vec![v]).color(3));
+    let mut velocity = vec![
+        line("vx", &p.vx, Style::Line, 0),
+        line("vy", &p.vy, Style::Line, 1),
+        line("|v|", &norm(&p.vx, &p.vy), Style::Dashed, 2),
+    ];
+    velocity.extend(limit("speed limit", metrics.limits.platform_speed));
+    charts.push(time_chart("Platform velocity", "velocity (m/s)", velocity));
+    let mut acceleration = vec![
+        line("ax", &p.ax, Style::Line, 0),
+        line("ay", &p.ay, Style::Line, 1),
+        line("|a|", &norm(&p.ax, &p.ay), Style::Dashed, 2),
+    ];
+    acceleration.extend(limit(
+        "acceleration limit",
+        metrics.limits.platform_acceleration,
+    ));
+    charts.push(time_chart(
+        "Platform acceleration",
+        "acceleration (m/s²)",
+        acceleration,
+    ));
+    charts.push(time_chart(
+        "Platform jerk (differences of the acceleration)",
+        "jerk (m/s³)",
+        vec![
+            line("jx", &derivative(&p.ax, r.output_step), Style::Line, 0),
+            line("jy", &derivative(&p.ay, r.output_step), Style::Line, 1),
         ],
-        720.0,
-        480.0,
-    )
+    ));
+    let deg = |v: &[f64]| v.iter().map(|a| a.to_degrees()).collect::<Vec<_>>();
+    charts.push(time_chart(
+        "Swing angles",
+        "angle (deg)",
+        vec![
+            line("theta x", &deg(&r.swing.theta_x), Style::Line, 0),
+            line("theta y", &deg(&r.swing.theta_y), Style::Line, 1),
+        ],
+    ));
+    if let Some(f) = r.forces {
+        charts.push(time_chart(
+            "Platform forces",
+            "force (N)",
+            vec![
+                line("Fx", &f.x, Style::Line, 0),
+                line("Fy", &f.y, Style::Line, 1),
+            ],
+        ));
+    }
+    for c in &mut charts[1..] {
+        c.legend = LegendAt::TopRight;
+    }
+    plot::render_grid(&charts, 2, 480.0, 330.0)
 }
 
 /// The comparison's metrics side by side, one row per method, in millimetres as the thesis's tables.
@@ -242,33 +366,98 @@ pub(crate) fn compare_csv(r: &CompareResponse) -> String {
     s
 }
 
-/// The simulated load paths of every method in the plane.
+/// Decades shown below the largest error on the comparison's logarithmic axes (1e-6: six).
+const LOG_SPAN: f64 = 1e-6;
+
+/// Every method on the same axes: the simulated load paths, the tracking and contour errors over
+/// time (mm, logarithmic: the methods differ by orders of magnitude), and the RMS contour errors.
 pub(crate) fn compare_svg(r: &CompareResponse) -> String {
-    let mut series = vec![Series::new(
+    let mut paths = vec![Series::new(
         "load reference",
         r.load_reference.x.clone(),
         r.load_reference.y.clone(),
         Style::Dashed,
-    )];
-    for m in &r.methods {
-        series.push(Series::new(
-            format!("load, {}", m.method),
-            m.load_simulated.x.clone(),
-            m.load_simulated.y.clone(),
-            Style::Line,
-        ));
+    )
+    .color(0)];
+    let (mut tracking, mut contour, mut rms) = (Vec::new(), Vec::new(), Vec::new());
+    for (k, m) in r.methods.iter().enumerate() {
+        let color = k + 1;
+        let e = errors(&r.load_reference, &m.load_simulated);
+        paths.push(
+            Series::new(
+                m.method.clone(),
+                m.load_simulated.x.clone(),
+                m.load_simulated.y.clone(),
+                Style::Line,
+            )
+            .color(color),
+        );
+        tracking.push(Series::new(m.method.clone(), m.t.clone(), e.norm, Style::Line).color(color));
+        contour
+            .push(Series::new(m.method.clone(), m.t.clone(), e.contour, Style::Line).color(color));
+        rms.push(
+            Series::new(
+                format!("{} ({:.3} mm)", m.method, 1e3 * m.metrics.rms_contour_error),
+                vec![k as f64 + 1.0],
+                vec![1e3 * m.metrics.rms_contour_error],
+                Style::Bars,
+            )
+            .color(color),
+        );
     }
-    plot::render(
-        &[Chart {
-            title: "Crane: simulated load paths by method".into(),
-            x_label: "x [m]".into(),
-            y_label: "y [m]".into(),
-            series,
-            circles: vec![],
-            equal_aspect: true,
-        }],
-        720.0,
-        640.0,
+    // Errors below a millionth of the largest (numerical noise while the load rests) are clipped.
+    let floor = |series: &[Series]| {
+        let top = series
+            .iter()
+            .flat_map(|s| s.y.iter())
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, f64::max);
+        (top > 0.0).then(|| (top * LOG_SPAN, top * 2.0))
+    };
+    let log = |title: &str, y: &str, series: Vec<Series>| Chart {
+        title: title.into(),
+        x_label: "time (s)".into(),
+        y_label: y.into(),
+        y_range: floor(&series),
+        series,
+        y_log: true,
+        legend: LegendAt::BottomRight,
+        ..Default::default()
+    };
+    plot::render_grid(
+        &[
+            Chart {
+                title: "Crane: simulated load paths by method".into(),
+                x_label: "x (m)".into(),
+                y_label: "y (m)".into(),
+                series: paths,
+                equal_aspect: true,
+                ..Default::default()
+            },
+            log(
+                "Load tracking error |load - reference|",
+                "tracking error (mm, log)",
+                tracking,
+            ),
+            log(
+                "Contour error (distance to the path)",
+                "contour error (mm, log)",
+                contour,
+            ),
+            Chart {
+                title: "RMS contour error by method".into(),
+                x_label: "method (-)".into(),
+                y_label: "RMS contour error (mm, log)".into(),
+                series: rms,
+                y_log: true,
+                legend: LegendAt::TopLeft,
+                ..Default::default()
+            },
+        ],
+        2,
+        480.0,
+        380.0,
     )
 }
 

@@ -286,6 +286,8 @@ pub struct MetricsWire {
     pub within_limits: bool,
     /// Which limits are exceeded, with the values.
     pub limit_violations: Vec<String>,
+    /// The limits `within_limits` checks, as requested (null: no limit).
+    pub limits: LimitsWire,
 }
 
 /// Settings actually used, so that the result can be reproduced.

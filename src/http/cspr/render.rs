@@ -75,11 +75,11 @@ pub(crate) fn cspr_svg(r: &CsprResponse) -> String {
             "reference",
             thin(&rx, n),
             thin(&ry, n),
-            Style::Line,
+            Style::Dashed,
         )];
         for run in &r.runs {
             let (x, y) = pick(&run.position);
-            let name = format!("{:?} {:?}", run.cable_model, run.formulation).to_lowercase();
+            let name = format!("{:?} cable, {:?}", run.cable_model, run.formulation).to_lowercase();
             series.push(Series::new(name, thin(&x, n), thin(&y, n), Style::Line));
         }
         Chart {
@@ -87,54 +87,67 @@ pub(crate) fn cspr_svg(r: &CsprResponse) -> String {
             x_label: xl.into(),
             y_label: yl.into(),
             series,
-            circles: vec![],
             equal_aspect: true,
+            ..Default::default()
         }
     };
     let mut charts = vec![
-        projection("Path, top view", "x (m)", "y (m)", &|p| {
+        projection("End-effector path, top view (xy)", "x (m)", "y (m)", &|p| {
             (p.x.clone(), p.y.clone())
         }),
-        projection("Path, front view", "x (m)", "z (m)", &|p| {
-            (p.x.clone(), p.z.clone())
-        }),
-        projection("Path, side view", "y (m)", "z (m)", &|p| {
-            (p.y.clone(), p.z.clone())
-        }),
+        projection(
+            "End-effector path, front view (xz)",
+            "x (m)",
+            "z (m)",
+            &|p| (p.x.clone(), p.z.clone()),
+        ),
+        projection(
+            "End-effector path, side view (yz)",
+            "y (m)",
+            "z (m)",
+            &|p| (p.y.clone(), p.z.clone()),
+        ),
     ];
     let t = thin(&first.t, n);
     let mut series = Vec::new();
     for i in 0..first.tension_command.len() {
-        series.push(Series::new(
-            format!("T{} command", i + 1),
-            t.clone(),
-            thin(&first.tension_command[i], n),
-            Style::Line,
-        ));
-        series.push(Series::new(
-            format!("T{} lower bound", i + 1),
-            t.clone(),
-            thin(&first.tension_lower[i], n),
-            Style::Line,
-        ));
-        series.push(Series::new(
-            format!("T{} upper bound", i + 1),
-            t.clone(),
-            thin(&first.tension_upper[i], n),
-            Style::Line,
-        ));
+        series.push(
+            Series::new(
+                format!("T{} command", i + 1),
+                t.clone(),
+                thin(&first.tension_command[i], n),
+                Style::Line,
+            )
+            .color(i),
+        );
+        series.push(
+            Series::new(
+                format!("T{} bounds", i + 1),
+                t.clone(),
+                thin(&first.tension_lower[i], n),
+                Style::Dashed,
+            )
+            .color(i),
+        );
+        series.push(
+            Series::new(
+                "",
+                t.clone(),
+                thin(&first.tension_upper[i], n),
+                Style::Dashed,
+            )
+            .color(i),
+        );
     }
     charts.push(Chart {
         title: format!(
-            "Commanded tensions and bounds ({:?}, {:?})",
-            first.cable_model, first.formulation
-        )
-        .to_lowercase(),
-        x_label: "t (s)".into(),
+            "Commanded cable tensions and their bounds ({})",
+            format!("{:?} cable, {:?}", first.cable_model, first.formulation).to_lowercase()
+        ),
+        x_label: "time (s)".into(),
         y_label: "tension (N)".into(),
         series,
-        circles: vec![],
-        equal_aspect: false,
+        ..Default::default()
     });
-    plot::render(&charts, 720.0, 360.0)
+    plot::render_grid(&charts, 2, 480.0, 400.0)
 }

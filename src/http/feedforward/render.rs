@@ -3,7 +3,8 @@
 use std::fmt::Write;
 
 use super::wire::{FeedforwardResponse, RobustnessResponse};
-use crate::plot::{self, Chart, Series, Style};
+use crate::http::common::ComplexWire;
+use crate::plot::{self, Chart, LegendAt, Series, Style};
 
 /// One row per sample: time, forces, `q_A`, `q_U`, then each output's reference and simulation.
 pub(super) fn feedforward_csv(r: &FeedforwardResponse) -> String {
@@ -36,7 +37,45 @@ pub(super) fn feedforward_csv(r: &FeedforwardResponse) -> String {
     s
 }
 
-/// Outputs (desired and simulated), tracking error (x 1e-3) and forces.
+fn time_chart(title: &str, y_label: &str, series: Vec<Series>) -> Chart {
+    Chart {
+        title: title.into(),
+        x_label: "time (s)".into(),
+        y_label: y_label.into(),
+        series,
+        ..Default::default()
+    }
+}
+
+/// The internal-dynamics poles in the s-plane, the right half-plane ones marked.
+fn poles_chart(poles: &[ComplexWire]) -> Chart {
+    let (stable, unstable): (Vec<&ComplexWire>, Vec<&ComplexWire>) =
+        poles.iter().partition(|p| p.re < 0.0);
+    let xy = |v: &[&ComplexWire]| {
+        (
+            v.iter().map(|p| p.re).collect::<Vec<_>>(),
+            v.iter().map(|p| p.im).collect::<Vec<_>>(),
+        )
+    };
+    let ((sx, sy), (ux, uy)) = (xy(&stable), xy(&unstable));
+    Chart {
+        title: format!(
+            "Internal-dynamics poles ({} in the right half-plane)",
+            unstable.len()
+        ),
+        x_label: "Re s (1/s)".into(),
+        y_label: "Im s (rad/s)".into(),
+        series: vec![
+            Series::vlines("imaginary axis", vec![0.0]).color(7),
+            Series::new("stable", sx, sy, Style::Points).color(0),
+            Series::new("unstable", ux, uy, Style::Crosses).color(1),
+        ],
+        legend: LegendAt::TopLeft,
+        ..Default::default()
+    }
+}
+
+/// Outputs (desired and simulated), tracking error (mm), forces and the internal-dynamics poles.
 pub(super) fn feedforward_svg(r: &FeedforwardResponse) -> String {
     let mut outputs = Vec::new();
     let mut errors = Vec::new();
@@ -47,20 +86,26 @@ pub(super) fn feedforward_svg(r: &FeedforwardResponse) -> String {
         .zip(&r.outputs.simulated)
         .enumerate()
     {
-        outputs.push(Series::new(
-            format!("y{i} desired"),
-            r.t.clone(),
-            a.clone(),
-            Style::Dashed,
-        ));
-        outputs.push(Series::new(
-            format!("y{i} simulated"),
-            r.t.clone(),
-            b.clone(),
-            Style::Line,
-        ));
+        outputs.push(
+            Series::new(
+                format!("y{i} desired"),
+                r.t.clone(),
+                a.clone(),
+                Style::Dashed,
+            )
+            .color(i),
+        );
+        outputs.push(
+            Series::new(
+                format!("y{i} simulated"),
+                r.t.clone(),
+                b.clone(),
+                Style::Line,
+            )
+            .color(i),
+        );
         let e: Vec<f64> = a.iter().zip(b).map(|(x, y)| 1e3 * (y - x)).collect();
-        errors.push(Series::new(format!("y{i}"), r.t.clone(), e, Style::Line));
+        errors.push(Series::new(format!("y{i}"), r.t.clone(), e, Style::Line).color(i));
     }
     let forces = r
         .forces
@@ -68,35 +113,27 @@ pub(super) fn feedforward_svg(r: &FeedforwardResponse) -> String {
         .enumerate()
         .map(|(i, f)| Series::new(format!("u{i}"), r.t.clone(), f.clone(), Style::Line))
         .collect();
-    plot::render(
+    plot::render_grid(
         &[
-            Chart {
-                title: "Outputs (stable-inversion feedforward, open loop)".into(),
-                x_label: "t [s]".into(),
-                y_label: "y".into(),
-                series: outputs,
-                circles: vec![],
-                equal_aspect: false,
-            },
-            Chart {
-                title: "Tracking error".into(),
-                x_label: "t [s]".into(),
-                y_label: "y - y_des [x 1e-3]".into(),
-                series: errors,
-                circles: vec![],
-                equal_aspect: false,
-            },
-            Chart {
-                title: "Feedforward forces".into(),
-                x_label: "t [s]".into(),
-                y_label: "u".into(),
-                series: forces,
-                circles: vec![],
-                equal_aspect: false,
-            },
+            time_chart(
+                &format!(
+                    "Outputs: stable-inversion feedforward, open loop (alpha {:.4})",
+                    r.settings.alpha
+                ),
+                "output y (m; a linear plant: its units)",
+                outputs,
+            ),
+            time_chart(
+                "Output tracking error, simulated - desired",
+                "error (mm; a linear plant: 1e-3 units)",
+                errors,
+            ),
+            time_chart("Feedforward inputs", "input u (N, N m)", forces),
+            poles_chart(&r.internal_dynamics_poles),
         ],
-        720.0,
-        320.0,
+        2,
+        480.0,
+        340.0,
     )
 }
 
@@ -121,43 +158,86 @@ pub(super) fn robustness_csv(r: &RobustnessResponse) -> String {
     s
 }
 
-/// The band of the simulated outputs around the reference.
+/// Bins of a histogram of `v`: centres and counts (`bins` equal bins over the range).
+fn histogram(v: &[f64], bins: usize) -> (Vec<f64>, Vec<f64>) {
+    let finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    let (lo, hi) = finite
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    if finite.is_empty() || bins == 0 {
+        return (vec![], vec![]);
+    }
+    let w = if hi > lo {
+        (hi - lo) / bins as f64
+    } else {
+        lo.abs().max(1e-12) * 1e-3
+    };
+    let mut counts = vec![0.0; bins];
+    for x in finite {
+        let k = (((x - lo) / w) as usize).min(bins - 1);
+        counts[k] += 1.0;
+    }
+    let centres = (0..bins).map(|k| lo + (k as f64 + 0.5) * w).collect();
+    (centres, counts)
+}
+
+/// The band of the simulated outputs around the reference, and the histogram of the runs' RMS
+/// errors with the study's percentiles and the nominal plant's error.
 pub(super) fn robustness_svg(r: &RobustnessResponse) -> String {
     let mut series = Vec::new();
     for i in 0..r.reference.len() {
-        series.push(Series::new(
-            format!("y{i} desired"),
-            r.t.clone(),
-            r.reference[i].clone(),
-            Style::Dashed,
-        ));
-        series.push(Series::new(
-            format!("y{i} lowest"),
-            r.t.clone(),
-            r.band.lower[i].clone(),
-            Style::Line,
-        ));
-        series.push(Series::new(
-            format!("y{i} highest"),
-            r.t.clone(),
-            r.band.upper[i].clone(),
-            Style::Line,
-        ));
+        series.push(
+            Series::band(
+                format!("y{i} band of the runs (lowest to highest)"),
+                &r.t,
+                &r.band.lower[i],
+                &r.band.upper[i],
+            )
+            .color(i),
+        );
+        series.push(
+            Series::new(
+                format!("y{i} desired"),
+                r.t.clone(),
+                r.reference[i].clone(),
+                Style::Dashed,
+            )
+            .color(i),
+        );
+    }
+    let bins = ((r.study.rms_errors.len() as f64).sqrt().round() as usize).clamp(5, 40);
+    let (centres, counts) = histogram(&r.study.rms_errors, bins);
+    let mut hist = vec![
+        Series::new("runs", centres, counts, Style::Bars).color(0),
+        Series::vlines("nominal plant", vec![r.study.nominal_rms_error]).color(2),
+    ];
+    for (k, p) in r.study.percentiles.iter().enumerate() {
+        hist.push(Series::vlines(format!("p{}", p.percent), vec![p.value]).color(3 + k));
     }
     plot::render(
-        &[Chart {
-            title: format!(
-                "Monte Carlo band, {} runs (mean RMS error {:.3e})",
-                r.study.runs, r.study.mean_rms_error
-            ),
-            x_label: "t [s]".into(),
-            y_label: "y".into(),
-            series,
-            circles: vec![],
-            equal_aspect: false,
-        }],
+        &[
+            Chart {
+                title: format!("Monte Carlo band of the outputs, {} runs", r.study.runs),
+                x_label: "time (s)".into(),
+                y_label: "output y (m; a linear plant: its units)".into(),
+                series,
+                ..Default::default()
+            },
+            Chart {
+                title: format!(
+                    "RMS tracking error of the runs (mean {:.3e}, max {:.3e})",
+                    r.study.mean_rms_error, r.study.max_rms_error
+                ),
+                x_label: "RMS tracking error (output units: m)".into(),
+                y_label: "runs (count)".into(),
+                series: hist,
+                ..Default::default()
+            },
+        ],
         720.0,
-        400.0,
+        380.0,
     )
 }
 
@@ -198,10 +278,22 @@ mod tests {
     }
 
     #[test]
-    fn svg_draws_three_charts() {
+    fn histogram_counts_every_finite_value_once() {
+        let (c, n) = histogram(&[0.0, 1.0, 1.0, 2.0, f64::NAN], 2);
+        assert_eq!(c, [0.5, 1.5]);
+        assert_eq!(n, [1.0, 3.0]);
+    }
+
+    #[test]
+    fn svg_draws_four_charts() {
         let svg = feedforward_svg(&response());
         assert!(svg.starts_with("<svg"));
-        for title in ["Outputs", "Tracking error", "Feedforward forces"] {
+        for title in [
+            "Outputs",
+            "tracking error",
+            "Feedforward inputs",
+            "Internal-dynamics poles",
+        ] {
             assert!(svg.contains(title), "{title}");
         }
     }

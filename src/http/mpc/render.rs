@@ -2,8 +2,8 @@
 
 use std::fmt::Write;
 
-use super::wire::{MpcDesignResponse, MpcFormulation, MpcRun, MpcSimulateResponse};
-use crate::plot::{self, Chart, Circle, Series, Style};
+use super::wire::{MpcComplex, MpcDesignResponse, MpcFormulation, MpcRun, MpcSimulateResponse};
+use crate::plot::{self, Chart, Circle, LegendAt, Series, Style};
 
 fn run_name(r: &MpcRun) -> String {
     match (r.formulation, r.reference_model) {
@@ -53,62 +53,97 @@ pub fn simulate_csv(r: &MpcSimulateResponse) -> String {
     s
 }
 
-/// Output against reference, tracking error and input of every run.
+/// Units of the plant's output and input, for the axis labels.
+fn units(plant: &super::wire::MpcPlant) -> (&'static str, &'static str, &'static str) {
+    match plant {
+        super::wire::MpcPlant::TwoLinkArm(_) => {
+            ("tip position y (m)", "error y - r (mm)", "torque u (N m)")
+        }
+        _ => (
+            "output y (plant units)",
+            "error y - r (1e-3 plant units)",
+            "input u (plant units)",
+        ),
+    }
+}
+
+/// Horizontal lines at the finite entries of bounds (`min` and `max` of every channel).
+fn bound_lines(name: &str, min: &[Option<f64>], max: &[Option<f64>]) -> Option<Series> {
+    let v: Vec<f64> = min
+        .iter()
+        .chain(max)
+        .flatten()
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
+    (!v.is_empty()).then(|| Series::hlines(name, v).color(7))
+}
+
+/// Output against reference, tracking error and input of every run, with the bounds.
 pub fn simulate_svg(r: &MpcSimulateResponse) -> String {
     let (mut outputs, mut errors, mut inputs) = (Vec::new(), Vec::new(), Vec::new());
     if let Some(first) = r.runs.first() {
         for (i, y) in first.reference.iter().enumerate() {
-            outputs.push(Series::new(
-                format!("r{i}"),
-                first.t.clone(),
-                y.clone(),
-                Style::Dashed,
-            ));
+            outputs.push(
+                Series::new(
+                    format!("reference r{i}"),
+                    first.t.clone(),
+                    y.clone(),
+                    Style::Dashed,
+                )
+                .color(0),
+            );
         }
     }
-    for run in &r.runs {
+    for (k, run) in r.runs.iter().enumerate() {
         let n = run_name(run);
         for (i, (y, rf)) in run.output.iter().zip(&run.reference).enumerate() {
-            outputs.push(Series::new(
-                format!("{n} y{i}"),
-                run.t.clone(),
-                y.clone(),
-                Style::Line,
-            ));
+            outputs.push(
+                Series::new(format!("{n} y{i}"), run.t.clone(), y.clone(), Style::Line)
+                    .color(k + 1),
+            );
             let e = y.iter().zip(rf).map(|(a, b)| 1e3 * (a - b)).collect();
-            errors.push(Series::new(
-                format!("{n} y{i}"),
-                run.t.clone(),
-                e,
-                Style::Line,
-            ));
+            errors
+                .push(Series::new(format!("{n} y{i}"), run.t.clone(), e, Style::Line).color(k + 1));
         }
         for (i, u) in run.input.iter().enumerate() {
-            inputs.push(Series::new(
-                format!("{n} u{i}"),
-                run.t.clone(),
-                u.clone(),
-                Style::Line,
-            ));
+            inputs.push(
+                Series::new(format!("{n} u{i}"), run.t.clone(), u.clone(), Style::Line)
+                    .color(k + 1),
+            );
         }
     }
+    let c = &r.settings.controller;
+    if let Some(b) = &c.input_bounds {
+        inputs.extend(bound_lines("input bounds", &b.min, &b.max));
+    }
+    if let Some(b) = &c.output_bounds {
+        let target = if b.relative_to_reference == Some(true) {
+            None
+        } else {
+            Some(&mut outputs)
+        };
+        if let Some(t) = target {
+            t.extend(bound_lines("output bounds", &b.min, &b.max));
+        }
+    }
+    let (yl, el, ul) = units(&r.settings.plant);
     let chart = |title: &str, y: &str, series| Chart {
         title: title.into(),
-        x_label: "t (s)".into(),
+        x_label: "time (s)".into(),
         y_label: y.into(),
         series,
-        circles: vec![],
-        equal_aspect: false,
+        ..Default::default()
     };
     plot::render(
         &[
             chart(
-                "Output and reference (MPC closed loop, true plant)",
-                "y",
+                "Output and reference (MPC closed loop on the true plant)",
+                yl,
                 outputs,
             ),
-            chart("Tracking error", "y - r (x 1e-3)", errors),
-            chart("Input", "u", inputs),
+            chart("Tracking error, output - reference", el, errors),
+            chart("Plant input (the controller's command)", ul, inputs),
         ],
         720.0,
         300.0,
@@ -194,57 +229,105 @@ pub fn design_csv(r: &MpcDesignResponse) -> String {
 
 /// Closed-loop pole map (z-plane, unit circle) and the predicted-reference fan (Fig. 3).
 pub fn design_svg(r: &MpcDesignResponse) -> String {
+    let (inside, outside): (Vec<&MpcComplex>, Vec<&MpcComplex>) = r
+        .closed_loop
+        .poles
+        .iter()
+        .partition(|p| p.re.hypot(p.im) < 1.0);
     let poles = Series::new(
         "closed-loop poles",
-        r.closed_loop.poles.iter().map(|p| p.re).collect(),
-        r.closed_loop.poles.iter().map(|p| p.im).collect(),
+        inside.iter().map(|p| p.re).collect(),
+        inside.iter().map(|p| p.im).collect(),
         Style::Points,
-    );
+    )
+    .color(0);
+    let unstable = Series::new(
+        "UNSTABLE poles (|z| >= 1)",
+        outside.iter().map(|p| p.re).collect(),
+        outside.iter().map(|p| p.im).collect(),
+        Style::Crosses,
+    )
+    .color(1);
     let mut fan = Vec::new();
     for (i, y) in r.fan.reference.iter().enumerate() {
-        fan.push(Series::new(
-            format!("r{i}"),
-            r.fan.t.clone(),
-            y.clone(),
-            Style::Dashed,
-        ));
+        fan.push(Series::new(format!("r{i}"), r.fan.t.clone(), y.clone(), Style::Dashed).color(0));
     }
     let dt = r.settings.sample_time;
-    for (start, pred) in r.fan.starts.iter().zip(&r.fan.predictions) {
+    for (k, (start, pred)) in r.fan.starts.iter().zip(&r.fan.predictions).enumerate() {
         for (i, y) in pred.iter().enumerate() {
             let t = (1..=y.len()).map(|k| start + k as f64 * dt).collect();
-            fan.push(Series::new(
-                format!("prediction y{i} at {start:.2} s"),
-                t,
-                y.clone(),
-                Style::Line,
-            ));
+            // One legend entry per output: every prediction of it is drawn alike.
+            let name = if k == 0 {
+                format!("predicted r{i} over the horizon, from each start")
+            } else {
+                String::new()
+            };
+            fan.push(Series::new(name, t, y.clone(), Style::Line).color(i + 1));
         }
     }
-    plot::render(
+    // The poles of a fast sample time crowd z = 1: a second panel zooms on them.
+    let (mut x0, mut x1, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+    for p in r
+        .closed_loop
+        .poles
+        .iter()
+        .filter(|p| p.re.is_finite() && p.im.is_finite())
+    {
+        x0 = x0.min(p.re);
+        x1 = x1.max(p.re);
+        y1 = y1.max(p.im.abs());
+    }
+    let span = (x1 - x0).max(2.0 * y1).max(1e-6);
+    let zoom = Chart {
+        title: "Closed-loop poles, zoomed on the poles".into(),
+        x_label: "Re z (-)".into(),
+        y_label: "Im z (-)".into(),
+        series: vec![poles.clone(), unstable.clone()],
+        circles: vec![Circle {
+            center: [0.0, 0.0],
+            radius: 1.0,
+            label: "unit circle".into(),
+        }],
+        x_range: x0.is_finite().then(|| (x0 - 0.2 * span, x1 + 0.2 * span)),
+        y_range: x0.is_finite().then(|| (-0.7 * span, 0.7 * span)),
+        equal_aspect: true,
+        legend: LegendAt::TopLeft,
+        ..Default::default()
+    };
+    plot::render_grid(
         &[
             Chart {
-                title: "Closed-loop poles (z-plane)".into(),
-                x_label: "Re z".into(),
-                y_label: "Im z".into(),
-                series: vec![poles],
+                title: format!(
+                    "Closed-loop poles, z-plane (sample time {} s)",
+                    r.settings.sample_time
+                ),
+                x_label: "Re z (-)".into(),
+                y_label: "Im z (-)".into(),
+                series: vec![poles, unstable],
                 circles: vec![Circle {
                     center: [0.0, 0.0],
                     radius: 1.0,
+                    label: "unit circle (stability boundary)".into(),
                 }],
                 equal_aspect: true,
+                legend: LegendAt::TopLeft,
+                ..Default::default()
             },
+            zoom,
             Chart {
                 title: "Predicted reference over the horizon (Fig. 3)".into(),
-                x_label: "t (s)".into(),
-                y_label: "r".into(),
+                x_label: "time (s)".into(),
+                y_label: units(&r.settings.plant)
+                    .0
+                    .replace("tip position y", "reference r")
+                    .replace("output y", "reference r"),
                 series: fan,
-                circles: vec![],
-                equal_aspect: false,
+                ..Default::default()
             },
         ],
-        720.0,
-        360.0,
+        2,
+        480.0,
+        400.0,
     )
 }
 

@@ -196,6 +196,7 @@ impl Endpoint for DesignEndpoint {
             "Receptance design: Nyquist curve of L(jw)",
             &r.nyquist,
             r.target_max_sensitivity,
+            "target Ms",
             &roots,
             &r.open_loop_poles,
             &r.assigned_poles
@@ -276,6 +277,7 @@ impl Endpoint for AnalyzeEndpoint {
             "Receptance analysis: Nyquist curve of L(jw)",
             &r.nyquist,
             r.achieved_max_sensitivity,
+            "achieved Ms",
             &r.roots,
             &r.open_loop_poles,
             &[],

@@ -20,44 +20,63 @@ pub(crate) fn shapers_csv(r: &ShapersResponse) -> String {
     out
 }
 
-/// The sensitivity curve and the impulses.
+/// Vibration tolerance drawn when the shaper has none of its own: the common 5 % criterion (the
+/// level at which the kinds are compared, see the module `shapers::wire`).
+const DEFAULT_TOLERANCE_PERCENT: f64 = 5.0;
+
+/// The sensitivity curve with the tolerance line and the design modes, and the impulses.
 pub(crate) fn shapers_svg(r: &ShapersResponse) -> String {
     let s = &r.sensitivity;
     let name = ShaperKind::from(r.kind).name().to_uppercase();
+    let tolerance = match r.tolerance {
+        Some(t) => Series::hlines(format!("tolerance {} %", 100.0 * t), vec![100.0 * t]),
+        None => Series::hlines(
+            format!("{DEFAULT_TOLERANCE_PERCENT} % reference level"),
+            vec![DEFAULT_TOLERANCE_PERCENT],
+        ),
+    };
+    let first = r.modes.first().map_or(f64::NAN, |m| m.frequency);
+    let modes: Vec<f64> = r.modes.iter().map(|m| m.frequency / first).collect();
     plot::render(
         &[
             Chart {
                 title: format!(
-                    "{name} shaper: residual vibration (plant damping {})",
+                    "{name} shaper: residual vibration against frequency (plant damping {})",
                     s.damping_ratio
                 ),
-                x_label: "frequency / design frequency".into(),
-                y_label: "residual vibration [%]".into(),
-                series: vec![Series::new(
-                    name.clone(),
-                    s.ratio.clone(),
-                    s.vibration_percent.clone(),
-                    Style::Line,
-                )],
-                circles: vec![],
-                equal_aspect: false,
+                x_label: "frequency / design frequency (-)".into(),
+                y_label: "residual vibration (% of unshaped)".into(),
+                series: vec![
+                    Series::new(
+                        name.clone(),
+                        s.ratio.clone(),
+                        s.vibration_percent.clone(),
+                        Style::Line,
+                    ),
+                    tolerance.color(1),
+                    Series::vlines("design modes", modes).color(2),
+                ],
+                ..Default::default()
             },
             Chart {
-                title: "Impulses".into(),
-                x_label: "t [s]".into(),
-                y_label: "amplitude".into(),
+                title: format!(
+                    "{name} shaper: {} impulses over {:.4} s",
+                    r.impulses.len(),
+                    r.duration
+                ),
+                x_label: "time (s)".into(),
+                y_label: "impulse amplitude (-)".into(),
                 series: vec![Series::new(
                     "impulses",
                     r.impulses.iter().map(|i| i.time).collect(),
                     r.impulses.iter().map(|i| i.amplitude).collect(),
-                    Style::Points,
+                    Style::Stems,
                 )],
-                circles: vec![],
-                equal_aspect: false,
+                ..Default::default()
             },
         ],
         720.0,
-        400.0,
+        380.0,
     )
 }
 
