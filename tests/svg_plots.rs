@@ -55,10 +55,6 @@ async fn every_endpoint_kind_plots_valid_labelled_non_blank_svg() {
     let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("svg-plots");
     std::fs::create_dir_all(&out).unwrap();
     for (endpoint, (name, body)) in examples {
-        if endpoint == "feedforward/robustness/merge" {
-            // A merge of shards answers statistics only (no time series to draw).
-            continue;
-        }
         let r = send("POST", &format!("/v1/{endpoint}?format=svg"), body, None).await;
         assert_eq!(r.status, StatusCode::OK, "{name}: {}", r.body);
         assert!(r.content_type.starts_with("image/svg+xml"), "{name}");

@@ -335,6 +335,10 @@ impl Endpoint for MergeEndpoint {
         )?;
         merge(&req.shards)
     }
+
+    fn svg(r: &MergeResponse) -> Option<String> {
+        Some(super::feedforward::render::merge_svg(r))
+    }
 }
 
 post_endpoint! {

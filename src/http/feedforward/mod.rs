@@ -8,7 +8,7 @@
 
 mod convert;
 pub(crate) use convert::model_pointer;
-mod render;
+pub(crate) mod render;
 mod wire;
 
 pub use convert::{MAX_DOFS, MAX_OUTPUT_SAMPLES, MAX_RUNS};

@@ -241,6 +241,53 @@ pub(super) fn robustness_svg(r: &RobustnessResponse) -> String {
     )
 }
 
+/// Bars of a merged study's log-spaced histogram over its occupied bins, regrouped to at most
+/// `MERGE_BARS`: centres in log10 of the RMS error, and counts.
+const MERGE_BARS: usize = 60;
+
+/// The merged study's histogram of RMS errors (log-spaced bins) with its percentiles.
+pub(crate) fn merge_svg(r: &crate::http::studies::MergeResponse) -> String {
+    let h = &r.statistics.histogram;
+    let n = h.counts.len();
+    let first = h.counts.iter().position(|&c| c > 0);
+    let last = h.counts.iter().rposition(|&c| c > 0);
+    let (lo, hi) = (h.low.log10(), h.high.log10());
+    let mut centres = Vec::new();
+    let mut counts = Vec::new();
+    if let (Some(a), Some(b)) = (first, last) {
+        let group = (b + 1 - a).div_ceil(MERGE_BARS).max(1);
+        let width = (hi - lo) / n.max(1) as f64;
+        for start in (a..=b).step_by(group) {
+            let end = (start + group).min(b + 1);
+            centres.push(lo + width * (start + end) as f64 / 2.0);
+            counts.push(h.counts[start..end].iter().sum::<u64>() as f64);
+        }
+    }
+    let mut series = vec![Series::new("runs", centres, counts, Style::Bars).color(0)];
+    for (k, p) in r.percentiles.iter().enumerate() {
+        if let Some(v) = p.value.filter(|v| *v > 0.0) {
+            series.push(Series::vlines(format!("p{}", p.percent), vec![v.log10()]).color(3 + k));
+        }
+    }
+    plot::render(
+        &[Chart {
+            title: format!(
+                "Merged study: RMS tracking errors of {} runs ({} of {} shards{})",
+                r.statistics.runs,
+                r.statistics.shards.len(),
+                r.statistics.shard_count,
+                if r.complete { "" } else { ", incomplete" }
+            ),
+            x_label: "RMS tracking error, log10 (log10 of output units: m)".into(),
+            y_label: "runs (count)".into(),
+            series,
+            ..Default::default()
+        }],
+        720.0,
+        400.0,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
