@@ -281,10 +281,10 @@ mod tests {
         let pole = ComplexWire { re: -1.0, im: 7.0 };
         let svg = receptance_svg("N", &curve(), 2.0, "Ms", &[], &[pole], &[pole], Some(&ir));
         assert!(svg.starts_with("<svg"));
-        for text in ["Pole map", "Impulse response", "assigned poles"] {
+        for text in ["Pole map", "impulse response", "assigned poles"] {
             assert!(svg.contains(text), "{text}");
         }
         let without = receptance_svg("N", &curve(), 2.0, "Ms", &[], &[pole], &[], None);
-        assert!(!without.contains("Impulse response") && !without.contains("assigned poles"));
+        assert!(!without.contains("impulse response") && !without.contains("assigned poles"));
     }
 }
