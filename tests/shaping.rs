@@ -490,7 +490,9 @@ async fn compare_over_http_renders_metrics_table_and_paths() {
     let (s, ct, svg) = post("/v1/crane/compare", &body, Some("image/svg+xml")).await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(ct, "image/svg+xml");
-    assert!(svg.contains("load, zv") && svg.contains("load, unshaped"));
+    // Every method in the legends, and their errors over time on the same axes.
+    assert!(svg.contains(">zv</text>") && svg.contains(">unshaped</text>"));
+    assert!(svg.contains("Load tracking error") && svg.contains("Contour error"));
 }
 
 #[tokio::test]
