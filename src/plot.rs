@@ -481,12 +481,10 @@ fn clip_segment(a: (f64, f64), b: (f64, f64), w: [f64; 4]) -> Option<((f64, f64)
             }
         }
     }
-    (t0 <= t1).then(|| {
-        (
-            (a.0 + t0 * dx, a.1 + t0 * dy),
-            (a.0 + t1 * dx, a.1 + t1 * dy),
-        )
-    })
+    (t0 <= t1).then_some((
+        (a.0 + t0 * dx, a.1 + t0 * dy),
+        (a.0 + t1 * dx, a.1 + t1 * dy),
+    ))
 }
 
 /// SVG path data of a polyline clipped to `window`: a new subpath (`M`) wherever the line comes

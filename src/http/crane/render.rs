@@ -413,7 +413,7 @@ pub(crate) fn compare_svg(r: &CompareResponse) -> String {
             .copied()
             .filter(|v| v.is_finite())
             .fold(0.0f64, f64::max);
-        (top > 0.0).then(|| (top * LOG_SPAN, top * 2.0))
+        (top > 0.0).then_some((top * LOG_SPAN, top * 2.0))
     };
     let log = |title: &str, y: &str, series: Vec<Series>| Chart {
         title: title.into(),

@@ -288,8 +288,8 @@ pub fn design_svg(r: &MpcDesignResponse) -> String {
             radius: 1.0,
             label: "unit circle".into(),
         }],
-        x_range: x0.is_finite().then(|| (x0 - 0.2 * span, x1 + 0.2 * span)),
-        y_range: x0.is_finite().then(|| (-0.7 * span, 0.7 * span)),
+        x_range: x0.is_finite().then_some((x0 - 0.2 * span, x1 + 0.2 * span)),
+        y_range: x0.is_finite().then_some((-0.7 * span, 0.7 * span)),
         equal_aspect: true,
         legend: LegendAt::TopLeft,
         ..Default::default()
