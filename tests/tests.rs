@@ -59,12 +59,14 @@ mod studies;
 
 /// The cable-suspended robot (Chapters 4-5): golden cases of Section 4.4, formulations, bad input.
 mod cspr;
+/// `POST /v1/cspr/simulate` through the router: Test 1's fields, CSV, SVG, problem+json at the field.
+mod cspr_http;
+/// Jobs (`Prefer: respond-async`): 202, polling, progress, DELETE, limits, expiry; the CLI bar.
+mod jobs;
 /// Issue 11: per-axis and jerk limits, the Nyquist warning and bound, value errors beside missing
 /// fields, CORS-exposed verdict headers, and every published example answered with 200.
 mod outputs;
-/// Jobs (`Prefer: respond-async`): 202, polling, progress, DELETE, limits, expiry; the CLI bar.
-mod jobs;
-/// `POST /v1/cspr/simulate` through the router: Test 1's fields, CSV, SVG, problem+json at the field.
-mod cspr_http;
 /// The playground page at `/` and the embedded examples behind `/v1/examples`.
 mod playground;
+/// The SVG plots of every endpoint kind: well-formed XML, labelled axes, rendered to a non-blank PNG.
+mod svg_plots;

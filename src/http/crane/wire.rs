@@ -345,6 +345,8 @@ pub struct MetricsWire {
     pub limit_violations: Vec<String>,
     /// The field names of `limits` exceeded, one per entry of `limit_violations`.
     pub violated_limits: Vec<String>,
+    /// The limits `within_limits` checks, as requested (null: no limit).
+    pub limits: LimitsWire,
 }
 
 /// Settings actually used, so that the result can be reproduced.
