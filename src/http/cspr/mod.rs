@@ -185,68 +185,20 @@ impl Endpoint for CsprSimulateEndpoint {
     }
 }
 
-/// An example request of `examples/` (embedded by the build script), for the OpenAPI document's
-/// named examples.
-fn example(name: &str) -> serde_json::Value {
-    super::playground::EXAMPLES
-        .iter()
-        .find(|(n, _)| *n == name)
-        .and_then(|(_, text)| serde_json::from_str(text).ok())
-        .unwrap_or(serde_json::Value::Null)
-}
 
-// Written out rather than through `post_endpoint!` for the named request examples (the thesis's
-// three tests); the responses are the same as every other POST endpoint's.
-/// Simulate the three-cable suspended robot of thesis Chapter 4 under the collocated MPC on the
-/// cable tensions (`ei`, `classic` or `erd`), with rigid and/or penalty-flexible cables, quantised
-/// motor encoders, a first-order current loop and unilateral cables.
-///
-/// Returns, per run, the reference, true and estimated positions, commanded and actual tensions,
-/// motor torques and the contour-error and tension metrics. `Accept: text/csv` gives one row per
-/// sample; `image/svg+xml` the path in three projections and the tensions against their bounds.
-#[utoipa::path(
-    post,
-    path = "/v1/cspr/simulate",
-    tag = "cspr",
-    params(FormatQuery),
-    request_body(
-        content = CsprRequest,
-        content_type = "application/json",
-        examples(
-            ("test1_step" = (
-                summary = "Test 1 (Section 4.4.2.1): a descending step; the lower tension bound becomes active",
-                value = json!(example("cspr-simulate-test1-step.json"))
-            )),
-            ("test2_triangle" = (
-                summary = "Test 2 (Section 4.4.2.3): the triangle at z = -0.5 m, against classic MPC",
-                value = json!(example("cspr-simulate-test2-triangle.json"))
-            )),
-            ("test3_spiral" = (
-                summary = "Test 3 (Section 4.4.2.4): the spiral rising from z = -1.5 to -0.5 m in 12 s",
-                value = json!(example("cspr-simulate-test3-spiral.json"))
-            ))
-        )
-    ),
-    responses(
-        (status = 200, description = "One run per cable model and formulation, with metrics", content(
-            (CsprResponse = "application/json"),
-            (String = "text/csv"),
-            (String = "image/svg+xml"))),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 401, description = "Missing or wrong bearer token (only when the service has one)", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "The body is not declared `application/json`", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid request (anchors that do not span the workspace, a path outside it, a rest point needing a tension outside the bounds, out-of-range settings)", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "Overloaded or past the time limit", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-pub async fn simulate_cspr(
-    state: axum::extract::State<AppState>,
-    query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
-    headers: axum::http::HeaderMap,
-    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
-) -> axum::response::Response {
-    compute::<CsprSimulateEndpoint>(state, query, headers, body).await
+post_endpoint! {
+    /// Simulate the three-cable suspended robot of thesis Chapter 4 under the collocated MPC on the
+    /// cable tensions (`ei`, `classic` or `erd`), with rigid and/or penalty-flexible cables, quantised
+    /// motor encoders, a first-order current loop and unilateral cables.
+    ///
+    /// Returns, per run, the reference, true and estimated positions, commanded and actual tensions,
+    /// motor torques and the contour-error and tension metrics. `Accept: text/csv` gives one row per
+    /// sample; `image/svg+xml` the path in three projections and the tensions against their bounds.
+    /// The thesis's three tests are the named request examples `cspr-simulate-test{1,2,3}-*`.
+    simulate_cspr: CsprSimulateEndpoint, "/v1/cspr/simulate", tag "cspr",
+    CsprRequest => CsprResponse,
+    ok "One run per cable model and formulation, with metrics",
+    invalid "Invalid request (anchors that do not span the workspace, a path outside it, a rest point needing a tension outside the bounds, out-of-range settings)"
 }
 
 #[cfg(test)]
