@@ -118,8 +118,15 @@ impl LinearInversion {
     /// `u` (Eq. 116) at the state `x` and the reference `w = [y; y'; y'']` at the same instant.
     pub fn force(&mut self, x: &DVector<f64>, w: &[f64], u: &mut DVector<f64>) {
         let nx = 2 * self.k;
-        self.operand[..nx].copy_from_slice(x.as_slice());
-        self.operand[nx..].copy_from_slice(w);
+        // Entry by entry: the slices are a few entries long (no `memcpy` call per step).
+        let (ox, ow) = self.operand.split_at_mut(nx);
+        assert_eq!(ow.len(), w.len(), "force: reference size");
+        for (o, v) in ox.iter_mut().zip(x.iter()) {
+            *o = *v;
+        }
+        for (o, v) in ow.iter_mut().zip(w) {
+            *o = *v;
+        }
         matvec(
             self.u_map.as_slice(),
             self.m,

@@ -334,6 +334,35 @@ fn rest(
         .unwrap_or_else(|| DVector::zeros(e.nrows()))
 }
 
+/// Steps between two [`Cancel::check`]s in the per-step loops.
+const CHECK_EVERY: usize = 256;
+
+/// `dst = src` entry by entry (the slices are a few entries long: no `memcpy` call).
+#[inline(always)]
+fn copy(dst: &mut [f64], src: &[f64]) {
+    debug_assert_eq!(dst.len(), src.len());
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d = *s;
+    }
+}
+
+/// A capacity hint for the pre- or post-actuation: the steps after which a tail `first` decays to
+/// `tol` at `rate` (1/s), rounded up to whole output steps, with a margin, at most `limit`.
+fn estimated_steps(
+    first: f64,
+    tol: f64,
+    rate: f64,
+    step: f64,
+    limit: usize,
+    ratio: usize,
+) -> usize {
+    let span = (first / tol).ln().max(0.0) / rate;
+    if !(span.is_finite() && span >= 0.0) {
+        return 0;
+    }
+    ((1.05 * span / step) as usize + 2 * ratio).min(limit.saturating_add(ratio))
+}
+
 /// Largest entry of `v` in absolute value (0 for an empty vector).
 fn amax(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |s, x| s.max(x.abs()))
@@ -441,7 +470,9 @@ pub fn solve(
                 &mut w_half[i * nw..(i + 1) * nw],
             );
         }
-        cancel.check()?;
+        if i % CHECK_EVERY == 0 {
+            cancel.check()?;
+        }
     }
     let w0 = w_grid[..nw].to_vec();
     let w_end = w_grid[steps * nw..].to_vec();
@@ -460,8 +491,10 @@ pub fn solve(
         bh.copy_from_slice(&w_half[i * nw..(i + 1) * nw]);
         b1.copy_from_slice(&w_grid[i * nw..(i + 1) * nw]);
         bwd.step(&mut state);
-        xi_u[i * nu..(i + 1) * nu].copy_from_slice(state.as_slice());
-        cancel.check()?;
+        copy(&mut xi_u[i * nu..(i + 1) * nu], state.as_slice());
+        if i % CHECK_EVERY == 0 {
+            cancel.check()?;
+        }
     }
     // The stable part forward over [0, T] from its rest state at 0.
     let mut xi_s = vec![0.0; (steps + 1) * ns];
@@ -473,16 +506,18 @@ pub fn solve(
         bh.copy_from_slice(&w_half[i * nw..(i + 1) * nw]);
         b1.copy_from_slice(&w_grid[(i + 1) * nw..(i + 2) * nw]);
         fwd.step(&mut state);
-        xi_s[(i + 1) * ns..(i + 2) * ns].copy_from_slice(state.as_slice());
-        cancel.check()?;
+        copy(&mut xi_s[(i + 1) * ns..(i + 2) * ns], state.as_slice());
+        if i % CHECK_EVERY == 0 {
+            cancel.check()?;
+        }
     }
 
     // Ranges of x and u over the reference's span set the scale of the tails.
     // x = V [xi_s; xi_u], one matrix-vector product (V column-major).
     let v_all = sp.v.clone();
     let compose = |s: &[f64], u: &[f64], buf: &mut [f64], x: &mut DVector<f64>| {
-        buf[..ns].copy_from_slice(s);
-        buf[ns..].copy_from_slice(u);
+        copy(&mut buf[..ns], s);
+        copy(&mut buf[ns..], u);
         matvec(v_all.as_slice(), nx, buf, x.as_mut_slice());
     };
     let mut xbuf = vec![0.0; nx];
@@ -540,22 +575,34 @@ pub fn solve(
     let preview_steps = settings.preview.map(|p| (p / step + 1e-9).floor() as usize);
     // The deviation from the rest state evolves by the transition matrix alone (RK4's fixed point
     // under a constant input is the exact rest state); the tail is checked every output step.
+    // The deviations are written in place, `d_{j+1} = P d_j` from the previous entry of `pre_dev`
+    // into the next (`d_0` is not stored), with the capacity estimated from the slowest zero.
     let p_back = bwd.transition().clone_owned();
     let mut pre_dev: Vec<f64> = Vec::new();
-    let mut d: Vec<f64> = xi_u[..nu]
+    let d0: Vec<f64> = xi_u[..nu]
         .iter()
         .zip(rest_u0.iter())
         .map(|(a, b)| a - b)
         .collect();
-    let mut d_next = vec![0.0; nu];
     let mut cut = None;
     let mut pre_tail = 0.0;
     let needed_pre = {
         let mut j = 0;
         loop {
             if j % ratio == 0 {
-                matvec(v_u.as_slice(), nx, &d, dx.as_mut_slice());
+                let d = if j == 0 {
+                    &d0[..]
+                } else {
+                    &pre_dev[(j - 1) * nu..j * nu]
+                };
+                matvec(v_u.as_slice(), nx, d, dx.as_mut_slice());
                 let reached = tail(&dx, &mut inversion);
+                if j == 0 {
+                    let limit = preview_steps.map_or(max_steps, |p| p.min(max_steps));
+                    pre_dev.reserve(
+                        estimated_steps(reached, tol, slowest(true).re, step, limit, ratio) * nu,
+                    );
+                }
                 if reached <= tol {
                     pre_tail = reached;
                     break j;
@@ -575,11 +622,18 @@ pub fn solve(
                     });
                 }
             }
-            matvec(p_back.as_slice(), nu, &d, &mut d_next);
-            std::mem::swap(&mut d, &mut d_next);
-            pre_dev.extend_from_slice(&d);
+            pre_dev.resize((j + 1) * nu, 0.0);
+            let (done, next) = pre_dev.split_at_mut(j * nu);
+            let d = if j == 0 {
+                &d0[..]
+            } else {
+                &done[(j - 1) * nu..]
+            };
+            matvec(p_back.as_slice(), nu, d, next);
             j += 1;
-            cancel.check()?;
+            if j % CHECK_EVERY == 0 {
+                cancel.check()?;
+            }
         }
     };
     let preview_binds = cut.is_some();
@@ -592,18 +646,28 @@ pub fn solve(
     let p_fwd = fwd.transition().clone_owned();
     let mut post_tail: f64;
     let mut post_dev: Vec<f64> = Vec::new();
-    let mut d: Vec<f64> = xi_s[steps * ns..]
+    let d0: Vec<f64> = xi_s[steps * ns..]
         .iter()
         .zip(rest_s_end.iter())
         .map(|(a, b)| a - b)
         .collect();
-    let mut d_next = vec![0.0; ns];
     let needed_post = {
         let mut j = 0;
         loop {
             if j % ratio == 0 {
-                matvec(v_s.as_slice(), nx, &d, dx.as_mut_slice());
+                let d = if j == 0 {
+                    &d0[..]
+                } else {
+                    &post_dev[(j - 1) * ns..j * ns]
+                };
+                matvec(v_s.as_slice(), nx, d, dx.as_mut_slice());
                 post_tail = tail(&dx, &mut inversion);
+                if j == 0 {
+                    let rate = -slowest(false).re;
+                    post_dev.reserve(
+                        estimated_steps(post_tail, tol, rate, step, max_steps, ratio) * ns,
+                    );
+                }
                 if post_tail <= tol {
                     break j;
                 }
@@ -616,19 +680,24 @@ pub fn solve(
                     });
                 }
             }
-            matvec(p_fwd.as_slice(), ns, &d, &mut d_next);
-            std::mem::swap(&mut d, &mut d_next);
-            post_dev.extend_from_slice(&d);
+            post_dev.resize((j + 1) * ns, 0.0);
+            let (done, next) = post_dev.split_at_mut(j * ns);
+            let d = if j == 0 {
+                &d0[..]
+            } else {
+                &done[(j - 1) * ns..]
+            };
+            matvec(p_fwd.as_slice(), ns, d, next);
             j += 1;
-            cancel.check()?;
+            if j % CHECK_EVERY == 0 {
+                cancel.check()?;
+            }
         }
     };
     let post_steps = needed_post;
 
     // The whole grid: index g = pre_steps + i is t_i = i step on the reference's axis.
     let total = pre_steps + steps + post_steps;
-    let mut xs_full = DVector::zeros(ns);
-    let mut xu_full = DVector::zeros(nu);
     let w_at = |g: usize| -> &[f64] {
         if g < pre_steps {
             &w0
@@ -638,30 +707,35 @@ pub fn solve(
             &w_end
         }
     };
-    // xi_u and xi_s of the full (unbounded-preview) solution at grid index g.
-    let full_at = |g: usize, xs: &mut DVector<f64>, xu: &mut DVector<f64>| {
+    // [xi_s; xi_u] of the full (unbounded-preview) solution at grid index g, into `buf`.
+    let full_into = |g: usize, buf: &mut [f64]| {
+        let (bs, bu) = buf.split_at_mut(ns);
         if g < pre_steps {
-            xs.copy_from(&rest_s0);
-            xu.copy_from(&rest_u0);
+            copy(bs, rest_s0.as_slice());
             let j = pre_steps - g;
             if j * nu <= pre_dev.len() {
-                for (x, d) in xu.iter_mut().zip(&pre_dev[(j - 1) * nu..j * nu]) {
-                    *x += d;
+                let dev = &pre_dev[(j - 1) * nu..j * nu];
+                for ((x, r), d) in bu.iter_mut().zip(rest_u0.iter()).zip(dev) {
+                    *x = *r + *d;
                 }
+            } else {
+                copy(bu, rest_u0.as_slice());
             }
         } else if g - pre_steps <= steps {
             let i = g - pre_steps;
-            xs.copy_from_slice(&xi_s[i * ns..(i + 1) * ns]);
-            xu.copy_from_slice(&xi_u[i * nu..(i + 1) * nu]);
+            copy(bs, &xi_s[i * ns..(i + 1) * ns]);
+            copy(bu, &xi_u[i * nu..(i + 1) * nu]);
         } else {
             let j = g - pre_steps - steps;
-            xs.copy_from(&rest_s_end);
             if j * ns <= post_dev.len() {
-                for (x, d) in xs.iter_mut().zip(&post_dev[(j - 1) * ns..j * ns]) {
-                    *x += d;
+                let dev = &post_dev[(j - 1) * ns..j * ns];
+                for ((x, r), d) in bs.iter_mut().zip(rest_s_end.iter()).zip(dev) {
+                    *x = *r + *d;
                 }
+            } else {
+                copy(bs, rest_s_end.as_slice());
             }
-            xu.copy_from(&rest_u_end);
+            copy(bu, rest_u_end.as_slice());
         }
     };
     // The truncation of a binding preview: xi_u(t) += P^N (b(t + T_p) - xi_u(t + T_p)).
@@ -700,40 +774,45 @@ pub fn solve(
     let mut delta_u: Vec<f64> = Vec::new();
     let mut qv = DVector::zeros(n);
     let mut z = DVector::zeros(n);
-    let mut xs_ahead = DVector::zeros(ns);
+    let mut x_ahead = vec![0.0; nx];
     let mut xu_ahead = DVector::zeros(nu);
     let mut first_full = DVector::zeros(nx);
-    let mut xu = DVector::zeros(nu);
+    let mut x_full = vec![0.0; nx];
     let mut corr = DVector::zeros(nu);
     let mut wbuf = DVector::zeros(nw);
     for g in 0..=total {
-        full_at(g, &mut xs_full, &mut xu_full);
-        xu.copy_from(&xu_full);
+        full_into(g, &mut x_full);
         if let Some((np, pn, rest_map)) = &truncation {
-            // Beyond the end the reference is held and the correction vanishes.
-            let ahead = g + np;
-            if ahead <= total {
-                full_at(ahead, &mut xs_ahead, &mut xu_ahead);
-                wbuf.copy_from_slice(w_at(ahead));
-                xu_ahead.gemv(-1.0, rest_map, &wbuf, 1.0);
-                corr.gemv(-1.0, pn, &xu_ahead, 0.0);
-                xu += &corr;
-            }
-            compose(xs_full.as_slice(), xu_full.as_slice(), &mut xbuf, &mut dx);
+            // x_full = V [xi_s; xi_u] first, then xi_u += the correction.
+            matvec(v_all.as_slice(), nx, &x_full, dx.as_mut_slice());
             if g == 0 {
                 first_full.copy_from(&dx);
             }
+            // Beyond the end the reference is held and the correction vanishes.
+            let ahead = g + np;
+            if ahead <= total {
+                full_into(ahead, &mut x_ahead);
+                xu_ahead.copy_from_slice(&x_ahead[ns..]);
+                wbuf.copy_from_slice(w_at(ahead));
+                xu_ahead.gemv(-1.0, rest_map, &wbuf, 1.0);
+                corr.gemv(-1.0, pn, &xu_ahead, 0.0);
+                for (x, c) in x_full[ns..].iter_mut().zip(corr.iter()) {
+                    *x += *c;
+                }
+            }
         }
-        compose(xs_full.as_slice(), xu.as_slice(), &mut xbuf, &mut x);
+        matvec(v_all.as_slice(), nx, &x_full, x.as_mut_slice());
         let w = w_at(g);
         inversion.force(&x, w, &mut u);
-        if !u.iter().chain(x.iter()).all(|v| v.is_finite()) {
+        if !(u.iter().all(|v| v.is_finite()) && x.iter().all(|v| v.is_finite())) {
             return Err(InversionError::Diverged {
                 time: g as f64 * step - pre_steps as f64 * step,
             }
             .into());
         }
-        samples.extend(u.iter().copied());
+        for v in u.iter() {
+            samples.push(*v);
+        }
         if truncation.is_some() {
             // dx = x_truncated - x_full.
             dx.neg_mut();
@@ -758,7 +837,9 @@ pub fn solve(
                 s.push(z[i]);
             }
         }
-        cancel.check()?;
+        if g % CHECK_EVERY == 0 {
+            cancel.check()?;
+        }
     }
     let tails = (if preview_binds { 0.0 } else { pre_tail }, post_tail);
 

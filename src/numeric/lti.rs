@@ -130,7 +130,9 @@ impl LtiRk4 {
     pub fn step(&mut self, x: &mut DVector<f64>) {
         let nx = self.nx;
         assert_eq!(x.len(), nx, "state size");
-        self.operand[..nx].copy_from_slice(x.as_slice());
+        for (o, v) in self.operand[..nx].iter_mut().zip(x.iter()) {
+            *o = *v;
+        }
         matvec(
             self.coefficients.as_slice(),
             nx,
