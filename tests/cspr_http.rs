@@ -245,8 +245,14 @@ fn openapi_names_the_three_tests() {
         &doc["paths"][URI]["post"]["requestBody"]["content"]["application/json"]["examples"];
     for (name, file) in [
         ("cspr-simulate-test1-step", "cspr-simulate-test1-step.json"),
-        ("cspr-simulate-test2-triangle", "cspr-simulate-test2-triangle.json"),
-        ("cspr-simulate-test3-spiral", "cspr-simulate-test3-spiral.json"),
+        (
+            "cspr-simulate-test2-triangle",
+            "cspr-simulate-test2-triangle.json",
+        ),
+        (
+            "cspr-simulate-test3-spiral",
+            "cspr-simulate-test3-spiral.json",
+        ),
     ] {
         assert_eq!(examples[name]["value"], example(file), "{name}");
         assert!(examples[name]["summary"].is_string(), "{name}");

@@ -19,7 +19,7 @@ use nalgebra::{Complex, DMatrix};
 
 use super::InversionError;
 use crate::cancel::{Cancel, Stopped};
-use crate::numeric::rk4::rk4_amplification;
+use crate::numeric::rk4_amplification;
 
 /// The linearised partitioned plant and its linearly combined output (Eq. 108).
 #[derive(Debug, Clone)]

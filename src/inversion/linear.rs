@@ -24,7 +24,7 @@ use nalgebra::{DMatrix, DVector};
 use super::internal::IdMatrices;
 use super::{InternalDynamics, InversionMode};
 use crate::model::LinearPlant;
-use crate::numeric::lti::matvec;
+use crate::numeric::matvec;
 use crate::numeric::LtiRk4;
 
 /// The precomputed maps of one feedforward request on a linear plant.

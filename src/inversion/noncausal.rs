@@ -43,8 +43,8 @@ use super::{AlphaChoice, Feedforward, InternalDynamics, InversionError, Inversio
 use crate::cancel::{Cancel, Stopped};
 use crate::model::{LinearPlant, ModelError, Plant};
 use crate::motion::{Kinematics, Reference};
-use crate::numeric::lti::matvec;
-use crate::numeric::rk4::rk4_amplification;
+use crate::numeric::matvec;
+use crate::numeric::rk4_amplification;
 use crate::numeric::LtiRk4;
 
 /// Settings of one noncausal inversion.

@@ -9,10 +9,10 @@ use super::{Feedforward, InversionError, Partition, PartitionedPlant};
 use crate::cancel::Cancel;
 use crate::model::{LinearPlant, Plant};
 use crate::motion::{Kinematics, Reference};
-use crate::numeric::lti::matvec;
+use crate::numeric::matvec;
 use crate::numeric::{solve_in_place, Rk4};
 use crate::numeric::{LtiRk4, LtiRk4Block};
-use crate::sim::crane::reference_path;
+use crate::sim::reference_path;
 
 /// Options of the open-loop simulation.
 #[derive(Debug, Clone)]

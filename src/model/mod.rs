@@ -16,7 +16,7 @@
 //! Every plant is written so that `z = 0` is a static equilibrium with `u = 0` (the point about which
 //! the inversion linearises the output map and the internal dynamics, as the thesis does).
 
-pub mod crane;
+mod crane;
 mod crane_plant;
 mod feeder;
 mod flexible_arm;

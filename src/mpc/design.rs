@@ -114,7 +114,7 @@ pub fn prepare(
     cancel.check()?;
     let condensed = Condensed::new(&augmented, settings, &plan.map)?;
     let cl = condensed.closed_loop(&augmented);
-    let closed_loop_poles = sorted(crate::numeric::eigen::eigenvalues_or_nan(cl.clone()));
+    let closed_loop_poles = sorted(crate::numeric::eigenvalues_or_nan(cl.clone()));
     let spectral_radius = closed_loop_poles
         .iter()
         .map(|p| p.norm())

@@ -114,7 +114,7 @@ impl DiscreteModel {
 
     /// Eigenvalues of `A_c` (rad/s).
     pub fn continuous_poles(&self) -> Vec<Complex<f64>> {
-        sorted(crate::numeric::eigen::eigenvalues_or_nan(self.a_c.clone()))
+        sorted(crate::numeric::eigenvalues_or_nan(self.a_c.clone()))
     }
 
     /// Transmission zeros of `(A_c, B_c, C_c)` for square plants with a uniform relative degree
@@ -140,7 +140,7 @@ impl DiscreteModel {
                 };
                 let car = &ca * a;
                 let az = a - b * dinv * car;
-                let mut eig: Vec<Complex<f64>> = crate::numeric::eigen::eigenvalues_or_nan(az);
+                let mut eig: Vec<Complex<f64>> = crate::numeric::eigenvalues_or_nan(az);
                 eig.sort_by(|x, y| x.norm().total_cmp(&y.norm()));
                 let drop = (r * m).min(eig.len());
                 return sorted(eig.split_off(drop));

@@ -143,8 +143,7 @@ impl Dmd {
         let mut c_r = DMatrix::zeros(outputs, nr);
         c_r.view_mut((0, 0), (outputs, outputs))
             .fill_with_identity();
-        let eigenvalues =
-            super::model::sorted(crate::numeric::eigen::eigenvalues_or_nan(a_r.clone()));
+        let eigenvalues = super::model::sorted(crate::numeric::eigenvalues_or_nan(a_r.clone()));
         Ok(Dmd {
             a_r,
             c_r,

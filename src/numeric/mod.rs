@@ -2,17 +2,17 @@
 //! ([`eigen`]: balanced Hessenberg QR), RK4 in all its variants ([`rk4`], [`lti`]), dense solves
 //! ([`dense`]), dense convex QPs ([`qp`]) and interpolation ([`spline`]).
 
-pub mod dense;
-pub mod eigen;
-pub mod lti;
+mod dense;
+pub(crate) mod eigen;
+mod lti;
 pub mod qp;
-pub mod rk4;
-pub mod spline;
+mod rk4;
+mod spline;
 pub mod summary;
 pub mod trig;
 
 pub use dense::solve_in_place;
-pub use eigen::eigenvalues;
-pub use lti::{LtiRk4, LtiRk4Block};
+pub use eigen::{eigenvalues, eigenvalues_or_nan};
+pub use lti::{matvec, LtiRk4, LtiRk4Block};
 pub use rk4::{rk4_amplification, rk4_step, Rk4};
 pub use spline::CubicSpline;

@@ -780,7 +780,8 @@ enum RowKind {
 }
 
 /// The QP solved by Clarabel (interior point), with the solver object kept between solves of
-/// problems of the same structure (data updated in place: `presolve_enable = false`).
+/// problems of the same structure and constraint sparsity pattern (data updated in place:
+/// `presolve_enable = false`; `A` is passed by its nonzeros only).
 pub struct ClarabelQp {
     settings: DefaultSettings<f64>,
     structure: Vec<RowKind>,
@@ -788,7 +789,13 @@ pub struct ClarabelQp {
     solver: Option<DefaultSolver<f64>>,
     // scratch, same pattern as the solver's matrices
     p_vals: Vec<f64>,
+    /// The constraint matrix's nonzeros in CSC order (its pattern is part of the structure: a
+    /// dense pattern would make every factorisation and product dense).
     a_vals: Vec<f64>,
+    a_rows: Vec<usize>,
+    a_colptr: Vec<usize>,
+    /// The pattern of the solver's matrix `A`: `(colptr, rowval)`.
+    a_pattern: (Vec<usize>, Vec<usize>),
     b: Vec<f64>,
     /// For each Clarabel row: (problem row, sign, is equality).
     map: Vec<(usize, f64, bool)>,
@@ -831,6 +838,9 @@ impl ClarabelQp {
             solver: None,
             p_vals: Vec::new(),
             a_vals: Vec::new(),
+            a_rows: Vec::new(),
+            a_colptr: Vec::new(),
+            a_pattern: (Vec::new(), Vec::new()),
             b: Vec::new(),
             map: Vec::new(),
             solution: QpSolution::default(),
@@ -885,7 +895,7 @@ impl ClarabelQp {
             }
         }
         let mc = self.map.len();
-        // values in CSC order: P upper triangle column by column, A dense column by column
+        // values in CSC order: P upper triangle column by column, A's nonzeros column by column
         self.p_vals.clear();
         for j in 0..n {
             for i in 0..=j {
@@ -893,10 +903,18 @@ impl ClarabelQp {
             }
         }
         self.a_vals.clear();
+        self.a_rows.clear();
+        self.a_colptr.clear();
+        self.a_colptr.push(0);
         for j in 0..n {
-            for &(row, sign, _) in &self.map {
-                self.a_vals.push(sign * p.a[(row, j)]);
+            for (r, &(row, sign, _)) in self.map.iter().enumerate() {
+                let v = sign * p.a[(row, j)];
+                if v != 0.0 {
+                    self.a_vals.push(v);
+                    self.a_rows.push(r);
+                }
             }
+            self.a_colptr.push(self.a_vals.len());
         }
         self.b.clear();
         for &(row, sign, eq) in &self.map {
@@ -911,7 +929,9 @@ impl ClarabelQp {
             .as_ref()
             .is_some_and(|s| s.is_data_update_allowed())
             && self.n == n
-            && self.structure == structure;
+            && self.structure == structure
+            && self.a_pattern.0 == self.a_colptr
+            && self.a_pattern.1 == self.a_rows;
         let updated = reuse
             && self.solver.as_mut().is_some_and(|s| {
                 s.update_P(&self.p_vals).is_ok()
@@ -930,14 +950,13 @@ impl ClarabelQp {
                 colptr.push(rowval.len());
             }
             let pm = CscMatrix::new(n, n, colptr, rowval, self.p_vals.clone());
-            let mut colptr = Vec::with_capacity(n + 1);
-            let mut rowval = Vec::with_capacity(n * mc);
-            colptr.push(0);
-            for _ in 0..n {
-                rowval.extend(0..mc);
-                colptr.push(rowval.len());
-            }
-            let am = CscMatrix::new(mc, n, colptr, rowval, self.a_vals.clone());
+            let am = CscMatrix::new(
+                mc,
+                n,
+                self.a_colptr.clone(),
+                self.a_rows.clone(),
+                self.a_vals.clone(),
+            );
             let mut cones = Vec::new();
             if n_eq > 0 {
                 cones.push(SupportedConeT::ZeroConeT(n_eq));
@@ -959,6 +978,7 @@ impl ClarabelQp {
             self.solver = Some(solver);
             self.structure = structure;
             self.n = n;
+            self.a_pattern = (self.a_colptr.clone(), self.a_rows.clone());
         }
         let Some(solver) = self.solver.as_mut() else {
             return Err(QpError::Numerical {

@@ -15,7 +15,7 @@
 //! of the planar motion (`platform_speed`, `platform_acceleration`, `platform_jerk`).
 
 use super::CranePlan;
-use crate::numeric::spline::CubicSpline;
+use crate::numeric::CubicSpline;
 
 /// Peaks of a planar platform motion (m/s, m/s^2, m/s^3): norms and per axis (x, y).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

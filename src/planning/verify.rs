@@ -12,7 +12,7 @@ use super::{
 use crate::cancel::Cancel;
 use crate::model::Crane;
 use crate::motion::{Reference, ReferenceTable};
-use crate::numeric::rk4::rk4_amplification;
+use crate::numeric::rk4_amplification;
 use crate::sim::{self, CraneMetrics, PlatformSpline, SimError, SwingSimulation};
 
 /// The time grid of a crane computation (validated by the caller).

@@ -415,7 +415,7 @@ impl ReceptancePlant {
 
 fn open_loop_poles_of(a: &DMatrix<f64>) -> Result<Vec<C64>, ReceptanceError> {
     let mut poles =
-        crate::numeric::eigen::eigenvalues(a.clone()).ok_or(ReceptanceError::EigenvaluesFailed)?;
+        crate::numeric::eigenvalues(a.clone()).ok_or(ReceptanceError::EigenvaluesFailed)?;
     // Eigenvalues of a real matrix come in exact conjugate pairs; clean up the rounding.
     for p in poles.iter_mut() {
         if p.im.abs() <= 1e-13 * p.norm() {

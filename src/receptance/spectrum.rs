@@ -266,9 +266,7 @@ impl DelayEquation {
     pub fn rightmost_roots(&self, settings: &SpectrumSettings) -> Vec<CharacteristicRoot> {
         // A degree that does not converge in the QR iteration is retried one higher.
         let Some(eig) = (0..3).find_map(|i| {
-            crate::numeric::eigen::eigenvalues(
-                self.generator_matrix(settings.collocation_degree + i),
-            )
+            crate::numeric::eigenvalues(self.generator_matrix(settings.collocation_degree + i))
         }) else {
             return Vec::new();
         };
@@ -403,7 +401,7 @@ mod tests {
             Gains::from_stacked(&DVector::from_vec(vec![-0.0883, 0.0114, -0.0011, -0.0098]));
         let eq = DelayEquation::closed_loop(&plant, &gains, Delays::new(0.04, 0.05).unwrap());
         let mut g = eq.generator_matrix(40);
-        let got = crate::numeric::eigen::eigenvalues(g.clone()).unwrap();
+        let got = crate::numeric::eigenvalues(g.clone()).unwrap();
         nalgebra::linalg::balancing::balance_parlett_reinsch(&mut g);
         let schur: Vec<C64> = nalgebra::Schur::new(g)
             .complex_eigenvalues()

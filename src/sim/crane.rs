@@ -237,17 +237,6 @@ pub fn verify_crane_on(
     Ok((m, sim))
 }
 
-/// Tracking, contour and residual errors of a simulated load against `reference` (contour errors
-/// at every `contour_stride`-th sample).
-pub fn measure(
-    reference: &dyn Reference,
-    path: &ContourIndex,
-    sim: &SwingSimulation,
-    contour_stride: usize,
-) -> CraneMetrics {
-    measure_on(reference, None, path, sim, contour_stride)
-}
-
 /// [`measure`], with the reference at sample `k` read from `table` at `k * stride` where the
 /// table holds it.
 fn measure_on(

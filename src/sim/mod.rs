@@ -6,8 +6,8 @@
 //! (any [`crate::model::Plant`]) are simulated by `inversion::verify`, next to the solver whose
 //! results they check. [`ContourIndex`] is the distance-to-path index both use.
 
-pub mod contour;
-pub mod crane;
+mod contour;
+mod crane;
 
 pub use contour::ContourIndex;
 pub use crane::{

@@ -185,7 +185,6 @@ impl Endpoint for CsprSimulateEndpoint {
     }
 }
 
-
 post_endpoint! {
     /// Simulate the three-cable suspended robot of thesis Chapter 4 under the collocated MPC on the
     /// cable tensions (`ei`, `classic` or `erd`), with rigid and/or penalty-flexible cables, quantised
