@@ -487,9 +487,9 @@ pub fn solve(
     xi_u[steps * nu..].copy_from_slice(state.as_slice());
     for i in (0..steps).rev() {
         let (b0, bh, b1) = bwd.inputs_mut();
-        b0.copy_from_slice(&w_grid[(i + 1) * nw..(i + 2) * nw]);
-        bh.copy_from_slice(&w_half[i * nw..(i + 1) * nw]);
-        b1.copy_from_slice(&w_grid[i * nw..(i + 1) * nw]);
+        copy(b0, &w_grid[(i + 1) * nw..(i + 2) * nw]);
+        copy(bh, &w_half[i * nw..(i + 1) * nw]);
+        copy(b1, &w_grid[i * nw..(i + 1) * nw]);
         bwd.step(&mut state);
         copy(&mut xi_u[i * nu..(i + 1) * nu], state.as_slice());
         if i % CHECK_EVERY == 0 {
@@ -502,9 +502,9 @@ pub fn solve(
     xi_s[..ns].copy_from_slice(state.as_slice());
     for i in 0..steps {
         let (b0, bh, b1) = fwd.inputs_mut();
-        b0.copy_from_slice(&w_grid[i * nw..(i + 1) * nw]);
-        bh.copy_from_slice(&w_half[i * nw..(i + 1) * nw]);
-        b1.copy_from_slice(&w_grid[(i + 1) * nw..(i + 2) * nw]);
+        copy(b0, &w_grid[i * nw..(i + 1) * nw]);
+        copy(bh, &w_half[i * nw..(i + 1) * nw]);
+        copy(b1, &w_grid[(i + 1) * nw..(i + 2) * nw]);
         fwd.step(&mut state);
         copy(&mut xi_s[(i + 1) * ns..(i + 2) * ns], state.as_slice());
         if i % CHECK_EVERY == 0 {
