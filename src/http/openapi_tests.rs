@@ -86,20 +86,21 @@ fn the_collision_check_sees_two_types_under_one_name() {
             pub t: f64,
         }
     }
-    let mut schemas = Vec::new();
-    schemas.push((
-        receptance_like::Impulse::name().into_owned(),
-        receptance_like::Impulse::schema(),
-    ));
-    schemas.push((
-        shaping_like::Impulse::name().into_owned(),
-        shaping_like::Impulse::schema(),
-    ));
-    // The same type twice (two operations sharing it) is not a collision.
-    schemas.push((
-        shaping_like::Impulse::name().into_owned(),
-        shaping_like::Impulse::schema(),
-    ));
+    let schemas = vec![
+        (
+            receptance_like::Impulse::name().into_owned(),
+            receptance_like::Impulse::schema(),
+        ),
+        (
+            shaping_like::Impulse::name().into_owned(),
+            shaping_like::Impulse::schema(),
+        ),
+        // The same type twice (two operations sharing it) is not a collision.
+        (
+            shaping_like::Impulse::name().into_owned(),
+            shaping_like::Impulse::schema(),
+        ),
+    ];
     let clashes = collisions(&schemas);
     assert_eq!(clashes.keys().collect::<Vec<_>>(), vec!["ImpulseLike"]);
     assert_eq!(clashes["ImpulseLike"].len(), 2);

@@ -1,6 +1,7 @@
 //! Numerical building blocks shared by the solvers, each in one place: eigenvalues
-//! ([`eigen`]: balanced Hessenberg QR), RK4 in all its variants ([`rk4`], [`lti`]), dense solves
-//! ([`dense`]), dense convex QPs ([`qp`]) and interpolation ([`spline`]).
+//! ([`eigenvalues`]: balanced Hessenberg QR), RK4 in all its variants ([`Rk4`], [`rk4_step`],
+//! [`LtiRk4`]), dense solves ([`solve_in_place`]), dense convex QPs ([`qp`]) and interpolation
+//! ([`CubicSpline`]).
 
 mod dense;
 pub(crate) mod eigen;

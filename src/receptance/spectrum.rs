@@ -74,7 +74,7 @@ pub const MAX_GENERATOR_STATES: usize = 1000;
 
 impl SpectrumSettings {
     /// The collocation matrix for a plant of `states` first-order states must stay within
-    /// [`MAX_GENERATOR_STATES`] (its eigenvalues are computed in one piece, before any deadline
+    /// `MAX_GENERATOR_STATES` (its eigenvalues are computed in one piece, before any deadline
     /// check could stop them).
     pub fn check_size(&self, states: usize) -> Result<(), ReceptanceError> {
         let size = states.saturating_mul(self.collocation_degree + 1);

@@ -93,7 +93,8 @@ pub(crate) fn reference_from_wire(
     };
     let in_scale = |c: &mut Check, ptr: &str, v: f64| {
         c.require(
-            !(v.abs() > MAX_LENGTH),
+            // NaN passes here: it is reported as non-finite by its own check.
+            v.abs().partial_cmp(&MAX_LENGTH) != Some(std::cmp::Ordering::Greater),
             ptr,
             format!("{v:e} m is beyond the scale of any crane (at most {MAX_LENGTH:e} m); check the units"),
         )
