@@ -146,7 +146,7 @@ async fn csv_and_svg() {
     let r = send("POST", URI, body.to_string(), Some("image/svg+xml")).await;
     assert_eq!(r.status, StatusCode::OK);
     assert!(r.content_type.starts_with("image/svg+xml"));
-    assert!(r.body.starts_with("<svg") && r.body.contains("commanded tensions"));
+    assert!(r.body.starts_with("<svg") && r.body.contains("Commanded cable tensions"));
 }
 
 /// The bad inputs, each a 422 problem+json at the field and saying where.

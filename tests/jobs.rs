@@ -444,7 +444,7 @@ fn the_cli_progress_bar_shows_on_a_terminal_only() {
     let dir = std::env::temp_dir().join(format!("tiptrack-bar-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let request = dir.join("plan.json");
-    std::fs::write(&request, long_plan(450.0)).unwrap();
+    std::fs::write(&request, long_plan(1500.0)).unwrap();
     let out = dir.join("out.json");
     let bin = env!("CARGO_BIN_EXE_tiptrack");
     let t0 = Instant::now();

@@ -312,7 +312,7 @@ async fn csv_and_svg_renderings() {
     assert_eq!(r.status, StatusCode::OK);
     assert_eq!(r.content_type, "image/svg+xml");
     assert!(r.body.starts_with("<svg") || r.body.contains("<svg"));
-    assert!(r.body.contains("Pole map") && r.body.contains("Impulse response"));
+    assert!(r.body.contains("Pole map") && r.body.contains("impulse response"));
     let body = example("receptance-design-test1.json").to_string();
     let r = send("POST", &format!("{DESIGN}?format=csv"), body.clone(), None).await;
     assert_eq!(r.status, StatusCode::OK);
