@@ -66,7 +66,10 @@ try {
     await page.selectOption("#endpoint", endpoint);
     await page.waitForFunction((n) => document.querySelector("#example").value === n, mine[0]);
     await page.selectOption("#example", example);
-    await page.waitForFunction(() => /^\s*\{/.test(document.querySelector("#editor").value));
+    // The editor shows the chosen example (not the previous endpoint's, still valid JSON).
+    const wanted = JSON.stringify(
+      await (await fetch(base + "/v1/examples/" + encodeURIComponent(example))).json(), null, 2);
+    await page.waitForFunction((w) => document.querySelector("#editor").value === w, wanted);
     await page.waitForFunction(() => document.querySelector("#syntax").textContent === "Valid JSON.");
     // Keyboard: focus the editor and run with Ctrl+Enter.
     await page.focus("#editor");
