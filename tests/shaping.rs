@@ -120,6 +120,13 @@ async fn ei_examples_stay_within_their_tolerance_near_the_design_frequency() {
 #[tokio::test]
 async fn bad_shaper_requests_are_422_with_pointers() {
     let mode = |f: f64, z: f64| json!([{"frequency_hz": f, "damping_ratio": z}]);
+    // A denormal frequency (found by schemathesis) gave infinite impulse times, written as null.
+    assert_422(
+        "/v1/shapers",
+        json!({"kind": "2hump_ei", "modes": mode(5e-324, 1.1754943508222875e-38)}),
+        "/modes/0/frequency_hz",
+    )
+    .await;
     assert_422(
         "/v1/shapers",
         json!({"kind": "zv", "modes": mode(0.5, 1.0)}),

@@ -417,7 +417,7 @@ pub struct ShaperSpecWire {
     pub kind: ShaperKindWire,
     /// Design frequency (Hz); default `sqrt(g / h) / (2 pi)`. `frequency` is accepted as an alias.
     #[serde(default, rename = "frequency_hz", alias = "frequency")]
-    #[schema(exclusive_minimum = 0, maximum = 10000)]
+    #[schema(minimum = 0.000001, maximum = 10000)]
     pub frequency: Option<f64>,
     /// Design damping ratio; default `c_theta / (2 m h^2 omega_n)`.
     #[serde(default)]

@@ -10,6 +10,9 @@ use crate::shaping::{Mode, Shaper, ShaperKind, ShapingError, DEFAULT_TOLERANCE, 
 pub(crate) const MAX_CURVE_POINTS: usize = 10_000;
 /// Highest shaper frequency (Hz): above it a request is a unit mistake (rad/s for Hz) or not a crane.
 pub(crate) const MAX_FREQUENCY_HZ: f64 = 1.0e4;
+/// Lowest shaper frequency (Hz), a period of about 12 days: below it the impulse times overflow
+/// (a denormal frequency gives infinite times) and no machine is meant.
+pub(crate) const MIN_FREQUENCY_HZ: f64 = 1.0e-6;
 
 /// The pointer of a shaping error: the mode's frequency or damping, the tolerance, or the modes.
 pub(crate) fn shaping_violation(
@@ -35,6 +38,11 @@ pub(crate) fn frequency_ok(c: &mut Check, ptr: &str, hz: f64) -> bool {
             hz <= MAX_FREQUENCY_HZ,
             ptr,
             format!("must be at most {MAX_FREQUENCY_HZ} Hz"),
+        )
+        && c.require(
+            hz >= MIN_FREQUENCY_HZ,
+            ptr,
+            format!("must be at least {MIN_FREQUENCY_HZ:e} Hz"),
         )
 }
 

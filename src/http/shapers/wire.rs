@@ -55,7 +55,7 @@ impl From<ShaperKindWire> for ShaperKind {
 pub struct ModeWire {
     /// Undamped natural frequency (Hz); `frequency` is accepted as an alias.
     #[serde(rename = "frequency_hz", alias = "frequency")]
-    #[schema(exclusive_minimum = 0, maximum = 10000)]
+    #[schema(minimum = 0.000001, maximum = 10000)]
     pub frequency: f64,
     /// Damping ratio in [0, 1) (EI: [0, 0.4], 2-hump EI [0, 0.3], 3-hump EI [0, 0.2], Klipper's
     /// ranges); default 0 (Klipper assumes 0.1 for a printer; give it here to match).
