@@ -5,7 +5,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector3;
 use tiptrack::cancel::Cancel;
-use tiptrack::cspr::controller::StepInput;
+use tiptrack::cspr::StepInput;
 use tiptrack::cspr::{
     simulate, CableModel, Formulation, MpcSettings, Path3, Robot, Scenario, Sensors, TensionMpc,
     Trajectory3,

@@ -7,7 +7,7 @@ use std::hint::black_box;
 use tiptrack::cancel::Cancel;
 use tiptrack::model::two_link_arm::TwoLinkArm;
 use tiptrack::motion::{Law, Moves, Segment};
-use tiptrack::mpc::design::prepare;
+use tiptrack::mpc::prepare;
 use tiptrack::mpc::{
     simulate, Bounds, Controller, Formulation, Initial, MpcSettings, ReferenceModelKind, Sensors,
     SimulationSettings,

@@ -7,8 +7,8 @@ use tiptrack::cancel::Cancel;
 use tiptrack::model::two_link_arm::TwoLinkArm;
 use tiptrack::model::LinearPlant;
 use tiptrack::motion::{Law, Moves, Segment};
-use tiptrack::mpc::design::prepare;
-use tiptrack::mpc::simulate::{run, Disturbance};
+use tiptrack::mpc::prepare;
+use tiptrack::mpc::{run, Disturbance};
 use tiptrack::mpc::{
     simulate, Bounds, Formulation, Initial, MpcError, MpcSettings, OutputBounds,
     ReferenceModelKind, Run, Sensors, SimulationSettings, SoftPenalty,
@@ -324,7 +324,7 @@ async fn exported_qp_reproduces_the_moves() {
         "{:?}",
         out.metrics
     );
-    let problem = |h: &DMatrix<f64>, tr: &tiptrack::mpc::simulate::TraceStep| {
+    let problem = |h: &DMatrix<f64>, tr: &tiptrack::mpc::TraceStep| {
         let x = DVector::from_column_slice(&tr.x);
         let rho = DVector::from_column_slice(&tr.rho);
         let up = DVector::from_column_slice(&tr.u_prev);

@@ -4,12 +4,12 @@
 //!
 //! The method, step by step:
 //!
-//! 1. [`robot`]: Table 7, the exit points, inverse kinematics (Eqs. 65-66: cable lengths and the
+//! 1. [`Robot`]: Table 7, the exit points, inverse kinematics (Eqs. 65-66: cable lengths and the
 //!    unit vectors `V(p)`) and forward kinematics (Eq. 97), static tensions `V(p) T = m g`.
-//! 2. [`plant`]: the simulated robot, rigid cables as unilateral holonomic constraints (Eq. 69) or
+//! 2. [`CablePlant`]: the simulated robot, rigid cables as unilateral holonomic constraints (Eq. 69) or
 //!    flexible cables as penalty springs (Eqs. 70-72, stretch `|p - a_i| - (l_i0 - r theta_i)`).
-//! 3. [`path`]: the 3-D references (step, polyline with dwells, spiral of Eqs. 98-99, samples).
-//! 4. [`controller`]: the MPC (Eqs. 74-93) in the `ei`, `classic` and `erd` formulations, condensed
+//! 3. [`Path3`]: the 3-D references (step, polyline with dwells, spiral of Eqs. 98-99, samples).
+//! 4. [`TensionMpc`]: the MPC (Eqs. 74-93) in the `ei`, `classic` and `erd` formulations, condensed
 //!    once per step as `Theta_0 (I ⊗ V(p))`, with tension and tension-rate bounds and the motor
 //!    envelope's time-varying bounds.
 //! 5. [`simulate()`]: the loop of Figure 25: quantised encoders, forward kinematics, filtered
@@ -19,13 +19,13 @@
 // Index loops over the three cables and the horizon blocks read like the equations.
 #![allow(clippy::needless_range_loop)]
 
-pub mod controller;
-pub mod path;
-pub mod plant;
-pub mod robot;
-pub mod simulate;
+mod controller;
+mod path;
+mod plant;
+mod robot;
+mod simulate;
 
-pub use controller::{Formulation, MotorEnvelope, MpcSettings, TensionMpc};
+pub use controller::{Formulation, MotorEnvelope, MpcSettings, StepInput, TensionMpc};
 pub use path::{Path3, Trajectory3};
 pub use plant::{CableModel, CablePlant};
 pub use robot::Robot;

@@ -2,39 +2,41 @@
 //!
 //! The method, step by step, and where each step lives:
 //!
-//! 1. [`model`]: the plant linearised at its static equilibrium (Eqs. 2-4), discretised at the
+//! 1. [`DiscreteModel`], [`Augmented`] (module `model`): the plant linearised at its static equilibrium (Eqs. 2-4), discretised at the
 //!    sample time by zero-order hold, with the exact matrix exponential of `[A B; 0 0]` (Eq. 5);
 //!    the embedded integrator (Eqs. 6-11): augmented state `x = [Δx_d; y_d]`, input moves `Δu`.
-//! 2. [`condense`]: prediction matrices `F`, `Φ` (Eqs. 13-16) for horizons `N_p`, `N_c`; the cost
+//! 2. [`Condensed`] (module `condense`): prediction matrices `F`, `Φ` (Eqs. 13-16) for horizons `N_p`, `N_c`; the cost
 //!    (Eqs. 17-18) with any diagonal `W_y = diag(Q, ..., Q, S)` and `W_Δu`; the reference over the
 //!    horizon written as `r_v = N ρ` for the formulation's reference parameter `ρ`; the
 //!    unconstrained law (Eq. 37 generalised to any `W_y`): `Δu_v = (Φᵀ W_y Φ + W_Δu)⁻¹ Φᵀ W_y
 //!    (N ρ − F x)`; constraint rows (Eqs. 38-43, plus move and output bounds, soft output bounds
 //!    with one slack per output and L1/L2 penalties) as a parametric QP whose gradient and bounds
 //!    are affine in `(x, ρ, u(k−1))`.
-//! 3. [`reference`](mod@reference): the three formulations: `ei` holds `r(k)` (Eq. 19), `erd` predicts the
+//! 3. [`ReferencePlan`], [`Dmd`] (module `reference`): the three formulations: `ei` holds `r(k)` (Eq. 19), `erd` predicts the
 //!    reference by an autonomous model `A_r, C_r` (Eqs. 20-36) fitted by Dynamic Mode
 //!    Decomposition (Eq. 25, truncated SVD Eq. 32), `preview` uses the true future samples.
-//! 4. [`controller`]: one control step: gradient and bounds from the measurement, the QP solved
+//! 4. [`Controller`]: one control step: gradient and bounds from the measurement, the QP solved
 //!    for real (a 1-variable QP is an exact clamp; otherwise [`crate::numeric::qp`]), warm-started.
-//! 5. [`simulate`](mod@simulate): the closed loop on the true nonlinear plant (RK4 with substeps, ZOH input),
+//! 5. [`simulate()`]: the closed loop on the true nonlinear plant (RK4 with substeps, ZOH input),
 //!    encoders, filtered speed estimate, actuator lag, delay and input disturbances.
-//! 6. [`design`](mod@design): what a user needs to run the controller elsewhere: discrete and augmented
+//! 6. [`design()`]: what a user needs to run the controller elsewhere: discrete and augmented
 //!    models, gains, the parametric QP, the reference model, closed-loop poles and disk margins.
 
-pub mod condense;
-pub mod controller;
-pub mod design;
-pub mod model;
-pub mod reference;
-pub mod simulate;
+mod condense;
+mod controller;
+mod design;
+mod model;
+mod reference;
+mod simulate;
 
 pub use condense::{Condensed, RowInfo, RowKind};
 pub use controller::Controller;
-pub use design::{design, DiskMargin, MpcDesign};
+pub use design::{design, prepare, DiskMargin, MpcDesign};
 pub use model::{Augmented, DiscreteModel};
 pub use reference::{Dmd, Formulation, ReferenceModelKind, ReferencePlan};
-pub use simulate::{simulate, Initial, Metrics, Run, Sensors, SimulationSettings};
+pub use simulate::{
+    run, simulate, Disturbance, Initial, Metrics, Run, Sensors, SimulationSettings, TraceStep,
+};
 
 use crate::cancel::Stopped;
 use crate::model::ModelError;

@@ -9,7 +9,7 @@ use crate::http::feedforward::model_pointer;
 use crate::model::two_link_arm::TwoLinkArm;
 use crate::model::{LinearPlant, Plant};
 use crate::motion::{Law, Moves, Segment};
-use crate::mpc::simulate::Disturbance;
+use crate::mpc::Disturbance;
 use crate::mpc::{
     Bounds, Formulation, Initial, MpcError, MpcSettings, OutputBounds, ReferenceModelKind, Sensors,
     SimulationSettings, SoftPenalty,

@@ -11,8 +11,8 @@ use nalgebra::Complex;
 use super::{compute, AppState, FormatQuery, Problem};
 use crate::contract::{ApiError, Budget, Endpoint};
 use crate::motion::Reference;
-use crate::mpc::design::{design, DiskMargin};
-use crate::mpc::simulate::{simulate, Run};
+use crate::mpc::{design, DiskMargin};
+use crate::mpc::{simulate, Run};
 use crate::mpc::{Formulation, RowKind};
 use convert::{
     error_to_api, formulation_from, formulation_to, kind_to, matrix_rows, problem_from_wire,
