@@ -34,6 +34,7 @@ macro_rules! post_endpoint {
                 (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
                 (status = 401, description = "Missing or wrong bearer token (only when the service has one)", body = Problem, content_type = "application/problem+json"),
                 (status = 413, description = "Body over the size limit", body = Problem, content_type = "application/problem+json"),
+                (status = 406, description = "The representation asked for (`format` or `Accept`) is not one this endpoint offers", body = Problem, content_type = "application/problem+json"),
                 (status = 415, description = "The body is not declared `application/json`", body = Problem, content_type = "application/problem+json"),
                 (status = 422, description = $invalid, body = Problem, content_type = "application/problem+json"),
                 (status = 503, description = "Overloaded, past the time limit, or (with `Prefer: respond-async`) too many jobs", body = Problem, content_type = "application/problem+json"),
