@@ -61,10 +61,10 @@ pub mod metrics;
 pub mod middleware;
 pub mod mpc;
 pub mod playground;
-pub mod problem;
+mod problem;
 pub mod receptance;
-pub mod running;
-pub mod server;
+mod running;
+mod server;
 pub mod shapers;
 pub mod studies;
 
