@@ -28,6 +28,7 @@ use axum::response::{IntoResponse, Response};
 use serde::{Serialize, Serializer};
 use utoipa::{IntoParams, ToSchema};
 
+use super::metrics::DeadlineOnce;
 use super::{running, AppState, Problem, ANSWER_MARGIN};
 use crate::cancel::Cancel;
 use crate::contract::{self, ApiError, Budget, Endpoint, Output, Rendered};
@@ -522,13 +523,16 @@ pub(super) fn submit<E: Endpoint>(
         }
         let registration = registry.register(E::NAME, cancel.clone());
         let budget = Budget::with_cancel(max_steps, cancel.clone());
+        let once = Arc::new(DeadlineOnce::default());
+        let (task_once, task_metrics) = (Arc::clone(&once), Arc::clone(&metrics));
         let work = tokio::task::spawn_blocking(move || {
+            let (metrics, once) = (task_metrics, task_once);
             let _permit = permit;
             let _registration = registration;
             let result = contract::run::<E>(&body, &output, &budget);
             metrics.compute_time(E::NAME, budget.cancel().elapsed());
             match &result {
-                Err(ApiError::Deadline { .. }) => metrics.deadline_hit(E::NAME),
+                Err(ApiError::Deadline { .. }) => metrics.deadline_hit_once(&once, E::NAME),
                 Err(ApiError::Cancelled) => metrics.cancelled(E::NAME),
                 _ => {}
             }
@@ -543,9 +547,12 @@ pub(super) fn submit<E: Endpoint>(
                 "{} computation failed: {join}",
                 E::NAME
             ))),
-            Err(_) => Err(ApiError::Deadline {
-                limit_seconds: limit.as_secs_f64(),
-            }),
+            Err(_) => {
+                metrics.deadline_hit_once(&once, E::NAME);
+                Err(ApiError::Deadline {
+                    limit_seconds: limit.as_secs_f64(),
+                })
+            }
         };
         jobs.finish(&id, outcome);
     });

@@ -13,7 +13,7 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -48,6 +48,10 @@ struct Tables {
     deadline_hits: BTreeMap<&'static str, u64>,
     cancelled: BTreeMap<&'static str, u64>,
 }
+
+/// One computation's "deadline already counted" flag, shared by the computation and its handler.
+#[derive(Debug, Default)]
+pub struct DeadlineOnce(AtomicBool);
 
 /// The service's counters. Shared by the middleware and the handlers.
 #[derive(Debug)]
@@ -120,6 +124,15 @@ impl Metrics {
     /// Count a computation stopped by its time limit.
     pub fn deadline_hit(&self, endpoint: &'static str) {
         *self.lock().deadline_hits.entry(endpoint).or_insert(0) += 1;
+    }
+
+    /// Count a computation's deadline hit once, through its [`DeadlineOnce`]: both the
+    /// computation (which saw its deadline) and the handler (which answered at the deadline
+    /// without waiting for it) report it, and on a loaded machine both can happen.
+    pub fn deadline_hit_once(&self, once: &DeadlineOnce, endpoint: &'static str) {
+        if !once.0.swap(true, Ordering::AcqRel) {
+            self.deadline_hit(endpoint);
+        }
     }
 
     /// Count a computation cancelled (client gone, shutdown).

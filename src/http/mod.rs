@@ -704,13 +704,15 @@ pub async fn compute<E: Endpoint>(
     let registration = state.running.register(E::NAME, cancel.clone());
     let budget = Budget::with_cancel(state.config.max_steps, cancel.clone());
     let metrics = Arc::clone(&state.metrics);
+    let once = Arc::new(metrics::DeadlineOnce::default());
+    let task_once = Arc::clone(&once);
     let task = tokio::task::spawn_blocking(move || {
         let _permit = permit;
         let _registration = registration;
         let result = contract::run::<E>(&body, &output, &budget);
         metrics.compute_time(E::NAME, budget.cancel().elapsed());
         match &result {
-            Err(ApiError::Deadline { .. }) => metrics.deadline_hit(E::NAME),
+            Err(ApiError::Deadline { .. }) => metrics.deadline_hit_once(&task_once, E::NAME),
             Err(ApiError::Cancelled) => metrics.cancelled(E::NAME),
             _ => {}
         }
@@ -721,7 +723,7 @@ pub async fn compute<E: Endpoint>(
         Err(_) => {
             // The computation ignores its deadline: answer now, keep asking it to stop.
             cancel.cancel();
-            state.metrics.deadline_hit(E::NAME);
+            state.metrics.deadline_hit_once(&once, E::NAME);
             tracing::warn!(
                 endpoint = E::NAME,
                 "computation did not stop at its time limit; answered 503, its slot stays busy until it stops"
