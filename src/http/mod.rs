@@ -60,6 +60,7 @@ pub mod jobs;
 pub mod metrics;
 pub mod middleware;
 pub mod mpc;
+mod openapi;
 pub mod playground;
 mod problem;
 pub mod receptance;
@@ -85,12 +86,11 @@ use tokio::sync::Semaphore;
 use tower_http::compression::CompressionLayer;
 use tower_http::cors::{AllowOrigin, CorsLayer};
 use tower_http::timeout::RequestBodyTimeoutLayer;
-use utoipa::{IntoParams, OpenApi};
-use utoipa_axum::router::OpenApiRouter;
-use utoipa_axum::routes;
+use utoipa::IntoParams;
 use utoipa_swagger_ui::SwaggerUi;
 
 use crate::contract::{self, ApiError, Budget, Endpoint, Format, Output};
+pub use openapi::openapi;
 pub use problem::{FieldError, Problem};
 pub use running::Running;
 pub use server::{serve, ServerSettings};
@@ -200,136 +200,6 @@ pub const WEDGED_MARGIN: Duration = Duration::from_secs(1);
 /// stopped (its slot stays held until it does; `/readyz` reports it as wedged).
 pub const ANSWER_MARGIN: Duration = Duration::from_millis(500);
 
-#[derive(OpenApi)]
-#[openapi(
-    info(
-        title = "tiptrack",
-        description = "Offline trajectory planning for underactuated machines: the point that matters is the one that is not actuated (the swinging load, the flexible tip). Every result that claims to track a path is verified by simulating the true plant; `metrics` says what that simulation measured.\n\nErrors are RFC 9457 `application/problem+json` with a JSON pointer to each field at fault.",
-        license(name = "MIT OR Apache-2.0")
-    ),
-    tags(
-        (name = "crane", description = "Overhead crane motion planning (thesis Chapter 7)"),
-        (name = "shaping", description = "Input shapers (ZV, ZVD, MZV, EI family) and their sensitivity"),
-        (name = "feedforward", description = "Stable-inversion feedforward for underactuated plants (thesis Chapter 6)"),
-        (name = "receptance", description = "Receptance-designed feedback gains for systems with time delay (thesis Chapter 3)"),
-        (name = "mpc", description = "Model predictive control with embedded reference dynamics (thesis Chapter 2)"),
-        (name = "cspr", description = "Cable-suspended parallel robot under MPC on the cable tensions (thesis Chapters 4-5)"),
-        (name = "jobs", description = "Long computations as jobs: `Prefer: respond-async` on any computation, then poll `/v1/jobs/{id}`"),
-        (name = "service", description = "Health and documentation")
-    ),
-    components(schemas(Problem, FieldError, Readiness, playground::ExampleInfo))
-)]
-struct ApiDoc;
-
-/// Every documented operation: its route, its handler and the schemas it brings (the unit test
-/// of unique component names walks these before they are merged into one map).
-fn operations() -> Vec<utoipa_axum::router::UtoipaMethodRouter<AppState>> {
-    vec![
-        routes!(healthz),
-        routes!(readyz),
-        routes!(metrics_text),
-        routes!(crane::plan),
-        routes!(shapers::shapers),
-        routes!(crane::shape),
-        routes!(crane::compare),
-        routes!(feedforward::feedforward),
-        routes!(feedforward::robustness),
-        routes!(studies::merge_studies),
-        routes!(receptance::design),
-        routes!(receptance::analyze),
-        routes!(mpc::design_handler),
-        routes!(mpc::simulate_handler),
-        routes!(cspr::simulate_cspr),
-        routes!(playground::list_examples),
-        routes!(playground::get_example),
-        routes!(jobs::get_job, jobs::delete_job),
-        routes!(jobs::get_job_result),
-    ]
-}
-
-fn api_router() -> OpenApiRouter<AppState> {
-    operations()
-        .into_iter()
-        .fold(OpenApiRouter::with_openapi(ApiDoc::openapi()), |r, op| {
-            r.routes(op)
-        })
-}
-
-/// The OpenAPI document (as served at `/openapi.json` and committed as `openapi/openapi.json`).
-pub fn openapi() -> utoipa::openapi::OpenApi {
-    documented(api_router().split_for_parts().1)
-}
-
-/// The generated document completed: operation ids that say what they do (`crane_plan`, from
-/// the path), every request of `examples/` as a named example of its operation, the first of them
-/// (by name) as the request schema's `example` (so that every schema example is a request the
-/// tests answer with 200), and a `servers` entry (the default address of `tiptrack serve`).
-fn documented(mut doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
-    use utoipa::openapi::{example::ExampleBuilder, schema::Schema, server::Server, RefOr};
-    let mut schema_examples: Vec<(String, serde_json::Value)> = Vec::new();
-    for (path, item) in doc.paths.paths.iter_mut() {
-        let Some(endpoint) = path.strip_prefix("/v1/") else {
-            continue;
-        };
-        let id = endpoint.replace(['{', '}'], "").replace(['/', '-'], "_");
-        if let Some(op) = item.get.as_mut() {
-            op.operation_id = Some(format!("get_{id}"));
-        }
-        let Some(op) = item.post.as_mut() else {
-            continue;
-        };
-        op.operation_id = Some(id);
-        let Some(RefOr::T(body)) = op.request_body.as_mut() else {
-            continue;
-        };
-        let Some(RefOr::T(content)) = body.content.get_mut("application/json") else {
-            continue;
-        };
-        let schema = match &content.schema {
-            Some(RefOr::Ref(r)) => r.ref_location.rsplit('/').next().map(str::to_owned),
-            _ => None,
-        };
-        for (name, text) in playground::EXAMPLES {
-            if playground::endpoint_of(name) != Some(endpoint) {
-                continue;
-            }
-            let Ok(value) = serde_json::from_str::<serde_json::Value>(text) else {
-                continue;
-            };
-            let stem = name.strip_suffix(".json").unwrap_or(name);
-            if let Some(s) = &schema {
-                if !schema_examples.iter().any(|(n, _)| n == s) {
-                    schema_examples.push((s.clone(), value.clone()));
-                }
-            }
-            content.examples.insert(
-                stem.to_string(),
-                RefOr::T(
-                    ExampleBuilder::new()
-                        .summary(format!("examples/{name}"))
-                        .value(Some(value))
-                        .build(),
-                ),
-            );
-        }
-    }
-    if let Some(components) = doc.components.as_mut() {
-        for (name, example) in schema_examples {
-            match components.schemas.get_mut(&name) {
-                Some(RefOr::T(Schema::Object(o))) => o.example = Some(example),
-                Some(RefOr::T(Schema::OneOf(o))) => o.example = Some(example),
-                Some(RefOr::T(Schema::AllOf(o))) => o.example = Some(example),
-                _ => {}
-            }
-        }
-    }
-    doc.servers = Some(vec![Server::builder()
-        .url("http://127.0.0.1:8080")
-        .description(Some("`tiptrack serve` on its default address"))
-        .build()]);
-    doc
-}
-
 /// The application with default limits.
 pub fn app() -> Router {
     app_with(Config::default())
@@ -343,8 +213,8 @@ pub fn app_with(config: Config) -> Router {
 /// The application on a given state (the server shares its registry of computations).
 pub fn app_with_state(state: AppState) -> Router {
     let config = Arc::clone(&state.config);
-    let (router, doc) = api_router().split_for_parts();
-    let doc = documented(doc);
+    let (router, doc) = openapi::api_router().split_for_parts();
+    let doc = openapi::documented(doc);
     let router = router
         .route_layer(axum::middleware::from_fn_with_state(
             state.clone(),

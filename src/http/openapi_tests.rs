@@ -8,7 +8,7 @@ use utoipa::openapi::schema::Schema;
 use utoipa::openapi::RefOr;
 use utoipa::{OpenApi, PartialSchema, ToSchema};
 
-use super::{operations, ApiDoc};
+use super::openapi::{operations, ApiDoc};
 
 /// Component names that two different schemas claim, with the JSON of each claim.
 fn collisions(schemas: &[(String, RefOr<Schema>)]) -> BTreeMap<String, Vec<String>> {
