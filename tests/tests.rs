@@ -5,6 +5,9 @@ mod support;
 
 /// The service contract: health, OpenAPI document (committed copy up to date), errors, formats.
 mod http_contract;
+/// The ranges the MPC and cable-robot request schemas state are the ones validation enforces
+/// (issue 10): just outside is a 422 at the field, just inside is not refused for it.
+mod schema_ranges;
 
 /// `POST /v1/crane/plan`: the thesis's Chapter 7 golden case, bad input, output formats, limits.
 mod crane_plan;

@@ -22,6 +22,29 @@ const MAX_DURATION: f64 = 86_400.0;
 /// arithmetic (squares of lengths, `g / h` ratios) leaves the range where it means anything.
 pub(crate) const MAX_LENGTH: f64 = 1.0e6;
 
+impl TimingWire {
+    /// The timing of a motion of `duration` seconds by `law`, with this start and hold.
+    pub(crate) fn with(&self, law: Law, duration: f64) -> Timing {
+        Timing {
+            law,
+            start: self.start,
+            duration,
+            hold: self.hold,
+        }
+    }
+
+    /// Check `/timing/start` and `/timing/hold` (zero or more).
+    pub(crate) fn idle_ok(&self, c: &mut Check) -> bool {
+        c.non_negative("/timing/start", self.start) & c.non_negative("/timing/hold", self.hold)
+    }
+}
+
+/// Check `/path/turns`: positive and at most 1000.
+pub(crate) fn turns_ok(c: &mut Check, turns: f64) -> bool {
+    c.positive("/path/turns", turns)
+        & c.require(turns <= 1000.0, "/path/turns", "must be at most 1000")
+}
+
 /// Validate the crane at `ptr` (e.g. `/crane`).
 pub(crate) fn crane_from_wire(w: &CraneWire, ptr: &str, c: &mut Check) -> Option<Crane> {
     let ok = [
@@ -69,8 +92,7 @@ pub(crate) fn reference_from_wire(
     timing: &TimingWire,
     c: &mut Check,
 ) -> Option<Box<dyn Reference>> {
-    let start_ok =
-        c.non_negative("/timing/start", timing.start) & c.non_negative("/timing/hold", timing.hold);
+    let start_ok = timing.idle_ok(c);
     let law: Law = timing.law.unwrap_or(LawWire::Poly7).into();
     let duration = |c: &mut Check, total: Option<f64>| -> Option<f64> {
         match (timing.duration, total) {
@@ -114,8 +136,7 @@ pub(crate) fn reference_from_wire(
             let ok = point(c, "/path/center", center)
                 & (c.positive("/path/radius", *radius) && in_scale(c, "/path/radius", *radius))
                 & c.finite("/path/start_angle", *start_angle)
-                & c.positive("/path/turns", *turns)
-                & c.require(*turns <= 1000.0, "/path/turns", "must be at most 1000");
+                & turns_ok(c, *turns);
             let d = duration(c, None);
             (ok && start_ok).then_some(())?;
             let p = Path::Circle {
@@ -125,15 +146,7 @@ pub(crate) fn reference_from_wire(
                 turns: *turns,
                 clockwise: *clockwise,
             };
-            Some(Box::new(PlanarTrajectory::new(
-                &p,
-                Timing {
-                    law,
-                    start: timing.start,
-                    duration: d?,
-                    hold: timing.hold,
-                },
-            )))
+            Some(Box::new(PlanarTrajectory::new(&p, timing.with(law, d?))))
         }
         PathWire::Spiral {
             center,
@@ -149,8 +162,7 @@ pub(crate) fn reference_from_wire(
                 & (c.non_negative("/path/radius_end", *radius_end)
                     && in_scale(c, "/path/radius_end", *radius_end))
                 & c.finite("/path/start_angle", *start_angle)
-                & c.positive("/path/turns", *turns)
-                & c.require(*turns <= 1000.0, "/path/turns", "must be at most 1000")
+                & turns_ok(c, *turns)
                 & c.require(
                     *radius_start > 0.0 || *radius_end > 0.0,
                     "/path/radius_start",
@@ -166,15 +178,7 @@ pub(crate) fn reference_from_wire(
                 start_angle: *start_angle,
                 clockwise: *clockwise,
             };
-            Some(Box::new(PlanarTrajectory::new(
-                &p,
-                Timing {
-                    law,
-                    start: timing.start,
-                    duration: d?,
-                    hold: timing.hold,
-                },
-            )))
+            Some(Box::new(PlanarTrajectory::new(&p, timing.with(law, d?))))
         }
         PathWire::Polyline {
             points,
@@ -226,15 +230,7 @@ pub(crate) fn reference_from_wire(
             };
             let d = duration(c, total);
             (ok && start_ok).then_some(())?;
-            Some(Box::new(PlanarTrajectory::new(
-                &p,
-                Timing {
-                    law,
-                    start: timing.start,
-                    duration: d?,
-                    hold: timing.hold,
-                },
-            )))
+            Some(Box::new(PlanarTrajectory::new(&p, timing.with(law, d?))))
         }
         PathWire::Samples {
             step,

@@ -11,7 +11,7 @@ mod convert;
 mod render;
 pub mod wire;
 
-pub(crate) use convert::reference_from_wire;
+pub(crate) use convert::{reference_from_wire, turns_ok};
 
 use std::f64::consts::PI;
 
@@ -33,6 +33,52 @@ const MAX_COMPARED: usize = 8;
 
 /// `POST /v1/crane/plan`.
 pub struct PlanEndpoint;
+
+/// The series columns of a plan or a shape response (the two share these fields).
+macro_rules! columns {
+    ($r:expr) => {
+        CsvColumns {
+            t: &$r.t,
+            platform: &$r.platform,
+            load_reference: &$r.load_reference,
+            load_simulated: &$r.load_simulated,
+            swing: &$r.swing,
+            forces: $r.forces.as_ref(),
+            output_step: $r.settings.output_step,
+        }
+    };
+}
+
+/// The validated inputs of a plan request.
+fn plan_inputs(req: &PlanRequest) -> Result<PlanInputs, ApiError> {
+    convert::plan_inputs(
+        &req.crane,
+        &req.path,
+        &req.timing,
+        req.beta,
+        req.step,
+        req.output_step,
+        req.limits,
+        req.rk4_margin,
+        req.verification_substeps,
+        req.nyquist_fraction,
+    )
+}
+
+/// The validated inputs of a shape request.
+fn shape_inputs(req: &ShapeRequest) -> Result<ShapeInputs, ApiError> {
+    convert::shape_inputs(
+        &req.crane,
+        &req.path,
+        &req.timing,
+        &req.shaper,
+        "/shaper",
+        req.step,
+        req.output_step,
+        req.limits,
+        req.verification_substeps,
+    )
+}
 
 /// Plan, verify and build the response (admitting the work first).
 fn plan_response(inputs: PlanInputs, budget: &Budget) -> Result<PlanResponse, ApiError> {
@@ -93,34 +139,11 @@ impl Endpoint for PlanEndpoint {
     type Response = PlanResponse;
 
     fn validate(req: &PlanRequest) -> Vec<Violation> {
-        violations_of(convert::plan_inputs(
-            &req.crane,
-            &req.path,
-            &req.timing,
-            req.beta,
-            req.step,
-            req.output_step,
-            req.limits,
-            req.rk4_margin,
-            req.verification_substeps,
-            req.nyquist_fraction,
-        ))
+        violations_of(plan_inputs(req))
     }
 
     fn compute(req: PlanRequest, budget: &Budget) -> Result<PlanResponse, ApiError> {
-        let inputs = convert::plan_inputs(
-            &req.crane,
-            &req.path,
-            &req.timing,
-            req.beta,
-            req.step,
-            req.output_step,
-            req.limits,
-            req.rk4_margin,
-            req.verification_substeps,
-            req.nyquist_fraction,
-        )?;
-        plan_response(inputs, budget)
+        plan_response(plan_inputs(&req)?, budget)
     }
 
     fn csv(r: &PlanResponse) -> Option<String> {
@@ -128,15 +151,7 @@ impl Endpoint for PlanEndpoint {
     }
 
     fn csv_with(r: &PlanResponse, options: &CsvOptions) -> Option<String> {
-        let columns = CsvColumns {
-            t: &r.t,
-            platform: &r.platform,
-            load_reference: &r.load_reference,
-            load_simulated: &r.load_simulated,
-            swing: &r.swing,
-            forces: r.forces.as_ref(),
-            output_step: r.settings.output_step,
-        };
+        let columns = columns!(r);
         Some(render::series_csv(columns, options))
     }
 
@@ -145,15 +160,7 @@ impl Endpoint for PlanEndpoint {
     }
 
     fn svg(r: &PlanResponse) -> Option<String> {
-        let columns = render::CsvColumns {
-            t: &r.t,
-            platform: &r.platform,
-            load_reference: &r.load_reference,
-            load_simulated: &r.load_simulated,
-            swing: &r.swing,
-            forces: r.forces.as_ref(),
-            output_step: r.settings.output_step,
-        };
+        let columns = columns!(r);
         let title = format!("Crane plan, stable inversion (beta {:.6})", r.settings.beta);
         Some(render::crane_svg(&title, "platform", columns, &r.metrics))
     }
@@ -214,32 +221,11 @@ impl Endpoint for ShapeEndpoint {
     type Response = ShapeResponse;
 
     fn validate(req: &ShapeRequest) -> Vec<Violation> {
-        violations_of(convert::shape_inputs(
-            &req.crane,
-            &req.path,
-            &req.timing,
-            &req.shaper,
-            "/shaper",
-            req.step,
-            req.output_step,
-            req.limits,
-            req.verification_substeps,
-        ))
+        violations_of(shape_inputs(req))
     }
 
     fn compute(req: ShapeRequest, budget: &Budget) -> Result<ShapeResponse, ApiError> {
-        let inputs = convert::shape_inputs(
-            &req.crane,
-            &req.path,
-            &req.timing,
-            &req.shaper,
-            "/shaper",
-            req.step,
-            req.output_step,
-            req.limits,
-            req.verification_substeps,
-        )?;
-        shape_response(inputs, req.shaper.kind, budget)
+        shape_response(shape_inputs(&req)?, req.shaper.kind, budget)
     }
 
     fn csv(r: &ShapeResponse) -> Option<String> {
@@ -247,15 +233,7 @@ impl Endpoint for ShapeEndpoint {
     }
 
     fn csv_with(r: &ShapeResponse, options: &CsvOptions) -> Option<String> {
-        let columns = CsvColumns {
-            t: &r.t,
-            platform: &r.platform,
-            load_reference: &r.load_reference,
-            load_simulated: &r.load_simulated,
-            swing: &r.swing,
-            forces: r.forces.as_ref(),
-            output_step: r.settings.output_step,
-        };
+        let columns = columns!(r);
         Some(render::series_csv(columns, options))
     }
 
@@ -265,15 +243,7 @@ impl Endpoint for ShapeEndpoint {
 
     fn svg(r: &ShapeResponse) -> Option<String> {
         let name = ShaperKind::from(r.settings.shaper).name().to_uppercase();
-        let columns = render::CsvColumns {
-            t: &r.t,
-            platform: &r.platform,
-            load_reference: &r.load_reference,
-            load_simulated: &r.load_simulated,
-            swing: &r.swing,
-            forces: r.forces.as_ref(),
-            output_step: r.settings.output_step,
-        };
+        let columns = columns!(r);
         let title = if name == "UNSHAPED" {
             "Crane, unshaped command".to_string()
         } else {

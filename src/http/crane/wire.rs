@@ -206,14 +206,6 @@ pub struct LimitsWire {
 /// A crane planning request (the fixed contract of DESIGN.md).
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "crane": {"cable_length": 0.9624, "load_mass": 0.2011, "swing_damping": 0.001, "gravity": 9.81,
-              "platform_mass": [30.0, 30.0], "platform_damping": [0.5, 0.5]},
-    "path": {"kind": "circle", "center": [0.0, 0.0], "radius": 0.2, "start_angle": 0.0, "turns": 1.0},
-    "timing": {"law": "poly7", "start": 2.0, "duration": 8.0, "hold": 4.0},
-    "beta": 0.9999, "step": 0.001, "output_step": 0.016,
-    "limits": {"platform_speed": 1.5, "platform_acceleration": 5.0}
-}))]
 pub struct PlanRequest {
     /// The crane.
     pub crane: CraneWire,
@@ -430,13 +422,6 @@ pub struct ShaperSpecWire {
 /// `POST /v1/crane/shape` request: the crane/plan request with a shaper instead of beta.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "crane": {"cable_length": 0.9624, "load_mass": 0.2011, "swing_damping": 0.001, "gravity": 9.81},
-    "path": {"kind": "circle", "center": [0.0, 0.0], "radius": 0.2, "start_angle": 0.0, "turns": 1.0},
-    "timing": {"law": "poly7", "start": 2.0, "duration": 8.0, "hold": 4.0},
-    "shaper": {"kind": "zv"},
-    "step": 0.001, "output_step": 0.016
-}))]
 pub struct ShapeRequest {
     /// The crane.
     pub crane: CraneWire,
@@ -520,13 +505,6 @@ pub struct ShapeResponse {
 /// `POST /v1/crane/compare` request: one crane, one path; the plan and each shaper.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "crane": {"cable_length": 0.9624, "load_mass": 0.2011, "swing_damping": 0.001, "gravity": 9.81},
-    "path": {"kind": "circle", "center": [0.0, 0.0], "radius": 0.2, "start_angle": 0.0, "turns": 1.0},
-    "timing": {"law": "poly7", "start": 2.0, "duration": 8.0, "hold": 4.0},
-    "shapers": [{"kind": "zv"}, {"kind": "zvd"}],
-    "beta": 0.9999, "step": 0.001, "output_step": 0.016
-}))]
 pub struct CompareRequest {
     /// The crane.
     pub crane: CraneWire,

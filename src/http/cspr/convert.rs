@@ -13,8 +13,9 @@ use crate::cspr::{
     CableModel, CsprError, Formulation, MotorEnvelope, MpcSettings, Path3, Robot, Sensors,
     Trajectory3,
 };
+use crate::http::crane::turns_ok;
 use crate::http::crane::wire::LawWire;
-use crate::motion::{Law, SampledReference, SampledSignal, Timing};
+use crate::motion::{Law, SampledReference, SampledSignal};
 use crate::numeric::qp::QpMethod;
 
 /// Most control steps a request may simulate (per run), and most runs.
@@ -113,17 +114,11 @@ fn trajectory_from_wire(
     timing: &crate::http::crane::wire::TimingWire,
     c: &mut Check,
 ) -> Option<Trajectory3> {
-    let ok_t =
-        c.non_negative("/timing/start", timing.start) & c.non_negative("/timing/hold", timing.hold);
+    let ok_t = timing.idle_ok(c);
     let law: Law = timing.law.unwrap_or(LawWire::Poly5).into();
     let duration = timing.duration.unwrap_or(0.0);
     let point = |c: &mut Check, ptr: &str, p: &[f64]| c.all_finite(ptr, p);
-    let t = |d: f64| Timing {
-        law,
-        start: timing.start,
-        duration: d,
-        hold: timing.hold,
-    };
+    let t = |d: f64| timing.with(law, d);
     match path {
         CsprPathWire::Step { from, to } => {
             let ok = point(c, "/path/from", from)
@@ -219,8 +214,7 @@ fn trajectory_from_wire(
                 & c.non_negative("/path/radius_start", *radius_start)
                 & c.non_negative("/path/radius_end", *radius_end)
                 & c.finite("/path/start_angle", *start_angle)
-                & c.positive("/path/turns", *turns)
-                & c.require(*turns <= 1000.0, "/path/turns", "must be at most 1000")
+                & turns_ok(c, *turns)
                 & c.finite("/path/z_start", *z_start)
                 & c.finite("/path/z_end", *z_end)
                 & c.positive("/timing/duration", duration);

@@ -11,22 +11,30 @@ use crate::http::crane::wire::TimingWire;
 #[serde(deny_unknown_fields)]
 pub struct CsprRobotWire {
     /// Frame length `l` along x (m); default 1.78.
+    #[schema(exclusive_minimum = 0)]
     pub frame_length: Option<f64>,
     /// Frame width `w` along y (m); default 1.69.
+    #[schema(exclusive_minimum = 0)]
     pub frame_width: Option<f64>,
     /// Frame height `h` (m); default 1.95. The workspace is `-h <= z < 0`.
+    #[schema(exclusive_minimum = 0)]
     pub frame_height: Option<f64>,
     /// Cable exit points (m); default `[-l/2, w/2, 0]`, `[l/2, w/2, 0]`, `[0, -w/2, 0]`.
     pub anchors: Option<[[f64; 3]; 3]>,
     /// End-effector mass (kg); default 10.
+    #[schema(exclusive_minimum = 0)]
     pub end_effector_mass: Option<f64>,
     /// Motor inertia (kg m²); default 2.6e-5.
+    #[schema(exclusive_minimum = 0)]
     pub motor_inertia: Option<f64>,
     /// Motor viscous friction (N m s/rad); default 5e-3.
+    #[schema(minimum = 0)]
     pub motor_friction: Option<f64>,
     /// Drum radius (m); default 0.036.
+    #[schema(exclusive_minimum = 0)]
     pub drum_radius: Option<f64>,
     /// Gravity (m/s²); default 9.81.
+    #[schema(exclusive_minimum = 0)]
     pub gravity: Option<f64>,
 }
 
@@ -45,12 +53,16 @@ pub enum CsprCableModelWire {
 #[serde(deny_unknown_fields)]
 pub struct CsprCablesWire {
     /// One run per model; default `["rigid", "flexible"]`.
+    #[schema(min_items = 1)]
     pub models: Option<Vec<CsprCableModelWire>>,
     /// Axial stiffness `ES` (N); default 24 900.
+    #[schema(exclusive_minimum = 0)]
     pub axial_stiffness: Option<f64>,
     /// Linear density (kg/m); default 0.
+    #[schema(minimum = 0)]
     pub density: Option<f64>,
     /// Stiffness-proportional damping `beta` (s); default 2e-3.
+    #[schema(minimum = 0)]
     pub damping: Option<f64>,
     /// Cables can go slack (tension `max(T, 0)`); default true.
     pub unilateral: Option<bool>,
@@ -70,12 +82,14 @@ pub enum CsprPathWire {
     /// Rest-to-rest moves through the vertices, `dwell` seconds of rest at each inner vertex.
     Polyline {
         /// Vertices (m), at least two.
+        #[schema(min_items = 2, max_items = 1000)]
         points: Vec<[f64; 3]>,
         /// Return to the first vertex; default false.
         #[serde(default)]
         closed: bool,
         /// Rest at each inner vertex (s); default 0.
         #[serde(default)]
+        #[schema(minimum = 0)]
         dwell: f64,
         /// Duration of each move (s); default: `timing.duration` split by segment length.
         #[serde(default)]
@@ -86,13 +100,16 @@ pub enum CsprPathWire {
         /// Centre in the plane (m).
         center: [f64; 2],
         /// Radius at the start (m).
+        #[schema(minimum = 0)]
         radius_start: f64,
         /// Radius at the end (m).
+        #[schema(minimum = 0)]
         radius_end: f64,
         /// Angle of the start point (rad); default 0.
         #[serde(default)]
         start_angle: f64,
         /// Number of turns.
+        #[schema(exclusive_minimum = 0, maximum = 1000)]
         turns: f64,
         /// Height at the start (m).
         z_start: f64,
@@ -105,8 +122,10 @@ pub enum CsprPathWire {
     /// Positions at a fixed step from `timing.start` (derivatives by a clamped cubic spline).
     Samples {
         /// Sample step (s).
+        #[schema(exclusive_minimum = 0)]
         step: f64,
         /// x (m).
+        #[schema(min_items = 2, max_items = 200000)]
         x: Vec<f64>,
         /// y (m).
         y: Vec<f64>,
@@ -142,8 +161,10 @@ pub enum CsprQpSolverWire {
 #[serde(deny_unknown_fields)]
 pub struct CsprMotorEnvelopeWire {
     /// Peak torque (N m).
+    #[schema(exclusive_minimum = 0)]
     pub peak_torque: f64,
     /// Speed up to which the peak is available (rad/s).
+    #[schema(exclusive_minimum = 0)]
     pub base_speed: f64,
     /// Speed with no torque left (rad/s).
     pub max_speed: f64,
@@ -156,26 +177,34 @@ pub struct CsprControllerWire {
     /// Formulation; default `ei`.
     pub formulation: Option<CsprFormulationWire>,
     /// Sample time (s); default 2e-3.
+    #[schema(exclusive_minimum = 0, maximum = 0.1)]
     pub sample_time: Option<f64>,
     /// `N_p`; default 120.
+    #[schema(minimum = 1, maximum = 2000)]
     pub prediction_horizon: Option<usize>,
     /// `N_c`; default 3.
+    #[schema(minimum = 1, maximum = 50)]
     pub control_horizon: Option<usize>,
     /// `[T_min, T_max]` (N); default `[10, 200]`.
     pub tension_bounds: Option<[f64; 2]>,
     /// Tension rate bound (N/s); default 1000.
+    #[schema(exclusive_minimum = 0)]
     pub tension_rate: Option<f64>,
     /// `R_Y = output_weight I_(3 N_p)`; default 1 (ERRATA item 18).
+    #[schema(exclusive_minimum = 0)]
     pub output_weight: Option<f64>,
     /// `R_du = rate_weight I_(3 N_c)`; default 1e-3.
+    #[schema(exclusive_minimum = 0)]
     pub rate_weight: Option<f64>,
     /// Classic: `R_u = input_weight I_(3 N_c)`; default 5e-6.
+    #[schema(exclusive_minimum = 0)]
     pub input_weight: Option<f64>,
     /// Motor envelope; default none.
     pub motor_envelope: Option<CsprMotorEnvelopeWire>,
     /// erd: DMD window in samples from the current step, 0 for one model of the whole path; default 0.
     pub erd_window: Option<usize>,
     /// erd: relative singular-value cut-off of the truncated DMD; default 1e-6 (ERRATA item 22).
+    #[schema(minimum = 0, exclusive_maximum = 1)]
     pub erd_rank_tolerance: Option<f64>,
     /// classic: whether the tension-rate bound applies to the benchmark too; default false
     /// (ERRATA item 20).
@@ -189,27 +218,22 @@ pub struct CsprControllerWire {
 #[serde(deny_unknown_fields)]
 pub struct CsprSensorsWire {
     /// Encoder counts per revolution; default 14 400.
+    #[schema(minimum = 4)]
     pub encoder_counts: Option<u32>,
     /// Speed filter cut-off (Hz); default 20.
+    #[schema(exclusive_minimum = 0)]
     pub speed_filter_cutoff: Option<f64>,
     /// Current loop bandwidth (Hz); default 2000.
+    #[schema(exclusive_minimum = 0)]
     pub current_bandwidth: Option<f64>,
     /// Torque constant (N m/A) for the currents; default none (no currents).
+    #[schema(exclusive_minimum = 0)]
     pub torque_constant: Option<f64>,
 }
 
 /// A cable-robot simulation request.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "robot": {"frame_length": 1.78, "frame_width": 1.69, "end_effector_mass": 10.0, "drum_radius": 0.036},
-    "cables": {"models": ["rigid", "flexible"], "axial_stiffness": 24900.0},
-    "path": {"kind": "spiral", "center": [0.0, 0.3], "radius_start": 0.05, "radius_end": 0.4,
-             "start_angle": 1.57, "turns": 4.0, "z_start": -1.5, "z_end": -0.5},
-    "timing": {"law": "poly5", "start": 1.0, "duration": 12.0, "hold": 1.0},
-    "controller": {"formulation": "ei", "sample_time": 0.002, "prediction_horizon": 120,
-                   "control_horizon": 3, "tension_bounds": [10.0, 200.0]}
-}))]
 pub struct CsprRequest {
     /// Robot; Table 7 defaults.
     #[serde(default)]
@@ -232,6 +256,7 @@ pub struct CsprRequest {
     pub sensors: CsprSensorsWire,
     /// RK4 sub-steps per control period; default 8.
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 100)]
     pub substeps: Option<usize>,
 }
 

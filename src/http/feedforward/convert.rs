@@ -3,12 +3,13 @@
 
 use super::wire::*;
 use crate::contract::{ApiError, Check, Violation};
+use crate::http::common::linear_plant_from_wire;
 use crate::http::crane::reference_from_wire as planar_reference;
 use crate::http::crane::wire::LawWire;
 use crate::inversion::noncausal::{NoncausalError, NoncausalSettings, DEFAULT_TAIL_TOLERANCE};
 use crate::inversion::robustness::{unknown_parameter, StudySettings};
 use crate::inversion::{InversionError, InversionMode, Settings};
-use crate::model::{Crane, CranePlant, FlexibleArm, LinearPlant, ModelError, Plant, Platform};
+use crate::model::{Crane, CranePlant, FlexibleArm, ModelError, Plant, Platform};
 use crate::motion::{Moves, PeriodicWave, Reference, SampledReference, SampledSignal, Segment};
 
 /// Most samples a response may hold (at `output_step`), per series.
@@ -18,82 +19,25 @@ pub const MAX_DOFS: usize = 200;
 /// Most Monte Carlo runs of one request.
 pub const MAX_RUNS: usize = 20_000;
 
-pub(crate) fn matrix(
-    c: &mut Check,
-    ptr: &str,
-    rows: &[Vec<f64>],
-    nrows: usize,
-    ncols: usize,
-) -> Option<nalgebra::DMatrix<f64>> {
-    c.matrix(ptr, rows, nrows, ncols)
-        .then(|| nalgebra::DMatrix::from_fn(nrows, ncols, |i, j| rows[i][j]))
-}
-
+/// The pointer below `/plant` of a plant's [`ModelError`].
 pub(crate) fn model_pointer(e: &ModelError) -> String {
     match e {
-        ModelError::Shape { name, .. } => format!("/plant/{name}"),
-        ModelError::NotSymmetric { name, .. }
+        ModelError::Shape { name, .. }
+        | ModelError::NotSymmetric { name, .. }
         | ModelError::NotPositiveDefinite { name }
-        | ModelError::NonFinite { name } => {
-            format!("/plant/{name}")
-        }
+        | ModelError::NonFinite { name }
+        | ModelError::Parameter { name, .. } => format!("/plant/{name}"),
         ModelError::RankDeficientInput { .. } | ModelError::NotUnderactuated { .. } => {
             "/plant/input".into()
         }
-        ModelError::Parameter { name, .. } => format!("/plant/{name}"),
     }
 }
 
 /// Validate the plant at `/plant`.
 pub(crate) fn plant_from_wire(w: &PlantWire, c: &mut Check) -> Option<Box<dyn Plant>> {
     match w {
-        PlantWire::Linear {
-            mass,
-            damping,
-            stiffness,
-            input,
-            output,
-        } => {
-            let n = mass.len();
-            if !c.require(
-                (2..=MAX_DOFS).contains(&n),
-                "/plant/mass",
-                format!("must have between 2 and {MAX_DOFS} rows"),
-            ) {
-                return None;
-            }
-            let m = input.first().map_or(0, |r| r.len());
-            let ok = c.require(
-                m >= 1 && m < n,
-                "/plant/input",
-                format!(
-                    "must have between 1 and {} columns (fewer inputs than degrees of freedom)",
-                    n - 1
-                ),
-            );
-            let mm = matrix(c, "/plant/mass", mass, n, n);
-            let cc = matrix(c, "/plant/damping", damping, n, n);
-            let kk = matrix(c, "/plant/stiffness", stiffness, n, n);
-            if !ok {
-                return None;
-            }
-            let bb = matrix(c, "/plant/input", input, n, m);
-            if !c.require(
-                output.len() == m,
-                "/plant/output",
-                format!("must have one row per input ({m}), has {}", output.len()),
-            ) {
-                return None;
-            }
-            let hh = matrix(c, "/plant/output", output, m, n);
-            let (mm, cc, kk, bb, hh) = (mm?, cc?, kk?, bb?, hh?);
-            match LinearPlant::new(mm, cc, kk, bb, hh) {
-                Ok(p) => Some(Box::new(p)),
-                Err(e) => {
-                    c.fail(model_pointer(&e), e.to_string());
-                    None
-                }
-            }
+        PlantWire::Linear(l) => {
+            linear_plant_from_wire(l, MAX_DOFS, c).map(|p| Box::new(p) as Box<dyn Plant>)
         }
         PlantWire::Crane {
             cable_length,

@@ -2,15 +2,16 @@
 
 use super::*;
 use crate::cancel::Stopped;
+use crate::http::common::LinearPlantWire;
 
 fn linear(mass: Vec<Vec<f64>>, input: Vec<Vec<f64>>) -> PlantWire {
-    PlantWire::Linear {
+    PlantWire::Linear(LinearPlantWire {
         mass,
         damping: vec![vec![0.1, 0.0], vec![0.0, 0.1]],
         stiffness: vec![vec![2.0, -1.0], vec![-1.0, 1.0]],
         input,
         output: vec![vec![0.0, 1.0]],
-    }
+    })
 }
 
 fn pointers(c: Check) -> Vec<String> {

@@ -3,27 +3,15 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::http::common::ComplexWire;
+use crate::http::common::{ComplexWire, LinearPlantWire};
 use crate::http::crane::wire::{LawWire, PathWire, TimingWire};
 
 /// The plant: `linear` (any size), or the thesis's built-in `crane` and `flexible_arm`.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum PlantWire {
-    /// `mass z'' + damping z' + stiffness z = input u`, `y = output z` (thesis Eq. 118).
-    Linear {
-        /// Mass matrix M (n x n, symmetric positive definite) (kg, kg m^2).
-        #[schema(min_items = 2, max_items = 200)]
-        mass: Vec<Vec<f64>>,
-        /// Damping matrix C (n x n) (N s/m, ...).
-        damping: Vec<Vec<f64>>,
-        /// Stiffness matrix K (n x n) (N/m, ...).
-        stiffness: Vec<Vec<f64>>,
-        /// Input matrix B (n x m, full column rank, 1 <= m < n).
-        input: Vec<Vec<f64>>,
-        /// Output matrix H (m x n): y = H z.
-        output: Vec<Vec<f64>>,
-    },
+    /// A linear plant of any size (thesis Eq. 118).
+    Linear(LinearPlantWire),
     /// The overhead crane of thesis Eq. 126 (Table 8 defaults); output: the load position (Eq. 127).
     Crane {
         /// Cable length h (m); default 1.
@@ -217,13 +205,6 @@ pub enum FeedforwardMethod {
 /// A feedforward request (the fixed contract of issue 4).
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "plant": {"kind": "linear", "mass": [[1.0, 0.0], [0.0, 1.0]], "damping": [[0.1, 0.0], [0.0, 0.1]],
-              "stiffness": [[2.0, -1.0], [-1.0, 1.0]], "input": [[1.0], [0.0]], "output": [[0.0, 1.0]]},
-    "reference": {"kind": "moves", "start": [0.0],
-                  "segments": [{"to": [0.01], "duration": 1.0, "law": "poly5"}, {"dwell": 0.5}]},
-    "alpha": 0.99, "step": 0.0001, "output_step": 0.001
-}))]
 pub struct FeedforwardRequest {
     /// The plant.
     pub plant: PlantWire,

@@ -5,9 +5,10 @@ use nalgebra::DMatrix;
 
 use super::wire::*;
 use crate::contract::{ApiError, Check, Violation};
+use crate::http::common::linear_plant_from_wire;
 use crate::http::feedforward::model_pointer;
 use crate::model::two_link_arm::TwoLinkArm;
-use crate::model::{LinearPlant, Plant};
+use crate::model::Plant;
 use crate::motion::{Law, Moves, Segment};
 use crate::mpc::Disturbance;
 use crate::mpc::{
@@ -43,10 +44,6 @@ pub struct Problem {
     pub controller_echo: MpcController,
 }
 
-fn matrix(rows: &[Vec<f64>], nrows: usize, ncols: usize) -> DMatrix<f64> {
-    DMatrix::from_fn(nrows, ncols, |i, j| rows[i][j])
-}
-
 /// Matrix as rows (for responses).
 pub fn matrix_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
     (0..m.nrows())
@@ -54,93 +51,56 @@ pub fn matrix_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// The arm's fields, written once: [`MpcArm`] over defaults, and back (the echo).
+macro_rules! arm_fields {
+    ($($f:ident),* $(,)?) => {
+        impl MpcArm {
+            /// The arm with every absent parameter taken from `d`.
+            pub(crate) fn or(&self, d: &TwoLinkArm) -> TwoLinkArm {
+                TwoLinkArm { $($f: self.$f.unwrap_or(d.$f)),* }
+            }
+        }
+        impl From<&TwoLinkArm> for MpcArm {
+            fn from(a: &TwoLinkArm) -> Self {
+                MpcArm { $($f: Some(a.$f)),* }
+            }
+        }
+    };
+}
+
+arm_fields!(
+    link1_length,
+    link2_length,
+    link1_mass,
+    link2_mass,
+    link1_inertia,
+    link2_inertia,
+    motor_inertia,
+    coupling_inertia,
+    encoder_mass,
+    bracket_mass,
+    joint_stiffness,
+    damping_11,
+    damping_12,
+    damping_21,
+    damping_22,
+    gravity,
+);
+
 fn plant_from_wire(w: &MpcPlant, c: &mut Check) -> Option<(Box<dyn Plant>, bool, MpcPlant)> {
     match w {
-        MpcPlant::TwoLinkArm { .. } => {
-            let a = w.arm()?;
-            let d = TwoLinkArm::default();
-            let pick = |v: Option<f64>, def: f64| v.unwrap_or(def);
-            let arm = TwoLinkArm {
-                link1_length: pick(a.link1_length, d.link1_length),
-                link2_length: pick(a.link2_length, d.link2_length),
-                link1_mass: pick(a.link1_mass, d.link1_mass),
-                link2_mass: pick(a.link2_mass, d.link2_mass),
-                link1_inertia: pick(a.link1_inertia, d.link1_inertia),
-                link2_inertia: pick(a.link2_inertia, d.link2_inertia),
-                motor_inertia: pick(a.motor_inertia, d.motor_inertia),
-                coupling_inertia: pick(a.coupling_inertia, d.coupling_inertia),
-                encoder_mass: pick(a.encoder_mass, d.encoder_mass),
-                bracket_mass: pick(a.bracket_mass, d.bracket_mass),
-                joint_stiffness: pick(a.joint_stiffness, d.joint_stiffness),
-                damping_11: pick(a.damping_11, d.damping_11),
-                damping_12: pick(a.damping_12, d.damping_12),
-                damping_21: pick(a.damping_21, d.damping_21),
-                damping_22: pick(a.damping_22, d.damping_22),
-                gravity: pick(a.gravity, d.gravity),
-            };
+        MpcPlant::TwoLinkArm(a) => {
+            let arm = a.or(&TwoLinkArm::default());
             if let Err(e) = arm.validate() {
                 c.fail(model_pointer(&e), e.to_string());
                 return None;
             }
-            let echo = MpcPlant::from(MpcArm {
-                link1_length: Some(arm.link1_length),
-                link2_length: Some(arm.link2_length),
-                link1_mass: Some(arm.link1_mass),
-                link2_mass: Some(arm.link2_mass),
-                link1_inertia: Some(arm.link1_inertia),
-                link2_inertia: Some(arm.link2_inertia),
-                motor_inertia: Some(arm.motor_inertia),
-                coupling_inertia: Some(arm.coupling_inertia),
-                encoder_mass: Some(arm.encoder_mass),
-                bracket_mass: Some(arm.bracket_mass),
-                joint_stiffness: Some(arm.joint_stiffness),
-                damping_11: Some(arm.damping_11),
-                damping_12: Some(arm.damping_12),
-                damping_21: Some(arm.damping_21),
-                damping_22: Some(arm.damping_22),
-                gravity: Some(arm.gravity),
-            });
+            let echo = MpcPlant::TwoLinkArm(MpcArm::from(&arm));
             let gravity = arm.gravity > 0.0;
             Some((Box::new(arm), gravity, echo))
         }
-        MpcPlant::Linear {
-            mass,
-            damping,
-            stiffness,
-            input,
-            output,
-        } => {
-            let n = mass.len();
-            if n == 0 || n > MAX_DOFS {
-                c.fail(
-                    "/plant/mass",
-                    format!("needs between 1 and {MAX_DOFS} rows"),
-                );
-                return None;
-            }
-            let m = input.first().map_or(0, |r| r.len());
-            let mut ok = c.matrix("/plant/mass", mass, n, n);
-            ok &= c.matrix("/plant/damping", damping, n, n);
-            ok &= c.matrix("/plant/stiffness", stiffness, n, n);
-            ok &= c.matrix("/plant/input", input, n, m);
-            ok &= c.matrix("/plant/output", output, m, n);
-            if !ok {
-                return None;
-            }
-            match LinearPlant::new(
-                matrix(mass, n, n),
-                matrix(damping, n, n),
-                matrix(stiffness, n, n),
-                matrix(input, n, m),
-                matrix(output, m, n),
-            ) {
-                Ok(p) => Some((Box::new(p), false, w.clone())),
-                Err(e) => {
-                    c.fail(model_pointer(&e), e.to_string());
-                    None
-                }
-            }
-        }
+        MpcPlant::Linear(l) => linear_plant_from_wire(l, MAX_DOFS, c)
+            .map(|p| (Box::new(p) as Box<dyn Plant>, false, w.clone())),
     }
 }
 

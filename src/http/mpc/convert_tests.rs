@@ -32,7 +32,7 @@ fn reference() -> MpcReference {
 #[test]
 fn defaults_are_filled_and_echoed() {
     let p = problem_from_wire(
-        &MpcPlant::from(MpcArm::default()),
+        &MpcPlant::TwoLinkArm(MpcArm::default()),
         1e-3,
         &arm_controller(),
         &reference(),
@@ -41,7 +41,7 @@ fn defaults_are_filled_and_echoed() {
     assert_eq!(p.settings.control_horizon, 1);
     assert_eq!(p.settings.move_weight, vec![50.0]);
     assert_eq!(p.controller_echo.formulation, Some(MpcFormulation::Erd));
-    let Some(a) = p.plant_echo.arm() else {
+    let MpcPlant::TwoLinkArm(a) = p.plant_echo else {
         panic!()
     };
     assert_eq!(a.link2_length, Some(0.15));
@@ -60,7 +60,7 @@ fn every_violation_is_reported() {
         max: vec![Some(-1.0)],
     });
     let err = problem_from_wire(
-        &MpcPlant::from(MpcArm {
+        &MpcPlant::TwoLinkArm(MpcArm {
             link2_length: Some(-1.0),
             ..MpcArm::default()
         }),
@@ -74,9 +74,14 @@ fn every_violation_is_reported() {
     let ptrs: Vec<&str> = v.iter().map(|v| v.pointer.as_str()).collect();
     assert!(ptrs.contains(&"/sample_time"), "{ptrs:?}");
     assert!(ptrs.contains(&"/plant/link2_length"), "{ptrs:?}");
-    let p = problem_from_wire(&MpcPlant::from(MpcArm::default()), 1e-3, &c, &reference())
-        .err()
-        .unwrap();
+    let p = problem_from_wire(
+        &MpcPlant::TwoLinkArm(MpcArm::default()),
+        1e-3,
+        &c,
+        &reference(),
+    )
+    .err()
+    .unwrap();
     let ApiError::Invalid(v) = p else { panic!() };
     let ptrs: Vec<&str> = v.iter().map(|v| v.pointer.as_str()).collect();
     for want in [

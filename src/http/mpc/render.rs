@@ -56,7 +56,7 @@ pub fn simulate_csv(r: &MpcSimulateResponse) -> String {
 /// Units of the plant's output and input, for the axis labels.
 fn units(plant: &super::wire::MpcPlant) -> (&'static str, &'static str, &'static str) {
     match plant {
-        super::wire::MpcPlant::TwoLinkArm { .. } => {
+        super::wire::MpcPlant::TwoLinkArm(_) => {
             ("tip position y (m)", "error y - r (mm)", "torque u (N m)")
         }
         _ => (
@@ -366,7 +366,7 @@ mod tests {
         MpcSimulateResponse {
             runs: vec![run],
             settings: MpcSettingsEcho {
-                plant: MpcPlant::from(MpcArm::default()),
+                plant: MpcPlant::TwoLinkArm(MpcArm::default()),
                 sample_time: 0.001,
                 controller: MpcController {
                     formulation: None,

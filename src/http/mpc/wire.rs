@@ -6,6 +6,8 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use crate::http::common::LinearPlantWire;
+
 // ---------------------------------------------------------------- request
 
 /// The plant. `two_link_arm`: the arm of thesis Chapter 2 (Table 1, Eqs. 44-48), linearised for
@@ -15,193 +17,78 @@ use utoipa::ToSchema;
 pub enum MpcPlant {
     /// Absolute link angles from the downward vertical; output: the tip's horizontal position (m).
     /// Every parameter (SI units) defaults to Table 1.
-    TwoLinkArm {
-        /// `l1` (m); default 0.16.
-        #[serde(default)]
-        link1_length: Option<f64>,
-        /// `l2` (m); default 0.15.
-        #[serde(default)]
-        #[schema(example = 0.15)]
-        link2_length: Option<f64>,
-        /// `m1` (kg); default 0.05.
-        #[serde(default)]
-        link1_mass: Option<f64>,
-        /// `m2` (kg); default 0.021.
-        #[serde(default)]
-        link2_mass: Option<f64>,
-        /// `J1` about joint A (kg m^2); default 4.27e-4.
-        #[serde(default)]
-        link1_inertia: Option<f64>,
-        /// `J2` about joint B (kg m^2); default 1.58e-4.
-        #[serde(default)]
-        link2_inertia: Option<f64>,
-        /// `J_m` (kg m^2); default 2.70e-5.
-        #[serde(default)]
-        motor_inertia: Option<f64>,
-        /// `J_d` (kg m^2); default 1.08e-5.
-        #[serde(default)]
-        coupling_inertia: Option<f64>,
-        /// `m_enc`, encoder of joint B at the end of link 1 (kg); default 0.10.
-        #[serde(default)]
-        encoder_mass: Option<f64>,
-        /// `m_b`, its bracket (kg); default 0.025.
-        #[serde(default)]
-        bracket_mass: Option<f64>,
-        /// `k_s` (N m/rad); default 0.1772.
-        #[serde(default)]
-        joint_stiffness: Option<f64>,
-        /// `d11` (N m s/rad); default 6.30e-3.
-        #[serde(default)]
-        damping_11: Option<f64>,
-        /// `d12` (N m s/rad); default 4.00e-4.
-        #[serde(default)]
-        damping_12: Option<f64>,
-        /// `d21` (N m s/rad); default 4.00e-4.
-        #[serde(default)]
-        damping_21: Option<f64>,
-        /// `d22` (N m s/rad); default 3.00e-4.
-        #[serde(default)]
-        damping_22: Option<f64>,
-        /// `g` (m/s^2); default 9.81.
-        #[serde(default)]
-        gravity: Option<f64>,
-    },
+    TwoLinkArm(MpcArm),
     /// `mass z'' + damping z' + stiffness z = input u`, `y = output z`.
-    Linear {
-        /// Mass matrix (n x n, symmetric positive definite).
-        mass: Vec<Vec<f64>>,
-        /// Damping matrix (n x n).
-        damping: Vec<Vec<f64>>,
-        /// Stiffness matrix (n x n).
-        stiffness: Vec<Vec<f64>>,
-        /// Input matrix (n x m, full column rank, 1 <= m < n).
-        input: Vec<Vec<f64>>,
-        /// Output matrix (m x n).
-        output: Vec<Vec<f64>>,
-    },
+    Linear(LinearPlantWire),
 }
 
-/// The Chapter 2 arm's parameters as given (`None`: the Table 1 default): the fields of
-/// [`MpcPlant::TwoLinkArm`] as one value.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// The Chapter 2 arm's parameters as given (`None`: the Table 1 default).
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, ToSchema, PartialEq)]
+#[serde(deny_unknown_fields)]
 pub struct MpcArm {
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `l1` (m); default 0.16.
+    #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub link1_length: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `l2` (m); default 0.15.
+    #[serde(default)]
+    #[schema(example = 0.15)]
+    #[schema(exclusive_minimum = 0)]
     pub link2_length: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `m1` (kg); default 0.05.
+    #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub link1_mass: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `m2` (kg); default 0.021.
+    #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub link2_mass: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `J1` about joint A (kg m^2); default 4.27e-4.
+    #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub link1_inertia: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `J2` about joint B (kg m^2); default 1.58e-4.
+    #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub link2_inertia: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `J_m` (kg m^2); default 2.70e-5.
+    #[serde(default)]
+    #[schema(minimum = 0)]
     pub motor_inertia: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `J_d` (kg m^2); default 1.08e-5.
+    #[serde(default)]
+    #[schema(minimum = 0)]
     pub coupling_inertia: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `m_enc`, encoder of joint B at the end of link 1 (kg); default 0.10.
+    #[serde(default)]
+    #[schema(minimum = 0)]
     pub encoder_mass: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `m_b`, its bracket (kg); default 0.025.
+    #[serde(default)]
+    #[schema(minimum = 0)]
     pub bracket_mass: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `k_s` (N m/rad); default 0.1772.
+    #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub joint_stiffness: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `d11` (N m s/rad); default 6.30e-3.
+    #[serde(default)]
+    #[schema(minimum = 0)]
     pub damping_11: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `d12` (N m s/rad); default 4.00e-4.
+    #[serde(default)]
     pub damping_12: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `d21` (N m s/rad); default 4.00e-4.
+    #[serde(default)]
     pub damping_21: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `d22` (N m s/rad); default 3.00e-4.
+    #[serde(default)]
+    #[schema(minimum = 0)]
     pub damping_22: Option<f64>,
-    /// See [`MpcPlant::TwoLinkArm`].
+    /// `g` (m/s^2); default 9.81.
+    #[serde(default)]
+    #[schema(minimum = 0)]
     pub gravity: Option<f64>,
-}
-
-impl From<MpcArm> for MpcPlant {
-    fn from(a: MpcArm) -> Self {
-        let MpcArm {
-            link1_length,
-            link2_length,
-            link1_mass,
-            link2_mass,
-            link1_inertia,
-            link2_inertia,
-            motor_inertia,
-            coupling_inertia,
-            encoder_mass,
-            bracket_mass,
-            joint_stiffness,
-            damping_11,
-            damping_12,
-            damping_21,
-            damping_22,
-            gravity,
-        } = a;
-        MpcPlant::TwoLinkArm {
-            link1_length,
-            link2_length,
-            link1_mass,
-            link2_mass,
-            link1_inertia,
-            link2_inertia,
-            motor_inertia,
-            coupling_inertia,
-            encoder_mass,
-            bracket_mass,
-            joint_stiffness,
-            damping_11,
-            damping_12,
-            damping_21,
-            damping_22,
-            gravity,
-        }
-    }
-}
-
-impl MpcPlant {
-    /// The arm's parameters, when this is the arm.
-    pub fn arm(&self) -> Option<MpcArm> {
-        match *self {
-            MpcPlant::TwoLinkArm {
-                link1_length,
-                link2_length,
-                link1_mass,
-                link2_mass,
-                link1_inertia,
-                link2_inertia,
-                motor_inertia,
-                coupling_inertia,
-                encoder_mass,
-                bracket_mass,
-                joint_stiffness,
-                damping_11,
-                damping_12,
-                damping_21,
-                damping_22,
-                gravity,
-            } => Some(MpcArm {
-                link1_length,
-                link2_length,
-                link1_mass,
-                link2_mass,
-                link1_inertia,
-                link2_inertia,
-                motor_inertia,
-                coupling_inertia,
-                encoder_mass,
-                bracket_mass,
-                joint_stiffness,
-                damping_11,
-                damping_12,
-                damping_21,
-                damping_22,
-                gravity,
-            }),
-            MpcPlant::Linear { .. } => None,
-        }
-    }
 }
 
 /// A weight: one number for every channel, or one per channel (the diagonal).
@@ -229,8 +116,10 @@ pub struct MpcBounds {
 #[serde(deny_unknown_fields)]
 pub struct MpcSoft {
     /// Linear weight (>= 0).
+    #[schema(minimum = 0)]
     pub l1: f64,
     /// Quadratic weight (> 0).
+    #[schema(exclusive_minimum = 0)]
     pub l2: f64,
 }
 
@@ -294,12 +183,14 @@ pub struct MpcController {
     pub reference_model: Option<MpcReferenceModel>,
     /// DMD truncation rank (Eq. 32); absent: the full pseudoinverse (Eq. 25).
     #[serde(default)]
+    #[schema(minimum = 1)]
     pub rank: Option<usize>,
     /// `N_p` (Table 2: 140).
-    #[schema(example = 140)]
+    #[schema(example = 140, minimum = 1, maximum = 2000)]
     pub prediction_horizon: usize,
     /// `N_c`, `1 <= N_c <= N_p`; default 1.
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 60)]
     pub control_horizon: Option<usize>,
     /// `Q` (per output); default 1.
     #[serde(default)]
@@ -343,6 +234,7 @@ pub enum MpcSegment {
         /// Target per output.
         to: Vec<f64>,
         /// Duration (s), positive.
+        #[schema(exclusive_minimum = 0)]
         duration: f64,
         /// Default `poly5`.
         #[serde(default)]
@@ -351,6 +243,7 @@ pub enum MpcSegment {
     /// Rest for `dwell` seconds.
     Dwell {
         /// Duration (s).
+        #[schema(minimum = 0)]
         dwell: f64,
     },
 }
@@ -388,6 +281,7 @@ pub struct MpcSensors {
     /// First-order low pass after the backward-difference speed (Hz); default 15 (the thesis
     /// does not give it).
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub speed_filter_cutoff: Option<f64>,
 }
 
@@ -396,6 +290,7 @@ pub struct MpcSensors {
 #[serde(deny_unknown_fields)]
 pub struct MpcActuator {
     /// Bandwidth (Hz).
+    #[schema(exclusive_minimum = 0)]
     pub bandwidth: f64,
 }
 
@@ -428,6 +323,7 @@ pub struct MpcSimulation {
     pub initial: Option<MpcInitial>,
     /// RK4 substeps per sample; default 4.
     #[serde(default)]
+    #[schema(minimum = 1, maximum = 1000)]
     pub substeps: Option<usize>,
     /// Encoders; absent or `null`: the exact state.
     #[serde(default)]
@@ -437,12 +333,14 @@ pub struct MpcSimulation {
     pub actuator: Option<MpcActuator>,
     /// Input delay (samples); default 0.
     #[serde(default)]
+    #[schema(maximum = 10000)]
     pub delay: Option<usize>,
     /// Input disturbance steps; default none.
     #[serde(default)]
     pub disturbances: Option<Vec<MpcDisturbance>>,
     /// Time simulated after the reference ends (s); default 0.
     #[serde(default)]
+    #[schema(minimum = 0)]
     pub hold: Option<f64>,
     /// Default `error`.
     #[serde(default)]
@@ -452,27 +350,11 @@ pub struct MpcSimulation {
 /// `POST /v1/mpc/simulate`.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema, PartialEq)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "plant": { "kind": "two_link_arm", "link2_length": 0.15 },
-    "sample_time": 0.001,
-    "controller": { "formulation": "erd", "reference_model": "position_velocity_acceleration",
-                    "prediction_horizon": 140, "control_horizon": 1,
-                    "output_weight": 1.0, "move_weight": 50.0,
-                    "input_bounds": { "min": [-0.4], "max": [0.4] },
-                    "move_bounds": { "min": [-0.05], "max": [0.05] },
-                    "output_bounds": { "min": [-0.012], "max": [0.012], "relative_to_reference": true,
-                                       "soft": { "l1": 1e3, "l2": 1e4 } } },
-    "reference": { "kind": "moves", "start": [-0.106],
-                   "segments": [ { "to": [0.106], "duration": 3.0, "law": "poly5" }, { "dwell": 0.5 } ] },
-    "simulation": { "initial": "static_equilibrium", "substeps": 4,
-                    "sensors": { "counts_per_revolution": [2000, 2000], "speed_filter_cutoff": 15.0 } },
-    "compare": ["ei", "erd"]
-}))]
 pub struct MpcSimulateRequest {
     /// The plant.
     pub plant: MpcPlant,
     /// Sample time (s).
-    #[schema(example = 0.001)]
+    #[schema(example = 0.001, exclusive_minimum = 0)]
     pub sample_time: f64,
     /// The controller.
     pub controller: MpcController,
@@ -483,27 +365,18 @@ pub struct MpcSimulateRequest {
     pub simulation: Option<MpcSimulation>,
     /// Formulations to run with otherwise the same request; default: `controller.formulation`.
     #[serde(default)]
+    #[schema(min_items = 1)]
     pub compare: Option<Vec<MpcFormulation>>,
 }
 
 /// `POST /v1/mpc/design`.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema, PartialEq)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "plant": { "kind": "two_link_arm" },
-    "sample_time": 0.001,
-    "controller": { "formulation": "erd", "reference_model": "position_velocity_acceleration",
-                    "prediction_horizon": 140, "control_horizon": 1,
-                    "output_weight": 1.0, "move_weight": 50.0,
-                    "input_bounds": { "min": [-0.4], "max": [0.4] } },
-    "reference": { "kind": "moves", "start": [-0.10603],
-                   "segments": [ { "to": [0.10603], "duration": 3.0 }, { "to": [-0.10603], "duration": 3.0 } ] }
-}))]
 pub struct MpcDesignRequest {
     /// The plant.
     pub plant: MpcPlant,
     /// Sample time (s).
-    #[schema(example = 0.001)]
+    #[schema(example = 0.001, exclusive_minimum = 0)]
     pub sample_time: f64,
     /// The controller.
     pub controller: MpcController,

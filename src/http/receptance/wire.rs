@@ -159,16 +159,6 @@ pub struct SpectrumWire {
 /// A design request (the fixed contract of issue 5, extended).
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "system": {"mass": [[4.7364e-3, 2.7733e-4], [2.7733e-4, 1.6855e-4]],
-               "damping": [[1.1985e-2, 4.0453e-4], [4.0453e-4, 3.0140e-4]],
-               "stiffness": [[0.44579, -0.17717], [-0.17717, 0.19352]],
-               "input": [1.0, 0.0]},
-    "delays": {"velocity": 0.04, "displacement": 0.05},
-    "poles": [{"re": -5.0, "im": 38.177}],
-    "max_sensitivity": 1.75,
-    "seed": 1
-}))]
 pub struct DesignRequest {
     /// The plant.
     pub system: SystemWire,
@@ -219,14 +209,6 @@ pub struct ImpulseResponseRequest {
 /// An analysis request: the closed loop under given gains.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "system": {"mass": [[4.7364e-3, 2.7733e-4], [2.7733e-4, 1.6855e-4]],
-               "damping": [[1.1985e-2, 4.0453e-4], [4.0453e-4, 3.0140e-4]],
-               "stiffness": [[0.44579, -0.17717], [-0.17717, 0.19352]],
-               "input": [1.0, 0.0]},
-    "delays": {"velocity": 0.04, "displacement": 0.05},
-    "gains": {"velocity": [-0.0388, -0.0071], "displacement": [0.2311, -0.3180]}
-}))]
 pub struct AnalyzeRequest {
     /// The plant.
     pub system: SystemWire,
