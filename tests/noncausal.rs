@@ -596,18 +596,7 @@ fn feeder_zero_dynamics_is_singular_at_alpha_one() {
     let plant = tiptrack::model::VibratoryFeeder::default()
         .assemble()
         .unwrap();
-    let phase = 40f64.to_radians();
-    let wave = tiptrack::motion::PeriodicWave::new(
-        vec![0.0; 3],
-        vec![5e-3; 3],
-        vec![0.0, phase, 2.0 * phase],
-        &[1.0, -1.0],
-        &[0.025, 0.005],
-        Law::Poly5,
-        6,
-        0.2,
-    )
-    .unwrap();
+    let wave = tiptrack::model::VibratoryFeeder::thesis_wave(6).unwrap();
     let err = noncausal::solve(
         &plant,
         &wave,

@@ -26,21 +26,9 @@ fn run(
     (ff, v)
 }
 
-/// The feeder's wave (Section 6.3.1): 25 ms rise from -5 mm to +5 mm, 5 ms drop, outputs 40
-/// degrees apart; zero-mean, with a lead-in from and a lead-out to rest.
+/// The feeder's wave (Section 6.3.1), [`VibratoryFeeder::thesis_wave`].
 pub(crate) fn feeder_wave(cycles: usize) -> PeriodicWave {
-    let phase = 40f64.to_radians();
-    PeriodicWave::new(
-        vec![0.0; 3],
-        vec![5e-3; 3],
-        vec![0.0, phase, 2.0 * phase],
-        &[1.0, -1.0],
-        &[0.025, 0.005],
-        Law::Poly5,
-        cycles,
-        0.2,
-    )
-    .unwrap()
+    VibratoryFeeder::thesis_wave(cycles).unwrap()
 }
 
 #[test]
@@ -256,19 +244,13 @@ fn flexible_arm_section_6_5_4_monte_carlo() {
             &Cancel::never(),
         )
         .unwrap();
-        let third = StudySettings {
+        let study =
+            |s: &StudySettings| monte_carlo(&arm, &reference, &ff, s, &Cancel::never()).unwrap();
+        let s = study(&StudySettings {
             relative_std: 0.05 / 3.0,
             ..StudySettings::thesis(200, 1)
-        };
-        let s = monte_carlo(&arm, &reference, &ff, &third, &Cancel::never()).unwrap();
-        let stated = monte_carlo(
-            &arm,
-            &reference,
-            &ff,
-            &StudySettings::thesis(200, 1),
-            &Cancel::never(),
-        )
-        .unwrap();
+        });
+        let stated = study(&StudySettings::thesis(200, 1));
         eprintln!(
             "arm {opening} deg, 200 runs, sigma 5%/3: mean {:.3} max {:.3} p50 {:.3} p90 {:.3} p99 {:.3} mm; sigma 5%: mean {:.3} max {:.3} mm; thesis {:.1} / {:.1} mm",
             s.mean_rms * 1e3, s.max_rms * 1e3, s.percentiles[0].1 * 1e3, s.percentiles[1].1 * 1e3,

@@ -11,6 +11,7 @@
 use nalgebra::DMatrix;
 
 use super::{LinearPlant, ModelError};
+use crate::motion::{Law, MotionError, PeriodicWave};
 
 /// Parameters of the feeder (SI units); [`Default`] is Section 6.3.1.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,6 +50,23 @@ impl Default for VibratoryFeeder {
 }
 
 impl VibratoryFeeder {
+    /// The feeder's reference of Section 6.3.1: per output a 25 ms poly5 rise from -5 mm to +5 mm
+    /// and a 5 ms drop, the three outputs 40 degrees apart, `cycles` periods, zero-mean with a
+    /// lead-in from and a lead-out to rest, then 0.2 s at rest. Fails only for `cycles = 0`.
+    pub fn thesis_wave(cycles: usize) -> Result<PeriodicWave, MotionError> {
+        let phase = 40f64.to_radians();
+        PeriodicWave::new(
+            vec![0.0; 3],
+            vec![5e-3; 3],
+            vec![0.0, phase, 2.0 * phase],
+            &[1.0, -1.0],
+            &[0.025, 0.005],
+            Law::Poly5,
+            cycles,
+            0.2,
+        )
+    }
+
     /// Assemble `M, C, K, B` (Eq. 119) and the output matrix (Eq. 122).
     pub fn assemble(&self) -> Result<LinearPlant, ModelError> {
         let n = 13;

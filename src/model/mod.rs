@@ -246,6 +246,22 @@ pub fn linearize(plant: &dyn Plant) -> Linearization {
     }
 }
 
+/// The first of `parameters` whose value fails `ok`, as a [`ModelError::Parameter`] saying `requirement`.
+pub(crate) fn check_parameters(
+    parameters: &[(&'static str, f64)],
+    ok: impl Fn(f64) -> bool,
+    requirement: &'static str,
+) -> Result<(), ModelError> {
+    match parameters.iter().find(|(_, value)| !ok(*value)) {
+        Some(&(name, value)) => Err(ModelError::Parameter {
+            name,
+            value,
+            requirement,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Check that `name` is square `n x n`, symmetric (relative tolerance) and, if `definite`, positive definite.
 pub(crate) fn check_symmetric(
     name: &'static str,

@@ -42,6 +42,35 @@ fn nearest(roots: &[spectrum::CharacteristicRoot], re: f64, im: f64) -> (C64, f6
         .expect("roots")
 }
 
+/// The root of `roots` nearest to `re + im j`, which must lie within `tol` of it.
+fn assert_root_near(roots: &[spectrum::CharacteristicRoot], re: f64, im: f64, tol: f64) -> C64 {
+    let (r, d) = nearest(roots, re, im);
+    assert!(d < tol, "{r} is {d:e} from {re} + {im}j (tolerance {tol})");
+    r
+}
+
+/// A stable loop (Nyquist agreeing) whose maximum sensitivity is the printed `ms` to 5e-4.
+fn assert_stable_with_ms(a: &Analysis, ms: f64) {
+    assert!(
+        (a.max_sensitivity - ms).abs() < 5e-4,
+        "Ms {} vs {ms}",
+        a.max_sensitivity
+    );
+    assert!(a.stable && a.nyquist_unstable_roots == 0);
+}
+
+/// The design of `pole` for `plant` at the thesis's delays with the maximum sensitivity `ms`.
+fn design_for(plant: &ReceptancePlant, pole: C64, ms: f64) -> Design {
+    design(
+        plant,
+        &[pole],
+        thesis_delays(),
+        &DesignSettings::new(ms),
+        &never(),
+    )
+    .unwrap()
+}
+
 fn analyze_default(plant: &ReceptancePlant, g: &Gains) -> Analysis {
     analyze(
         plant,
@@ -60,10 +89,8 @@ fn table_3_test_1_k0_assigns_the_pole_and_fails_its_ms() {
     let plant = arm();
     let pl = ReceptancePlacement::new(&plant, &[C64::new(-5.0, 38.177)], thesis_delays()).unwrap();
     let a = analyze_default(&plant, &pl.k0_gains());
-    let (r, d) = nearest(&a.roots, -2.461, 36.167);
-    assert!(d < 0.005, "{r}");
-    let (_, d) = nearest(&a.roots, -5.0, 38.177);
-    assert!(d < 1e-8);
+    assert_root_near(&a.roots, -2.461, 36.167, 0.005);
+    assert_root_near(&a.roots, -5.0, 38.177, 1e-8);
     let first = a.roots[0].value;
     assert!(
         first.im == 0.0 && (first.re + 1.99).abs() < 0.01,
@@ -83,20 +110,12 @@ fn table_3_test_1_thesis_gains_give_the_printed_roots_and_ms() {
     // (rounded) gains give -13.66 +/- 11.50j and Ms = 1.749; item 5: a real root near -12.8.
     let plant = arm();
     let a = analyze_default(&plant, &gains([-0.0388, -0.0071], [0.2311, -0.3180]));
-    let (r, d) = nearest(&a.roots, -13.66, 11.50);
-    assert!(d < 0.01, "{r}");
-    let (r, d) = nearest(&a.roots, -13.635, 11.480);
-    assert!(d < 0.04, "{r} vs the table");
-    let (r, d) = nearest(&a.roots, -5.0, 38.177);
-    assert!(d < 0.02, "{r}");
-    let (r, d) = nearest(&a.roots, -12.8, 0.0);
-    assert!(d < 0.05 && r.im == 0.0, "{r}");
-    assert!(
-        (a.max_sensitivity - 1.749).abs() < 5e-4,
-        "Ms {}",
-        a.max_sensitivity
-    );
-    assert!(a.stable && a.nyquist_unstable_roots == 0);
+    assert_root_near(&a.roots, -13.66, 11.50, 0.01);
+    assert_root_near(&a.roots, -13.635, 11.480, 0.04);
+    assert_root_near(&a.roots, -5.0, 38.177, 0.02);
+    let r = assert_root_near(&a.roots, -12.8, 0.0, 0.05);
+    assert!(r.im == 0.0, "{r}");
+    assert_stable_with_ms(&a, 1.749);
 }
 
 #[test]
@@ -105,8 +124,7 @@ fn table_4_test_2_k0_is_unstable() {
     let plant = arm();
     let pl = ReceptancePlacement::new(&plant, &[C64::new(-10.0, 20.0)], thesis_delays()).unwrap();
     let a = analyze_default(&plant, &pl.k0_gains());
-    let (_, d) = nearest(&a.roots, -10.0, 20.0);
-    assert!(d < 1e-8);
+    assert_root_near(&a.roots, -10.0, 20.0, 1e-8);
     let first = a.roots[0].value;
     assert!(
         (first.re - 1.370).abs() < 0.005 && (first.im - 45.847).abs() < 0.005,
@@ -122,18 +140,10 @@ fn table_4_test_2_thesis_gains_give_the_printed_roots_and_ms() {
     // Table 4, "Poles with k": -10 +/- 20j, -3.930 +/- 40.452j; ERRATA item 6: -3.925 +/- 40.47j, Ms 1.999.
     let plant = arm();
     let a = analyze_default(&plant, &gains([-0.0641, -0.0049], [0.0041, -0.2466]));
-    let (r, d) = nearest(&a.roots, -3.925, 40.47);
-    assert!(d < 0.01, "{r}");
-    let (r, d) = nearest(&a.roots, -3.930, 40.452);
-    assert!(d < 0.03, "{r}");
-    let (r, d) = nearest(&a.roots, -10.0, 20.0);
-    assert!(d < 0.02, "{r}");
-    assert!(
-        (a.max_sensitivity - 1.999).abs() < 5e-4,
-        "Ms {}",
-        a.max_sensitivity
-    );
-    assert!(a.stable && a.nyquist_unstable_roots == 0);
+    assert_root_near(&a.roots, -3.925, 40.47, 0.01);
+    assert_root_near(&a.roots, -3.930, 40.452, 0.03);
+    assert_root_near(&a.roots, -10.0, 20.0, 0.02);
+    assert_stable_with_ms(&a, 1.999);
 }
 
 #[test]
@@ -170,15 +180,7 @@ fn table_5_and_6_modal_parameters() {
 }
 
 fn check_design(poles: C64, ms: f64) -> Design {
-    let plant = arm();
-    let d = design(
-        &plant,
-        &[poles],
-        thesis_delays(),
-        &DesignSettings::new(ms),
-        &never(),
-    )
-    .unwrap();
+    let d = design_for(&arm(), poles, ms);
     assert_eq!(
         d.status,
         DesignStatus::Met,
@@ -193,8 +195,7 @@ fn check_design(poles: C64, ms: f64) -> Design {
         "{:?}",
         d.assigned_residuals
     );
-    let (_, dist) = nearest(&d.analysis.roots, poles.re, poles.im);
-    assert!(dist < 1e-8);
+    assert_root_near(&d.analysis.roots, poles.re, poles.im, 1e-8);
     d
 }
 
@@ -226,37 +227,14 @@ fn test_2_design_meets_ms_2() {
 #[test]
 fn designs_are_reproducible_from_the_seed() {
     let plant = arm();
-    let s = DesignSettings::new(1.75);
-    let a = design(
-        &plant,
-        &[C64::new(-5.0, 38.177)],
-        thesis_delays(),
-        &s,
-        &never(),
-    )
-    .unwrap();
-    let b = design(
-        &plant,
-        &[C64::new(-5.0, 38.177)],
-        thesis_delays(),
-        &s,
-        &never(),
-    )
-    .unwrap();
+    let a = design_for(&plant, C64::new(-5.0, 38.177), 1.75);
+    let b = design_for(&plant, C64::new(-5.0, 38.177), 1.75);
     assert_eq!(a.gains, b.gains);
 }
 
 #[test]
 fn an_unreachable_ms_is_not_met_with_the_best_found() {
-    let plant = arm();
-    let d = design(
-        &plant,
-        &[C64::new(-5.0, 38.177)],
-        thesis_delays(),
-        &DesignSettings::new(1.01),
-        &never(),
-    )
-    .unwrap();
+    let d = design_for(&arm(), C64::new(-5.0, 38.177), 1.01);
     assert_eq!(d.status, DesignStatus::NotMet);
     assert_eq!(d.reason, Some(NotMetReason::MaxSensitivityExceeded));
     assert!(d.analysis.stable && d.analysis.max_sensitivity > 1.01);
@@ -267,14 +245,7 @@ fn an_unreachable_ms_is_not_met_with_the_best_found() {
 fn table_1_as_printed_is_designed_too() {
     // ERRATA item 1: Table 1 with Eqs. 45-48 is another valid test system.
     let plant = ReceptancePlant::second_order(table1_arm()).unwrap();
-    let d = design(
-        &plant,
-        &[C64::new(-5.0, 39.434)],
-        thesis_delays(),
-        &DesignSettings::new(1.75),
-        &never(),
-    )
-    .unwrap();
+    let d = design_for(&plant, C64::new(-5.0, 39.434), 1.75);
     assert_eq!(d.status, DesignStatus::Met, "{:?}", d.reason);
 }
 

@@ -96,21 +96,9 @@ impl SecondOrderSystem {
         Ok(SecondOrderSystem { system })
     }
 
-    /// The validated system (shared with [`crate::model::LinearPlant`]).
+    /// The validated system (shared with [`crate::model::LinearPlant`]): `M`, `C`, `K` through it.
     pub fn system(&self) -> &SecondOrder {
         &self.system
-    }
-    /// The mass matrix.
-    pub fn mass(&self) -> &DMatrix<f64> {
-        self.system.mass()
-    }
-    /// The damping matrix.
-    pub fn damping(&self) -> &DMatrix<f64> {
-        self.system.damping()
-    }
-    /// The stiffness matrix.
-    pub fn stiffness(&self) -> &DMatrix<f64> {
-        self.system.stiffness()
     }
     /// The input column B.
     pub fn input(&self) -> DVector<f64> {
@@ -504,8 +492,9 @@ pub(crate) mod tests {
         let plant = ReceptancePlant::second_order(sys.clone()).unwrap();
         let s = C64::new(-0.3, 12.0);
         let r = plant.receptance(s).unwrap();
+        let m = sys.system();
         let z = DMatrix::from_fn(2, 2, |i, j| {
-            s * s * sys.mass()[(i, j)] + s * sys.damping()[(i, j)] + sys.stiffness()[(i, j)]
+            s * s * m.mass()[(i, j)] + s * m.damping()[(i, j)] + m.stiffness()[(i, j)]
         });
         let back = z * &r;
         assert!((back[0] - 1.0).norm() < 1e-12 && back[1].norm() < 1e-12);

@@ -450,12 +450,18 @@ mod tests {
     use rand::rngs::StdRng;
     use rand::{Rng, SeedableRng};
 
+    /// The arm of ERRATA item 1 with the thesis's delays and its robust gains of Table 3.
+    fn thesis_loop() -> (ReceptancePlant, Delays, Gains) {
+        (
+            ReceptancePlant::second_order(errata_arm()).unwrap(),
+            Delays::new(0.04, 0.05).unwrap(),
+            Gains::from_stacked(&DVector::from_vec(vec![-0.0388, -0.0071, 0.2311, -0.3180])),
+        )
+    }
+
     #[test]
     fn precomputed_loop_gain_equals_direct_evaluation() {
-        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
-        let delays = Delays::new(0.04, 0.05).unwrap();
-        let gains =
-            Gains::from_stacked(&DVector::from_vec(vec![-0.0388, -0.0071, 0.2311, -0.3180]));
+        let (plant, delays, gains) = thesis_loop();
         let grid = FrequencyGrid {
             min_frequency: 0.0,
             max_frequency: 400.0,
@@ -620,10 +626,7 @@ mod tests {
         let jump = [C64::new(-0.5, 0.0), C64::new(-1.5, 0.01)];
         assert!(crossing_half_turns(&jump).1);
         // The thesis's loop with its robust gains, on the default design grid: no doubt.
-        let plant = ReceptancePlant::second_order(errata_arm()).unwrap();
-        let delays = Delays::new(0.04, 0.05).unwrap();
-        let gains =
-            Gains::from_stacked(&DVector::from_vec(vec![-0.0388, -0.0071, 0.2311, -0.3180]));
+        let (plant, delays, gains) = thesis_loop();
         let grid = FrequencyGrid {
             min_frequency: 0.0,
             max_frequency: 4000.0,
