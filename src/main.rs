@@ -370,11 +370,8 @@ fn run(args: &[String]) -> ExitCode {
     drop(bar);
     match result {
         Ok(rendered) => {
-            if let Some(v) = rendered.verdict.as_ref().filter(|v| !v.within_limits) {
-                eprintln!(
-                    "tiptrack: warning: the result misses its limits ({}); --strict refuses it",
-                    v.violations.join(", ")
-                );
+            if let Some(v) = &rendered.verdict {
+                warn(v);
             }
             let text = rendered.body;
             let written = match &output {
@@ -398,6 +395,29 @@ fn run(args: &[String]) -> ExitCode {
             );
             ExitCode::from(if problem.status < 500 { 2 } else { 1 })
         }
+    }
+}
+
+/// The verdict's warnings on standard error, one line each (`warning: ...`), so that standard
+/// output stays the result alone: a result that misses its limits, then every warning of the
+/// response (`settings.warnings`: aliasing at the output step, ...).
+fn warn(v: &tiptrack::contract::Verdict) {
+    let one_line = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
+    let mut err = std::io::stderr().lock();
+    if !v.within_limits {
+        let what = if v.violation_details.is_empty() {
+            v.violations.join(", ")
+        } else {
+            v.violation_details.join("; ")
+        };
+        let _ = writeln!(
+            err,
+            "warning: the result misses its limits: {}; --strict refuses it",
+            one_line(&what)
+        );
+    }
+    for w in &v.warnings {
+        let _ = writeln!(err, "warning: {}", one_line(w));
     }
 }
 

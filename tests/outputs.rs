@@ -498,3 +498,188 @@ async fn a_metric_has_one_type_across_endpoints() {
     assert!(seen.len() > 20, "{}", seen.len());
     assert!(clashes.is_empty(), "{}", clashes.join("\n"));
 }
+
+const FEEDFORWARD: &str = "/v1/feedforward";
+
+/// The verdict headers of a response, as (within limits, max tracking error, violations,
+/// warnings).
+fn verdict(r: &Reply) -> (String, Option<f64>, Option<String>, Option<String>) {
+    let h = |name: &str| r.headers.get(name).map(|v| v.to_str().unwrap().to_string());
+    (
+        h("tiptrack-within-limits").unwrap_or_default(),
+        h("tiptrack-max-tracking-error").map(|v| v.parse().unwrap()),
+        h("tiptrack-violations"),
+        h("tiptrack-warnings"),
+    )
+}
+
+/// Issue 11: `/v1/feedforward` carries the verdict in headers for JSON, CSV and SVG, and
+/// `strict=true` refuses a result that misses `limits` (tracking error, forces per input), the
+/// limits checked against the response's own series.
+#[tokio::test]
+async fn feedforward_verdict_travels_in_headers_and_strict_refuses_a_miss() {
+    let body = example("feedforward-contract.json");
+    let r = post(FEEDFORWARD, &body).await;
+    assert_eq!(r.status, StatusCode::OK);
+    let d = r.json();
+    let measured = f(&d["metrics"]["max_tracking_error"]);
+    let (within, error, violations, _) = verdict(&r);
+    assert_eq!(within, "true");
+    assert_eq!(error, Some(measured));
+    assert_eq!(violations, None);
+    assert_eq!(d["metrics"]["within_limits"], true);
+    // The peak force, from the returned series.
+    let peak = series(&d["forces"][0])
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(peak > 0.0);
+
+    // A bound below what the verification measured: missed, in every format.
+    let mut tight = body.clone();
+    tight["limits"] = json!({"max_tracking_error": 0.5 * measured, "max_force": [0.9 * peak]});
+    for format in ["json", "csv", "svg"] {
+        let r = post(&format!("{FEEDFORWARD}?format={format}"), &tight).await;
+        assert_eq!(r.status, StatusCode::OK, "{format}");
+        let (within, error, violations, _) = verdict(&r);
+        assert_eq!(within, "false", "{format}");
+        assert_eq!(error, Some(measured), "{format}");
+        assert_eq!(
+            violations.as_deref(),
+            Some("max_tracking_error, max_force"),
+            "{format}"
+        );
+    }
+    let d = post(FEEDFORWARD, &tight).await.json();
+    assert_eq!(d["metrics"]["within_limits"], false);
+    assert_eq!(
+        d["metrics"]["violated_limits"],
+        json!(["max_tracking_error", "max_force"])
+    );
+    let r = post(&format!("{FEEDFORWARD}?format=csv&strict=true"), &tight).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(
+        r.json()["type"].as_str().unwrap().rsplit('/').next(),
+        Some("outside-limits")
+    );
+    assert_eq!(
+        r.pointers(),
+        ["/limits/max_tracking_error", "/limits/max_force"]
+    );
+
+    // Bounds above: met, and strict answers as without it.
+    let mut loose = body.clone();
+    loose["limits"] = json!({"max_tracking_error": 2.0 * measured, "max_force": [1.1 * peak]});
+    let r = post(&format!("{FEEDFORWARD}?format=csv&strict=true"), &loose).await;
+    assert_eq!(r.status, StatusCode::OK);
+    assert_eq!(verdict(&r).0, "true");
+
+    // Bad limits point at themselves: one bound per input, positive.
+    let mut bad = body.clone();
+    bad["limits"] = json!({"max_tracking_error": 0.0, "max_force": [1.0, -1.0]});
+    assert_eq!(
+        post(FEEDFORWARD, &bad).await.pointers(),
+        [
+            "/limits/max_tracking_error",
+            "/limits/max_force",
+            "/limits/max_force/1"
+        ]
+    );
+}
+
+/// Issue 11: an internal-dynamics pole of the feedforward above the Nyquist frequency of
+/// `output_step` warns in `settings.warnings` and `Tiptrack-Warnings`, as the crane plan does;
+/// at an `output_step` whose Nyquist frequency lies above every pole, nothing is said.
+#[tokio::test]
+async fn feedforward_poles_above_nyquist_warn() {
+    let body = example("feedforward-arm-30deg.json");
+    let r = post(FEEDFORWARD, &body).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    let d = r.json();
+    let fastest = d["internal_dynamics_poles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| f(&p["re"]).hypot(f(&p["im"])))
+        .fold(0.0, f64::max);
+    let output_step = f(&d["settings"]["output_step"]);
+    let nyquist = std::f64::consts::PI / output_step;
+    assert!(fastest > nyquist, "{fastest} {nyquist}");
+    let w = d["settings"]["warnings"].as_array().unwrap();
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(w[0]
+        .as_str()
+        .unwrap()
+        .contains(&format!("{nyquist:.1} rad/s")));
+    assert!(verdict(&r).3.unwrap().starts_with("aliasing"));
+    // Within its limits all the same: a warning does not fail them.
+    assert_eq!(verdict(&r).0, "true");
+
+    let mut fine = body.clone();
+    fine["output_step"] = fine["step"].clone();
+    let r = post(FEEDFORWARD, &fine).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    let d = r.json();
+    let nyquist = std::f64::consts::PI / f(&d["settings"]["output_step"]);
+    assert!(fastest < nyquist);
+    assert!(d["settings"]["warnings"].as_array().unwrap().is_empty());
+    assert_eq!(verdict(&r).3, None);
+}
+
+/// Issue 11: the shaped command reaches the controller every `output_step`: a design mode above
+/// the Nyquist frequency, or impulses less than one cycle apart (the ZV's half period, the MZV's
+/// 3/8 period, read from `settings.impulses`), warn in `settings.warnings` and the headers.
+#[tokio::test]
+async fn shaped_command_warns_when_the_cycle_cannot_resolve_it() {
+    let base = example("crane-shape-zv-test1-circle-8s.json");
+    let output_step = f(&base["output_step"]);
+    let nyquist = std::f64::consts::PI / output_step;
+    // (kind, design frequency in Hz, expected: above Nyquist, impulses closer than a cycle)
+    for (kind, hz, above, close) in [
+        ("zv", None, false, false),
+        ("zv", Some(25.0), false, false),
+        ("zv", Some(40.0), true, true),
+        ("mzv", Some(25.0), false, true),
+    ] {
+        let mut body = base.clone();
+        body["shaper"] = json!({"kind": kind});
+        if let Some(hz) = hz {
+            body["shaper"]["frequency_hz"] = json!(hz);
+        }
+        let r = post("/v1/crane/shape", &body).await;
+        assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+        let d = r.json();
+        let s = &d["settings"];
+        // Independent of the service's rule: the design frequency and the impulse times.
+        let w = 2.0 * std::f64::consts::PI * f(&s["frequency_hz"]);
+        assert_eq!(w > nyquist, above, "{kind} {hz:?}: {w}");
+        let times: Vec<f64> = s["impulses"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| f(&i["time"]))
+            .collect();
+        let gap = times
+            .windows(2)
+            .map(|p| p[1] - p[0])
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(gap < output_step, close, "{kind} {hz:?}: {times:?}");
+        let warnings: Vec<&str> = s["warnings"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| w.as_str().unwrap())
+            .collect();
+        assert_eq!(
+            warnings.len(),
+            usize::from(above) + usize::from(close),
+            "{kind} {hz:?}: {warnings:?}"
+        );
+        assert_eq!(
+            warnings.iter().any(|w| w.contains("above the Nyquist")),
+            above
+        );
+        assert_eq!(warnings.iter().any(|w| w.contains("apart")), close);
+        let header = verdict(&r).3;
+        assert_eq!(header.is_some(), above || close, "{header:?}");
+    }
+}

@@ -279,6 +279,11 @@ fn documented(mut doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
             continue;
         };
         op.operation_id = Some(id);
+        if VERDICT_ENDPOINTS.contains(&endpoint) {
+            if let Some(RefOr::T(ok)) = op.responses.responses.get_mut("200") {
+                ok.headers.extend(verdict_header_docs());
+            }
+        }
         let Some(RefOr::T(body)) = op.request_body.as_mut() else {
             continue;
         };
@@ -598,6 +603,34 @@ pub fn verdict_headers(headers: &mut HeaderMap, v: &contract::Verdict) {
             .collect();
         put(WARNINGS, ascii.join("; "));
     }
+}
+
+/// The endpoints whose responses carry the verdict headers (their [`Endpoint::verdict`]), for
+/// the OpenAPI document.
+pub const VERDICT_ENDPOINTS: &[&str] = &["crane/plan", "crane/shape", "feedforward"];
+
+/// The verdict headers as the OpenAPI document describes them on a 200 answer.
+fn verdict_header_docs() -> Vec<(
+    String,
+    utoipa::openapi::RefOr<utoipa::openapi::header::Header>,
+)> {
+    use utoipa::openapi::header::HeaderBuilder;
+    [
+        (WITHIN_LIMITS, "`true` or `false`: whether the verified result meets every limit of the request (`metrics.within_limits`)"),
+        (MAX_TRACKING_ERROR, "The largest tracking error the verification measured (`metrics.max_tracking_error`; m, or the outputs' units for feedforward)"),
+        (VIOLATIONS, "The limits missed, comma-separated field names of `limits`; absent when none"),
+        (WARNINGS, "Warnings that do not fail the limits (`settings.warnings`: aliasing at the output step), `; `-separated; absent when none"),
+    ]
+    .into_iter()
+    .map(|(name, text)| {
+        let display = name
+            .split('-')
+            .map(|w| w[..1].to_ascii_uppercase() + &w[1..])
+            .collect::<Vec<_>>()
+            .join("-");
+        (display, utoipa::openapi::RefOr::T(HeaderBuilder::new().description(Some(text)).build()))
+    })
+    .collect()
 }
 
 /// Verdict header: `true` or `false`.

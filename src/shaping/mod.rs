@@ -52,11 +52,13 @@
 mod crane;
 #[cfg(test)]
 mod properties;
+mod sampling;
 mod sensitivity;
 mod shaped;
 mod shaper;
 
 pub use crane::shaped_plan;
+pub use sampling::sampling_warnings;
 pub use sensitivity::{residual_vibration, sensitivity_curve, SensitivityCurve};
 pub use shaped::ShapedReference;
 pub use shaper::{

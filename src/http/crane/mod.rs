@@ -202,6 +202,12 @@ fn shape_response(
             verification_step: grid.verification_step(),
             reconstruction: RECONSTRUCTION.into(),
             end_time: grid.end_time,
+            warnings: crate::shaping::sampling_warnings(
+                &design.shaper,
+                &design.mode,
+                &crate::shaping::Mode::new(crane.natural_frequency(), crane.damping_ratio()),
+                grid.output_step,
+            ),
         },
         metrics: s.metrics,
         metrics_at_step: s.metrics_at_step,
@@ -260,7 +266,7 @@ impl Endpoint for ShapeEndpoint {
     }
 
     fn verdict(r: &ShapeResponse) -> Option<Verdict> {
-        Some(render::verdict(&r.metrics, &[]))
+        Some(render::verdict(&r.metrics, &r.settings.warnings))
     }
 
     fn svg(r: &ShapeResponse) -> Option<String> {

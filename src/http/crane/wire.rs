@@ -491,6 +491,10 @@ pub struct ShapeSettings {
     pub reconstruction: String,
     /// End of the returned series (s).
     pub end_time: f64,
+    /// Warnings that do not fail the limits (also in the `Tiptrack-Warnings` header): the design
+    /// mode or the load's pendulum mode above the Nyquist frequency of `output_step`, or impulses
+    /// less than one `output_step` apart.
+    pub warnings: Vec<String>,
 }
 
 /// A shaped benchmark: the crane/plan response shape, so that both compare field by field.

@@ -20,7 +20,7 @@ use convert::{
 
 use super::{compute, AppState, FormatQuery, Problem};
 use crate::cancel::Cancel;
-use crate::contract::{ApiError, Budget, Check, CsvOptions, Endpoint};
+use crate::contract::{ApiError, Budget, Check, CsvOptions, Endpoint, Verdict};
 use crate::http::common::ComplexWire;
 use crate::inversion::noncausal::{self, NoncausalError, NoncausalSettings};
 use crate::inversion::robustness::{monte_carlo, verification_refinement, Study};
@@ -59,7 +59,82 @@ fn settings_wire(
         post_actuation: None,
         tail_tolerance: None,
         preview: None,
+        warnings: aliasing_warning(&ff.poles, ff.output_step)
+            .into_iter()
+            .collect(),
     }
+}
+
+/// A warning when the fastest internal-dynamics pole lies above the Nyquist frequency of
+/// `output_step` (as the crane planner's, docs/errata.md item 23): the verification drives the
+/// plant with the force at every `step`, but a controller receives the points at `output_step`,
+/// which alias that oscillation.
+fn aliasing_warning(poles: &[nalgebra::Complex<f64>], output_step: f64) -> Option<String> {
+    let fastest = poles.iter().map(|p| p.norm()).fold(0.0, f64::max);
+    let nyquist = crate::planning::nyquist_frequency(output_step);
+    (fastest > nyquist).then(|| {
+        format!(
+            "aliasing: the fastest internal-dynamics pole ({fastest:.1} rad/s) lies above the Nyquist frequency of output_step ({nyquist:.1} rad/s at {output_step} s); the forces sampled at output_step alias it, and the verification, which applies the force at every step, does not see what a controller executes from the points (a smaller output_step or alpha avoids it)"
+        )
+    })
+}
+
+/// Validate `limits` (`/limits`) for a plant with `inputs` inputs (unknown: the count is not
+/// checked).
+fn limits_from_wire(
+    w: Option<&FeedforwardLimits>,
+    inputs: Option<usize>,
+    c: &mut Check,
+) -> FeedforwardLimits {
+    let Some(w) = w else {
+        return FeedforwardLimits::default();
+    };
+    if let Some(e) = w.max_tracking_error {
+        c.positive("/limits/max_tracking_error", e);
+    }
+    if let Some(f) = &w.max_force {
+        if let Some(n) = inputs.filter(|&n| n != f.len()) {
+            c.fail(
+                "/limits/max_force",
+                format!("needs one bound per input: {n}, not {}", f.len()),
+            );
+        }
+        for (i, &v) in f.iter().enumerate() {
+            c.positive(&format!("/limits/max_force/{i}"), v);
+        }
+    }
+    w.clone()
+}
+
+/// Check `metrics` and `forces` against `limits` (`metrics.within_limits` and the reasons).
+fn check_limits(metrics: &mut FeedforwardMetrics, forces: &[Vec<f64>], limits: &FeedforwardLimits) {
+    let mut missed: Vec<(&str, String)> = Vec::new();
+    if let Some(lim) = limits.max_tracking_error {
+        let e = metrics.max_tracking_error;
+        if !(e <= lim) {
+            missed.push((
+                "max_tracking_error",
+                format!("max tracking error {e:.4e} exceeds {lim:.4e}"),
+            ));
+        }
+    }
+    if let Some(bounds) = &limits.max_force {
+        let over: Vec<String> = forces
+            .iter()
+            .zip(bounds)
+            .enumerate()
+            .filter_map(|(i, (u, &b))| {
+                let peak = u.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+                (!(peak <= b)).then(|| format!("input {i}: peak |u| {peak:.4e} exceeds {b:.4e}"))
+            })
+            .collect();
+        if !over.is_empty() {
+            missed.push(("max_force", over.join(", ")));
+        }
+    }
+    metrics.within_limits = missed.is_empty();
+    metrics.violated_limits = missed.iter().map(|(n, _)| n.to_string()).collect();
+    metrics.limit_violations = missed.into_iter().map(|(_, d)| d).collect();
 }
 
 fn rows(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
@@ -121,6 +196,9 @@ fn response(
             residual_per_output: v.residual,
             max_contour_error: v.contour.map(|c| c.max),
             rms_contour_error: v.contour.map(|c| c.rms),
+            within_limits: true,
+            limit_violations: Vec::new(),
+            violated_limits: Vec::new(),
         },
         original: plant.as_linear().map(|_| ff.original.clone()),
         t: ff.t,
@@ -303,6 +381,11 @@ impl Endpoint for FeedforwardEndpoint {
         );
         let method = req.method.unwrap_or_default();
         let nc_settings = noncausal_from_wire(&req, v.as_ref(), &mut c);
+        let limits = limits_from_wire(
+            req.limits.as_ref(),
+            v.as_ref().map(|v| v.plant.inputs()),
+            &mut c,
+        );
         c.finish()?;
         let v = v.ok_or_else(|| ApiError::Internal("validation passed without a result".into()))?;
         let cancel = budget.cancel();
@@ -314,7 +397,7 @@ impl Endpoint for FeedforwardEndpoint {
         };
         let run = |m: FeedforwardMethod, (a, b): (f64, f64)| -> Result<_, ApiError> {
             let cancel = cancel.stage(a, b);
-            match m {
+            let mut r = match m {
                 FeedforwardMethod::Causal => {
                     let mut r = causal(&v, budget, &cancel)?;
                     if explicit {
@@ -322,15 +405,17 @@ impl Endpoint for FeedforwardEndpoint {
                         r.settings.pre_actuation = Some(0.0);
                         r.settings.post_actuation = Some(0.0);
                     }
-                    Ok(r)
+                    r
                 }
                 FeedforwardMethod::Noncausal => {
                     let s = nc_settings
                         .as_ref()
                         .ok_or_else(|| ApiError::Internal("noncausal settings missing".into()))?;
-                    noncausal(&v, s, budget, &cancel)
+                    noncausal(&v, s, budget, &cancel)?
                 }
-            }
+            };
+            check_limits(&mut r.metrics, &r.forces, &limits);
+            Ok(r)
         };
         let mut r = run(method, first)?;
         if req.compare {
@@ -354,6 +439,16 @@ impl Endpoint for FeedforwardEndpoint {
 
     fn csv_with(r: &FeedforwardResponse, options: &CsvOptions) -> Option<String> {
         Some(render::feedforward_csv(r, options))
+    }
+
+    fn verdict(r: &FeedforwardResponse) -> Option<Verdict> {
+        Some(Verdict {
+            within_limits: r.metrics.within_limits,
+            max_tracking_error: Some(r.metrics.max_tracking_error),
+            violations: r.metrics.violated_limits.clone(),
+            violation_details: r.metrics.limit_violations.clone(),
+            warnings: r.settings.warnings.clone(),
+        })
     }
 
     fn svg(r: &FeedforwardResponse) -> Option<String> {

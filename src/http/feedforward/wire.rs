@@ -269,6 +269,26 @@ pub struct FeedforwardRequest {
     /// Also compute the other method and return both side by side in `comparison`; default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub compare: bool,
+    /// Limits the verified result must meet (`metrics.within_limits`, the `Tiptrack-*` headers,
+    /// `strict`); default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<FeedforwardLimits>,
+}
+
+/// Limits of a feedforward, checked on its verification: the tracking error the open-loop
+/// simulation measured and the forces a controller would send.
+#[derive(Debug, Clone, Default, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"max_tracking_error": 0.001, "max_force": [50.0]}))]
+pub struct FeedforwardLimits {
+    /// Largest `|y - y_des|` over the outputs and the trajectory (`metrics.max_tracking_error`),
+    /// in the outputs' units (m or rad).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0)]
+    pub max_tracking_error: Option<f64>,
+    /// Largest `|u_i|` of each input over the returned series, one bound per input (N or N m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_force: Option<Vec<f64>>,
 }
 
 /// The Monte Carlo study of Section 6.5.4.
@@ -379,6 +399,9 @@ pub struct FeedforwardSettings {
     /// Preview used (s) (noncausal, when given).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub preview: Option<f64>,
+    /// Warnings that do not fail the limits (also in the `Tiptrack-Warnings` header): an
+    /// internal-dynamics pole above the Nyquist frequency of `output_step`.
+    pub warnings: Vec<String>,
 }
 
 /// Coordinate partitioning (Eqs. 102-108).
@@ -412,6 +435,13 @@ pub struct FeedforwardMetrics {
     pub max_contour_error: Option<f64>,
     /// RMS distance to the reference path (two outputs only) (m).
     pub rms_contour_error: Option<f64>,
+    /// Whether the result meets every limit of the request's `limits` (true without limits).
+    pub within_limits: bool,
+    /// What each missed limit is, in words.
+    pub limit_violations: Vec<String>,
+    /// The fields of `limits` that are missed (`max_tracking_error`, `max_force`), in the order
+    /// of `limit_violations`.
+    pub violated_limits: Vec<String>,
 }
 
 /// A zero of the plant (a pole of the zero dynamics at `alpha` = 1).
