@@ -219,11 +219,13 @@ fn outside_inside(r: &Range, current: Option<&Value>) -> (Value, Value) {
     }
 }
 
-fn names_the_field(r: &Reply, pointer: &str) -> bool {
+/// Whether `r` is a 422 at `pointer` (or, with `below`, at one of its entries: a wrong length
+/// of a fixed-size array is reported where the parser stopped).
+fn names_the_field(r: &Reply, pointer: &str, below: bool) -> bool {
     r.status == StatusCode::UNPROCESSABLE_ENTITY
         && r.pointers()
             .iter()
-            .any(|p| p == pointer || p.starts_with(&format!("{pointer}/")))
+            .any(|p| p == pointer || below && p.starts_with(&format!("{pointer}/")))
 }
 
 /// Ranges whose "just inside" the endpoint refuses for a reason the schema cannot state.
@@ -267,7 +269,7 @@ async fn try_ranges(doc: &Value, path: &str, bases: &[(&str, Value)]) -> BTreeSe
                 async move { send_to(app, "POST", path, body.to_string(), None).await }
             };
             let o = send(with(base, &r.pointer, outside.clone())).await;
-            if !names_the_field(&o, &r.pointer) {
+            if !names_the_field(&o, &r.pointer, true) {
                 failures.push(format!(
                     "{name}: {} {} {}: outside value {outside} answered {} {}",
                     r.pointer, r.keyword, r.bound, o.status, o.body
@@ -275,7 +277,7 @@ async fn try_ranges(doc: &Value, path: &str, bases: &[(&str, Value)]) -> BTreeSe
             }
             let i = send(with(base, &r.pointer, inside.clone())).await;
             if i.status.is_server_error() && i.status != StatusCode::SERVICE_UNAVAILABLE
-                || (!known_tighter(path, &r) && names_the_field(&i, &r.pointer))
+                || (!known_tighter(path, &r) && names_the_field(&i, &r.pointer, false))
             {
                 failures.push(format!(
                     "{name}: {} {} {}: inside value {inside} answered {} {}",
@@ -363,7 +365,8 @@ async fn mpc_schemas_state_the_ranges_validation_enforces() {
 async fn cspr_schema_states_the_ranges_validation_enforces() {
     let doc = document();
     let mut full = example("cspr-simulate-test3-spiral.json");
-    full["robot"] = json!({"frame_height": 1.95});
+    full["robot"] = json!({"frame_height": 1.95,
+        "anchors": [[-0.89, 0.845, 0.0], [0.89, 0.845, 0.0], [0.0, -0.845, 0.0]]});
     full["controller"]["motor_envelope"] =
         json!({"peak_torque": 8.0, "base_speed": 100.0, "max_speed": 300.0});
     full["controller"]["formulation"] = json!("erd");

@@ -51,23 +51,23 @@ macro_rules! post_endpoint {
     };
 }
 
-pub mod common;
+pub(crate) mod common;
 pub mod crane;
-pub mod cspr;
+pub(crate) mod cspr;
 pub mod csv;
 pub mod feedforward;
 pub mod jobs;
 pub mod metrics;
-pub mod middleware;
-pub mod mpc;
+pub(crate) mod middleware;
+pub(crate) mod mpc;
 mod openapi;
 pub mod playground;
 mod problem;
-pub mod receptance;
+pub(crate) mod receptance;
 mod running;
 mod server;
-pub mod shapers;
-pub mod studies;
+pub(crate) mod shapers;
+pub(crate) mod studies;
 
 #[cfg(test)]
 mod openapi_tests;

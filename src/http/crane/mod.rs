@@ -65,6 +65,24 @@ fn plan_inputs(req: &PlanRequest) -> Result<PlanInputs, ApiError> {
     )
 }
 
+impl CompareRequest {
+    /// The plan of the comparison as a plan request.
+    fn plan(&self) -> PlanRequest {
+        PlanRequest {
+            crane: self.crane.clone(),
+            path: self.path.clone(),
+            timing: self.timing.clone(),
+            beta: self.beta,
+            step: self.step,
+            output_step: self.output_step,
+            limits: self.limits,
+            rk4_margin: self.rk4_margin,
+            verification_substeps: self.verification_substeps,
+            nyquist_fraction: self.nyquist_fraction,
+        }
+    }
+}
+
 /// The validated inputs of a shape request.
 fn shape_inputs(req: &ShapeRequest) -> Result<ShapeInputs, ApiError> {
     convert::shape_inputs(
@@ -265,18 +283,7 @@ impl Endpoint for CompareEndpoint {
     type Response = CompareResponse;
 
     fn validate(req: &CompareRequest) -> Vec<Violation> {
-        let mut v = violations_of(convert::plan_inputs(
-            &req.crane,
-            &req.path,
-            &req.timing,
-            req.beta,
-            req.step,
-            req.output_step,
-            req.limits,
-            req.rk4_margin,
-            req.verification_substeps,
-            req.nyquist_fraction,
-        ));
+        let mut v = violations_of(plan_inputs(&req.plan()));
         let mut c = crate::contract::Check::new();
         if let Some(crane) = convert::crane_from_wire(&req.crane, "/crane", &mut c) {
             for (i, s) in req.shapers.iter().flatten().enumerate().take(MAX_COMPARED) {
@@ -338,18 +345,7 @@ impl Endpoint for CompareEndpoint {
             )?;
         }
 
-        let inputs = convert::plan_inputs(
-            &req.crane,
-            &req.path,
-            &req.timing,
-            req.beta,
-            req.step,
-            req.output_step,
-            req.limits,
-            req.rk4_margin,
-            req.verification_substeps,
-            req.nyquist_fraction,
-        )?;
+        let inputs = plan_inputs(&req.plan())?;
         // Progress: each method's slice in proportion to its admitted work (above).
         let weights: Vec<f64> = std::iter::once(12.0 + 2.0 * substeps)
             .chain(specs.iter().map(|_| 1.0 + 2.0 * substeps))

@@ -88,7 +88,7 @@ fn robot_from_wire(w: &CsprRobotWire, cables: &CsprCablesWire, c: &mut Check) ->
     );
     r.motor_friction = w.motor_friction.unwrap_or(d.motor_friction);
     c.non_negative("/robot/motor_friction", r.motor_friction);
-    r.cable_density = cables.density.unwrap_or(0.0);
+    r.cable_density = cables.density.unwrap_or(d.cable_density);
     c.non_negative("/cables/density", r.cable_density);
     r.cable_damping = cables.damping.unwrap_or(d.cable_damping);
     c.non_negative("/cables/damping", r.cable_damping);

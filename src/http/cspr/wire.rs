@@ -20,6 +20,7 @@ pub struct CsprRobotWire {
     #[schema(exclusive_minimum = 0)]
     pub frame_height: Option<f64>,
     /// Cable exit points (m); default `[-l/2, w/2, 0]`, `[l/2, w/2, 0]`, `[0, -w/2, 0]`.
+    #[schema(min_items = 3, max_items = 3)]
     pub anchors: Option<[[f64; 3]; 3]>,
     /// End-effector mass (kg); default 10.
     #[schema(exclusive_minimum = 0)]
@@ -186,6 +187,7 @@ pub struct CsprControllerWire {
     #[schema(minimum = 1, maximum = 50)]
     pub control_horizon: Option<usize>,
     /// `[T_min, T_max]` (N); default `[10, 200]`.
+    #[schema(min_items = 2, max_items = 2)]
     pub tension_bounds: Option<[f64; 2]>,
     /// Tension rate bound (N/s); default 1000.
     #[schema(exclusive_minimum = 0)]

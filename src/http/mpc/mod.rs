@@ -2,9 +2,9 @@
 //! reference dynamics (thesis Chapter 2). The solver is [`crate::mpc`]; this module converts the
 //! wire types, admits the work, runs the solver and builds the responses.
 
-pub mod convert;
-pub mod render;
-pub mod wire;
+mod convert;
+mod render;
+mod wire;
 
 use nalgebra::Complex;
 

@@ -9,7 +9,6 @@ mod convert;
 mod render;
 mod wire;
 
-pub use convert::MAX_COORDINATES;
 pub use wire::*;
 
 use convert::{
