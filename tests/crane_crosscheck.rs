@@ -7,7 +7,6 @@
 
 use axum::body::Body;
 use axum::http::{header, Request, StatusCode};
-use http_body_util::BodyExt;
 use proptest::prelude::*;
 use serde_json::{json, Value};
 use tower::ServiceExt;
@@ -15,40 +14,15 @@ use tower::ServiceExt;
 use crate::support::independent_crane::{
     self as ic, ConstantAcceleration, CraneParams, Errors, SplinePlatform, Tolerances,
 };
+use crate::support::json::{floats, max_of, series};
+use crate::support::{example, post_blocking};
 
 // ------------------------------------------------------------------ helpers
 
 /// POST a request to `/v1/crane/plan` through the router.
 fn post_plan(body: &Value) -> (StatusCode, Value) {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    rt.block_on(async {
-        let req = Request::builder()
-            .method("POST")
-            .uri("/v1/crane/plan")
-            .header(header::CONTENT_TYPE, "application/json")
-            .body(Body::from(serde_json::to_vec(body).unwrap()))
-            .unwrap();
-        let resp = tiptrack::http::app().oneshot(req).await.unwrap();
-        let status = resp.status();
-        let bytes = resp.into_body().collect().await.unwrap().to_bytes();
-        (status, serde_json::from_slice(&bytes).unwrap())
-    })
-}
-
-fn example(name: &str) -> Value {
-    let path = format!("{}/examples/{name}", env!("CARGO_MANIFEST_DIR"));
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap_or_else(|| panic!("not an array: {v}"))
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
+    let r = post_blocking("/v1/crane/plan", body);
+    (r.status, r.json())
 }
 
 fn crane_of(req: &Value) -> CraneParams {
@@ -147,13 +121,7 @@ fn measure(req: &Value, plan: &Plan, platform: &[Vec<f64>; 2]) -> Measured {
         fine.iter().map(|&t| [sx.eval(t).0, sy.eval(t).0]).collect()
     };
     // Steps stop at every fine time, hence at every knot of the platform spline.
-    let sim = ic::simulate(
-        &crane,
-        &drive,
-        &fine,
-        ic::hanging(&crane),
-        Tolerances::default(),
-    );
+    let sim = ic::simulate_from_rest(&crane, &drive, &fine);
     Measured {
         errors: ic::errors(&fine, &sim.load, &reference, motion_end(req), 1),
         constraint: sim.max_constraint_violation,
@@ -316,13 +284,7 @@ fn simulator_small_platform_step_is_the_analytic_step_response() {
         let mut acc = [0.0; 2];
         acc[axis] = a;
         let drive = ConstantAcceleration(acc);
-        let sim = ic::simulate(
-            &crane,
-            &drive,
-            &times,
-            ic::hanging(&crane),
-            Tolerances::default(),
-        );
+        let sim = ic::simulate_from_rest(&crane, &drive, &times);
         let mut worst: f64 = 0.0;
         for (t, s) in times.iter().zip(&sim.states) {
             let theta = ic::angles(s)[axis];
@@ -1024,34 +986,12 @@ proptest! {
 /// under a stiff position loop. Measured: 0.132 mm here, 0.116 mm in the service.
 #[test]
 fn feedforward_crane_platform_motion_tracks_in_the_independent_simulator() {
-    let mut req = crate::support::example("feedforward-crane-circle.json");
+    let mut req = example("feedforward-crane-circle.json");
     req["output_step"] = json!(0.001);
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    let reply = rt.block_on(crate::support::post("/v1/feedforward", &req));
+    let reply = post_blocking("/v1/feedforward", &req);
     assert_eq!(reply.status, StatusCode::OK, "{}", reply.body);
     let d = reply.json();
-    let series = |v: &Value| -> Vec<Vec<f64>> {
-        v.as_array()
-            .unwrap()
-            .iter()
-            .map(|s| {
-                s.as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|x| x.as_f64().unwrap())
-                    .collect()
-            })
-            .collect()
-    };
-    let t: Vec<f64> = d["t"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
+    let t = floats(&d["t"]);
     let (q_a, q_u) = (series(&d["actuated"]), series(&d["unactuated"]));
     let p = &req["plant"];
     let crane = CraneParams {
@@ -1072,17 +1012,11 @@ fn feedforward_crane_platform_motion_tracks_in_the_independent_simulator() {
         .collect();
     let dt = t[1] - t[0];
     let drive = SplinePlatform::through(t[0], dt, &q_a[0], &q_a[1]);
-    let sim = ic::simulate(
-        &crane,
-        &drive,
-        &t,
-        ic::hanging(&crane),
-        Tolerances::default(),
-    );
+    let sim = ic::simulate_from_rest(&crane, &drive, &t);
     let timing = &req["reference"]["timing"];
     let motion_end = timing["start"].as_f64().unwrap() + timing["duration"].as_f64().unwrap();
     let e = ic::errors(&t, &sim.load, &reference, motion_end, 1);
-    let service = max_of_series(&d["metrics"]["max_tracking_error"]);
+    let service = max_of(&d["metrics"]["max_tracking_error"]);
     eprintln!(
         "feedforward crane: independent max {:.4} mm, contour {:.4} mm; service max {:.4} mm",
         mm(e.max_tracking),
@@ -1096,16 +1030,4 @@ fn feedforward_crane_platform_motion_tracks_in_the_independent_simulator() {
         "independent {} against service {service}",
         e.max_tracking
     );
-}
-
-fn max_of_series(v: &Value) -> f64 {
-    // The feedforward metrics: a number over all outputs (lists under `*_per_output`).
-    if let Some(x) = v.as_f64() {
-        return x;
-    }
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .fold(0.0, f64::max)
 }

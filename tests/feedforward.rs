@@ -1,85 +1,24 @@
 use axum::http::StatusCode;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use serde_json::{json, Value};
 
+use crate::support::independent_linear::simulate_linear;
+use crate::support::json::{matrix, max_of, series};
 use crate::support::*;
 
 const FF: &str = "/v1/feedforward";
 const ROBUSTNESS: &str = "/v1/feedforward/robustness";
 
-fn matrix(v: &Value) -> DMatrix<f64> {
-    let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).unwrap();
-    DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
-}
-
-fn series(v: &Value) -> Vec<Vec<f64>> {
-    serde_json::from_value(v.clone()).unwrap()
-}
-
-/// The largest entry of a list, or the number itself (the metrics over all outputs).
-fn max_of(v: &Value) -> f64 {
-    if let Some(x) = v.as_f64() {
-        return x;
-    }
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .fold(0.0, f64::max)
-}
-
-/// An independent check of returned forces: RK4 of `M z'' + C z' + K z = B u` with `u` linearly
-/// interpolated between the returned samples, from rest at zero; returns max |H z - y_ref|.
-fn simulate_linear(plant: &Value, response: &Value, substeps: usize) -> f64 {
-    let (m, c, k, b, h) = (
-        matrix(&plant["mass"]),
-        matrix(&plant["damping"]),
-        matrix(&plant["stiffness"]),
-        matrix(&plant["input"]),
-        matrix(&plant["output"]),
-    );
-    let n = m.nrows();
-    let minv = m.try_inverse().unwrap();
-    let t = series(&json!([response["t"].clone()]))[0].clone();
-    let forces = series(&response["forces"]);
+/// An independent check of returned forces ([`simulate_linear`], from rest at zero): max
+/// |H z - y_ref| over the samples before the last.
+fn independent_tracking_error(plant: &Value, response: &Value, substeps: usize) -> f64 {
+    let (y, _) = simulate_linear(plant, response, substeps);
     let reference = series(&response["outputs"]["reference"]);
-    let dt = t[1] - t[0];
-    let hstep = dt / substeps as f64;
-    let u_at = |time: f64| {
-        let s = (time / dt).clamp(0.0, (t.len() - 1) as f64);
-        let i = (s.floor() as usize).min(t.len() - 2);
-        let f = s - i as f64;
-        DVector::from_iterator(
-            forces.len(),
-            forces.iter().map(|u| u[i] * (1.0 - f) + u[i + 1] * f),
-        )
-    };
-    let rhs = |time: f64, x: &DVector<f64>| {
-        let z = x.rows(0, n).clone_owned();
-        let zd = x.rows(n, n).clone_owned();
-        let acc = &minv * (&b * u_at(time) - &c * &zd - &k * &z);
-        let mut out = DVector::zeros(2 * n);
-        out.rows_mut(0, n).copy_from(&zd);
-        out.rows_mut(n, n).copy_from(&acc);
-        out
-    };
-    let mut x = DVector::zeros(2 * n);
-    let mut worst = 0.0f64;
-    for i in 0..t.len() - 1 {
-        let y = &h * x.rows(0, n);
-        for (j, r) in reference.iter().enumerate() {
-            worst = worst.max((y[j] - r[i]).abs());
-        }
-        for s in 0..substeps {
-            let time = t[i] + s as f64 * hstep;
-            let k1 = rhs(time, &x);
-            let k2 = rhs(time + 0.5 * hstep, &(&x + &k1 * (0.5 * hstep)));
-            let k3 = rhs(time + 0.5 * hstep, &(&x + &k2 * (0.5 * hstep)));
-            let k4 = rhs(time + hstep, &(&x + &k3 * hstep));
-            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (hstep / 6.0);
-        }
-    }
-    worst
+    let samples = y[0].len() - 1;
+    y.iter()
+        .zip(&reference)
+        .flat_map(|(y, r)| y[..samples].iter().zip(r).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f64::max)
 }
 
 /// The contract shape with a non-collocated output `y = 0.5 z1 + z2`: the returned forces,
@@ -87,14 +26,7 @@ fn simulate_linear(plant: &Value, response: &Value, substeps: usize) -> f64 {
 #[tokio::test]
 async fn contract_example_forces_track_when_simulated_independently() {
     let body = example("feedforward-contract.json");
-    let r = post(FF, &body).await;
-    assert_eq!(
-        r.status,
-        StatusCode::OK,
-        "{}",
-        &r.body[..r.body.len().min(600)]
-    );
-    let d = r.json();
+    let d = post_ok(FF, &body).await;
     let n = d["t"].as_array().unwrap().len();
     assert_eq!(n, 1501);
     for key in ["forces", "actuated", "unactuated", "original"] {
@@ -104,7 +36,7 @@ async fn contract_example_forces_track_when_simulated_independently() {
     }
     assert_eq!(d["settings"]["alpha"], 0.99);
     let reported = max_of(&d["metrics"]["max_tracking_error"]);
-    let independent = simulate_linear(&body["plant"], &d, 10);
+    let independent = independent_tracking_error(&body["plant"], &d, 10);
     assert!(
         independent < 0.05 * 0.01,
         "independent simulation error {independent}"
@@ -145,21 +77,14 @@ async fn feeder_section_6_3_through_http() {
         (matrix(&body["plant"]["stiffness"]) - assembled.stiffness()).amax()
             < 1e-6 * assembled.stiffness().amax()
     );
-    let r = post(FF, &body).await;
-    assert_eq!(
-        r.status,
-        StatusCode::OK,
-        "{}",
-        &r.body[..r.body.len().min(600)]
-    );
-    let d = r.json();
+    let d = post_ok(FF, &body).await;
     let max = max_of(&d["metrics"]["max_tracking_error"]);
     assert!(max < 0.35 * 5e-3 && max > 1e-7, "max tracking error {max}");
     // Q^T B_z = [B_A; 0] (Eq. 102).
     let q = matrix(&d["partition"]["q"]);
     let lower = (q.transpose() * assembled.input()).rows(3, 10).amax();
     assert!(lower < 1e-12);
-    let independent = simulate_linear(&body["plant"], &d, 10);
+    let independent = independent_tracking_error(&body["plant"], &d, 10);
     assert!(
         (independent - max).abs() < 0.05 * max,
         "independent {independent} vs reported {max}"
@@ -198,14 +123,7 @@ fn write_feeder_example(plant: &tiptrack::model::LinearPlant) {
 #[tokio::test]
 async fn crane_section_6_4_through_http() {
     let body = example("feedforward-crane-circle.json");
-    let r = post(FF, &body).await;
-    assert_eq!(
-        r.status,
-        StatusCode::OK,
-        "{}",
-        &r.body[..r.body.len().min(600)]
-    );
-    let d = r.json();
+    let d = post_ok(FF, &body).await;
     for p in d["internal_dynamics_poles"].as_array().unwrap() {
         assert!((p["re"].as_f64().unwrap() + 17.86).abs() < 0.01);
         assert!((p["im"].as_f64().unwrap().abs() - 25.73).abs() < 0.01);
@@ -257,14 +175,7 @@ async fn flexible_arm_section_6_5_through_http() {
 async fn robustness_study_through_http() {
     let mut body = example("feedforward-robustness-arm-30deg.json");
     body["study"]["runs"] = json!(24);
-    let r = post(ROBUSTNESS, &body).await;
-    assert_eq!(
-        r.status,
-        StatusCode::OK,
-        "{}",
-        &r.body[..r.body.len().min(600)]
-    );
-    let d = r.json();
+    let d = post_ok(ROBUSTNESS, &body).await;
     let s = &d["study"];
     assert_eq!(s["rms_errors"].as_array().unwrap().len(), 24);
     assert!(s["mean_rms_error"].as_f64().unwrap() > s["nominal_rms_error"].as_f64().unwrap());

@@ -9,88 +9,14 @@ use axum::http::StatusCode;
 use nalgebra::{DMatrix, DVector};
 use serde_json::{json, Value};
 
+use crate::support::independent_linear::simulate_linear;
+use crate::support::json::{floats, matrix, series};
 use crate::support::*;
 
 const FF: &str = "/v1/feedforward";
 
-fn matrix(v: &Value) -> DMatrix<f64> {
-    let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).unwrap();
-    DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    serde_json::from_value(v.clone()).unwrap()
-}
-
-fn series(v: &Value) -> Vec<Vec<f64>> {
-    serde_json::from_value(v.clone()).unwrap()
-}
-
 fn amax(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |s, x| s.max(x.abs()))
-}
-
-/// An independent check of the returned forces: RK4 of `M z'' + C z' + K z = B u` (`substeps` per
-/// sample, `u` linear between the samples) from rest at zero at the *first* sample, whatever its
-/// time; returns the simulated outputs at the samples and the final state.
-fn simulate_linear(
-    plant: &Value,
-    response: &Value,
-    substeps: usize,
-) -> (Vec<Vec<f64>>, DVector<f64>) {
-    let (m, c, k, b, h) = (
-        matrix(&plant["mass"]),
-        matrix(&plant["damping"]),
-        matrix(&plant["stiffness"]),
-        matrix(&plant["input"]),
-        matrix(&plant["output"]),
-    );
-    let n = m.nrows();
-    let minv = m.try_inverse().unwrap();
-    let t = floats(&response["t"]);
-    let forces = series(&response["forces"]);
-    let dt = t[1] - t[0];
-    let hstep = dt / substeps as f64;
-    // Time measured from the first sample, in samples.
-    let u_at = |s: f64| {
-        let s = s.clamp(0.0, (t.len() - 1) as f64);
-        let i = (s.floor() as usize).min(t.len() - 2);
-        let f = s - i as f64;
-        DVector::from_iterator(
-            forces.len(),
-            forces.iter().map(|u| u[i] * (1.0 - f) + u[i + 1] * f),
-        )
-    };
-    let rhs = |s: f64, x: &DVector<f64>| {
-        let z = x.rows(0, n).clone_owned();
-        let zd = x.rows(n, n).clone_owned();
-        let acc = &minv * (&b * u_at(s) - &c * &zd - &k * &z);
-        let mut out = DVector::zeros(2 * n);
-        out.rows_mut(0, n).copy_from(&zd);
-        out.rows_mut(n, n).copy_from(&acc);
-        out
-    };
-    let mut x = DVector::zeros(2 * n);
-    let mut y: Vec<Vec<f64>> = vec![Vec::with_capacity(t.len()); h.nrows()];
-    let ds = 1.0 / substeps as f64;
-    for i in 0..t.len() {
-        let out = &h * x.rows(0, n);
-        for (j, s) in y.iter_mut().enumerate() {
-            s.push(out[j]);
-        }
-        if i + 1 == t.len() {
-            break;
-        }
-        for sub in 0..substeps {
-            let s = i as f64 + sub as f64 * ds;
-            let k1 = rhs(s, &x);
-            let k2 = rhs(s + 0.5 * ds, &(&x + &k1 * (0.5 * hstep)));
-            let k3 = rhs(s + 0.5 * ds, &(&x + &k2 * (0.5 * hstep)));
-            let k4 = rhs(s + ds, &(&x + &k3 * hstep));
-            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (hstep / 6.0);
-        }
-    }
-    (y, x)
 }
 
 /// The force holding the output of `plant` at `y` at rest: `K z = B u`, `H z = y`.
@@ -110,16 +36,10 @@ fn holding_force(plant: &Value, y: f64) -> f64 {
     a.lu().solve(&rhs).unwrap()[n]
 }
 
-async fn ok(body: &Value) -> Value {
-    let r = post(FF, body).await;
-    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
-    r.json()
-}
-
 #[tokio::test]
 async fn chain_noncausal_tracks_to_a_thousandth_with_pre_actuation() {
     let body = example("feedforward-noncausal-chain.json");
-    let r = ok(&body).await;
+    let r = post_ok(FF, &body).await;
     let s = &r["settings"];
     assert_eq!(s["method"], "noncausal");
     assert_eq!(s["alpha"], 1.0);
@@ -181,7 +101,7 @@ async fn chain_noncausal_tracks_to_a_thousandth_with_pre_actuation() {
 #[tokio::test]
 async fn chain_five_second_preview_beats_causal_and_its_error_is_predicted() {
     let body = example("feedforward-noncausal-chain-preview-5s.json");
-    let r = ok(&body).await;
+    let r = post_ok(FF, &body).await;
     assert_eq!(r["settings"]["preview"], 5.0);
     assert!((r["settings"]["pre_actuation"].as_f64().unwrap() - 5.0).abs() < 1e-9);
     let nc = &r["noncausal"];
@@ -198,7 +118,7 @@ async fn chain_five_second_preview_beats_causal_and_its_error_is_predicted() {
     let mut causal = body.clone();
     causal.as_object_mut().unwrap().remove("method");
     causal.as_object_mut().unwrap().remove("preview");
-    let c = ok(&causal).await;
+    let c = post_ok(FF, &causal).await;
     let causal_err = c["metrics"]["max_tracking_error"].as_f64().unwrap();
     eprintln!(
         "chain: 5 s preview {err:.3e} m (predicted {predicted:.3e}), causal {causal_err:.3e} m (alpha {})",
@@ -213,7 +133,7 @@ async fn chain_five_second_preview_beats_causal_and_its_error_is_predicted() {
 #[tokio::test]
 async fn compare_returns_both_methods_side_by_side() {
     let body = example("feedforward-noncausal-compare-chain.json");
-    let r = ok(&body).await;
+    let r = post_ok(FF, &body).await;
     let cmp = &r["comparison"];
     let causal = &cmp["causal"];
     let noncausal = &cmp["noncausal"];
@@ -237,7 +157,7 @@ async fn compare_returns_both_methods_side_by_side() {
 
 #[tokio::test]
 async fn the_default_response_has_no_noncausal_fields() {
-    let r = ok(&example("feedforward-contract.json")).await;
+    let r = post_ok(FF, &example("feedforward-contract.json")).await;
     for key in ["noncausal", "comparison"] {
         assert!(r.get(key).is_none(), "{key}");
     }
@@ -257,13 +177,13 @@ async fn minimum_phase_noncausal_equals_the_exact_causal_inversion() {
     let mut body = example("feedforward-noncausal-chain.json");
     // Output 0.9 x1 + 0.1 x2: every zero in the left half-plane.
     body["plant"]["output"] = json!([[0.9, 0.1, 0.0]]);
-    let nc = ok(&body).await;
+    let nc = post_ok(FF, &body).await;
     assert_eq!(nc["noncausal"]["unstable_zeros"], 0);
     assert_eq!(nc["settings"]["pre_actuation"], 0.0);
     let mut causal = body.clone();
     causal["method"] = json!("causal");
     causal["alpha"] = json!(1.0);
-    let c = ok(&causal).await;
+    let c = post_ok(FF, &causal).await;
     let (un, uc) = (&series(&nc["forces"])[0], &series(&c["forces"])[0]);
     assert!(un.len() >= uc.len());
     let scale = amax(uc);
@@ -369,7 +289,7 @@ async fn refusals_name_the_reason_and_point_at_the_field() {
 #[tokio::test]
 async fn csv_and_svg_start_at_the_pre_actuation() {
     let body = example("feedforward-noncausal-chain.json");
-    let r = ok(&body).await;
+    let r = post_ok(FF, &body).await;
     let pre = r["settings"]["pre_actuation"].as_f64().unwrap();
     let csv = send("POST", FF, body.to_string(), Some("text/csv")).await;
     assert_eq!(csv.status, StatusCode::OK);

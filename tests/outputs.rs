@@ -4,6 +4,7 @@
 
 use axum::http::StatusCode;
 use serde_json::{json, Value};
+use tiptrack::numeric::CubicSpline;
 
 use crate::support::*;
 
@@ -21,35 +22,17 @@ fn series(v: &Value) -> Vec<f64> {
     v.as_array().unwrap().iter().map(f).collect()
 }
 
-/// Knot second derivatives of the clamped cubic spline (zero end slopes) through `y` at step `h`.
+/// Knot second derivatives of the clamped cubic spline (zero end slopes) through `y` at step `h`,
+/// from the pieces of [`CubicSpline`] (itself checked against cubic data in `numeric::spline`).
 fn clamped_second_derivatives(y: &[f64], h: f64) -> Vec<f64> {
-    let n = y.len();
-    let (mut a, mut b, mut c, mut r) = (
-        vec![h / 6.0; n],
-        vec![2.0 * h / 3.0; n],
-        vec![h / 6.0; n],
-        vec![0.0; n],
-    );
-    b[0] = h / 3.0;
-    b[n - 1] = h / 3.0;
-    a[0] = 0.0;
-    c[n - 1] = 0.0;
-    r[0] = (y[1] - y[0]) / h;
-    r[n - 1] = -(y[n - 1] - y[n - 2]) / h;
-    for i in 1..n - 1 {
-        r[i] = (y[i + 1] - 2.0 * y[i] + y[i - 1]) / h;
-    }
-    for i in 1..n {
-        let w = a[i] / b[i - 1];
-        b[i] -= w * c[i - 1];
-        r[i] -= w * r[i - 1];
-    }
-    let mut m = vec![0.0; n];
-    m[n - 1] = r[n - 1] / b[n - 1];
-    for i in (0..n - 1).rev() {
-        m[i] = (r[i] - c[i] * m[i + 1]) / b[i];
-    }
-    m
+    let spline = CubicSpline::clamped(0.0, h, y.to_vec(), 0.0, 0.0);
+    let pieces = spline.pieces();
+    let [_, _, c2, c3] = pieces[pieces.len() - 1];
+    pieces
+        .iter()
+        .map(|p| 2.0 * p[2])
+        .chain([2.0 * c2 + 6.0 * c3 * h])
+        .collect()
 }
 
 /// Largest `|d^k x / dt^k|` estimated by the k-th divided difference of uniform samples.
@@ -131,9 +114,8 @@ async fn per_axis_and_jerk_limits_are_reported_and_respected_by_the_automatic_be
         pair(&m["peak_platform_acceleration_xy"]),
         pair(&m["peak_platform_jerk_xy"]),
     );
-    // Independently: the clamped cubic spline through the points, solved here for its knot
-    // second derivatives (Thomas), has its peak acceleration at a knot and a constant jerk per
-    // interval; its velocity attains every secant slope.
+    // The clamped cubic spline through the points has its peak acceleration at a knot and a
+    // constant jerk per interval; its velocity attains every secant slope.
     let h = f(&free["settings"]["output_step"]);
     for (i, axis) in ["x", "y"].iter().enumerate() {
         let x = series(&free["platform"][axis]);

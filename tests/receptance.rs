@@ -6,16 +6,6 @@ use crate::support::*;
 const DESIGN: &str = "/v1/receptance/design";
 const ANALYZE: &str = "/v1/receptance/analyze";
 
-fn ok(r: &Reply) -> Value {
-    assert_eq!(
-        r.status,
-        StatusCode::OK,
-        "{}",
-        &r.body[..r.body.len().min(600)]
-    );
-    r.json()
-}
-
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }

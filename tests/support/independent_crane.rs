@@ -384,6 +384,21 @@ fn comb(y: &State, h: f64, terms: &[(f64, &State)]) -> State {
     out
 }
 
+/// [`simulate`] from the load hanging at rest ([`hanging`]) with the default tolerances.
+pub fn simulate_from_rest(
+    crane: &CraneParams,
+    platform: &dyn PlatformMotion,
+    times: &[f64],
+) -> Simulation {
+    simulate(
+        crane,
+        platform,
+        times,
+        hanging(crane),
+        Tolerances::default(),
+    )
+}
+
 /// Simulate from `initial` at `times[0]` and return the state at every time in `times`
 /// (increasing). The platform motion must be smooth between consecutive times: steps never cross
 /// a sample time, so that the knots of a spline are never stepped over.

@@ -2,6 +2,8 @@
 #![allow(dead_code)]
 
 pub mod independent_crane;
+pub mod independent_linear;
+pub mod json;
 pub mod process;
 
 use axum::body::Body;
@@ -82,6 +84,31 @@ pub async fn send_to(
 /// POST a JSON value.
 pub async fn post(uri: &str, body: &Value) -> Reply {
     send("POST", uri, body.to_string(), None).await
+}
+
+/// POST a JSON value from a synchronous test (proptest, plain `#[test]`), on a runtime of its own.
+pub fn post_blocking(uri: &str, body: &Value) -> Reply {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(post(uri, body))
+}
+
+/// Assert a 200: the body as JSON (the failure message shows the start of the body).
+pub fn ok(r: &Reply) -> Value {
+    assert_eq!(
+        r.status,
+        StatusCode::OK,
+        "{}",
+        &r.body[..r.body.len().min(800)]
+    );
+    r.json()
+}
+
+/// POST a JSON value that must be answered with 200: the body as JSON.
+pub async fn post_ok(uri: &str, body: &Value) -> Value {
+    ok(&post(uri, body).await)
 }
 
 /// An example request from `examples/`.
