@@ -2,7 +2,13 @@
 //! instants several times (the crane planner's RK4 stages, its verification's measurements, the
 //! contour polyline, the plans of the automatic beta).
 
+use std::convert::Infallible;
+
 use super::{Kinematics, Reference};
+use crate::cancel::{Cancel, Stopped};
+
+/// Samples between two [`Cancel::check`]s of [`ReferenceTable::sample_checked`].
+const CHECK_EVERY: usize = 4096;
 
 /// `y, y', y''` of a two-output reference at `t_j = j * h`, `j = 0..=n`.
 #[derive(Debug, Clone)]
@@ -14,13 +20,38 @@ pub struct ReferenceTable {
 impl ReferenceTable {
     /// Evaluate `reference` (two outputs) at `j * h` for `j = 0..=n`.
     pub fn sample(reference: &dyn Reference, h: f64, n: usize) -> Self {
+        let Ok(table) = Self::fill(reference, h, n, || Ok::<(), Infallible>(()));
+        table
+    }
+
+    /// [`ReferenceTable::sample`] that stops at `cancel`'s deadline or cancellation: a long move's
+    /// table is millions of samples (a 1500 s move at the 1 ms step, 3 million, which is
+    /// a few hundred milliseconds unchecked on a loaded machine).
+    pub fn sample_checked(
+        reference: &dyn Reference,
+        h: f64,
+        n: usize,
+        cancel: &Cancel,
+    ) -> Result<Self, Stopped> {
+        Self::fill(reference, h, n, || cancel.check())
+    }
+
+    fn fill<E>(
+        reference: &dyn Reference,
+        h: f64,
+        n: usize,
+        mut check: impl FnMut() -> Result<(), E>,
+    ) -> Result<Self, E> {
         let mut samples = Vec::with_capacity(n + 1);
         let mut r = [Kinematics::default(); 2];
         for j in 0..=n {
+            if j % CHECK_EVERY == 0 {
+                check()?;
+            }
             reference.eval(j as f64 * h, &mut r);
             samples.push(r);
         }
-        ReferenceTable { h, samples }
+        Ok(ReferenceTable { h, samples })
     }
 
     /// The grid step.
@@ -88,5 +119,14 @@ mod tests {
             assert_eq!(table.get(2 * k), Some(&r));
         }
         assert!(table.get(8001).is_none());
+        // The checked table is the same, and stops once cancelled.
+        let cancel = Cancel::never();
+        let checked = ReferenceTable::sample_checked(&traj, step / 2.0, 8000, &cancel).unwrap();
+        assert_eq!(checked.samples(), table.samples());
+        cancel.cancel();
+        assert_eq!(
+            ReferenceTable::sample_checked(&traj, step / 2.0, 8000, &cancel).err(),
+            Some(Stopped::Cancelled)
+        );
     }
 }

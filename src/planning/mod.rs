@@ -36,7 +36,7 @@ pub use verify::{
 
 use nalgebra::{Complex, Vector2, Vector4};
 
-use crate::cancel::Cancel;
+use crate::cancel::{Cancel, Stopped};
 use crate::model::Crane;
 use crate::motion::{Kinematics, Reference, ReferenceTable};
 
@@ -120,14 +120,20 @@ pub fn plan(
     n_steps: usize,
     cancel: &Cancel,
 ) -> Result<CranePlan, PlanningError> {
-    let table = reference_table(reference, step, n_steps);
+    let table = reference_table(reference, step, n_steps, cancel)?;
     plan_on(crane, reference, &table, beta, step, n_steps, cancel)
 }
 
 /// The reference at every half step `j * step / 2`, `j = 0..=2 n_steps`: the instants at which
 /// the planner's RK4 evaluates it (and, at the default two substeps, the verification's).
-pub fn reference_table(reference: &dyn Reference, step: f64, n_steps: usize) -> ReferenceTable {
-    ReferenceTable::sample(reference, 0.5 * step, 2 * n_steps)
+/// Stops at `cancel` (a long move's table is millions of samples).
+pub fn reference_table(
+    reference: &dyn Reference,
+    step: f64,
+    n_steps: usize,
+    cancel: &Cancel,
+) -> Result<ReferenceTable, Stopped> {
+    ReferenceTable::sample_checked(reference, 0.5 * step, 2 * n_steps, cancel)
 }
 
 /// [`plan`] on a reference already tabulated by [`reference_table`] (shared by the plans of the

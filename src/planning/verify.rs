@@ -220,7 +220,7 @@ pub fn plan_and_verify(
         check_integrable(crane, beta, grid.step)?;
     }
     // The reference once, at the planner's half steps, for every plan and the verification.
-    let table = reference_table(reference, grid.step, grid.n_steps);
+    let table = reference_table(reference, grid.step, grid.n_steps, cancel)?;
     // Progress: the plans, then the two verifying simulations (each `substeps` times the plan's
     // steps), in proportion to their integration steps.
     let plans = spec.plans() as f64;

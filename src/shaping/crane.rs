@@ -57,13 +57,17 @@ pub fn shaped_plan(
     };
     // The unshaped reference once at the half steps: the load reference of the response, and the
     // verification's measurements and contour polyline.
-    let table = ReferenceTable::sample(&measured, 0.5 * grid.step, 2 * grid.n_steps);
+    let table =
+        ReferenceTable::sample_checked(&measured, 0.5 * grid.step, 2 * grid.n_steps, cancel)?;
     let mut k2 = [Kinematics::default(); 2];
     for i in 0..2 {
         plan.platform[i].reserve(n);
         plan.load_reference[i].reserve(n);
     }
     for (k, lr) in table.samples().iter().step_by(2).enumerate().take(n) {
+        if k % 8192 == 0 {
+            cancel.check()?;
+        }
         let t = k as f64 * grid.step;
         shaped.eval(t, &mut k2);
         plan.peak_speed = plan.peak_speed.max(k2[0].v.hypot(k2[1].v));
