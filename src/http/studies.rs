@@ -58,11 +58,13 @@ pub struct StudyShard {
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StudyHistogram {
-    /// Lower edge of the first bin.
+    /// Lower edge of the first bin (below `high`).
+    #[schema(exclusive_minimum = 0)]
     pub low: f64,
     /// Upper edge of the last bin.
     pub high: f64,
     /// Runs per bin.
+    #[schema(min_items = 1)]
     pub counts: Vec<u64>,
     /// Runs below `low`.
     pub below: u64,
@@ -88,12 +90,14 @@ pub struct StudyStatistics {
     pub runs: u64,
     /// Runs whose simulation diverged (non-finite error).
     pub non_finite: u64,
-    /// Fraction bits of the fixed-point sums.
+    /// Fraction bits of the fixed-point sums (64, the only value this version writes).
+    #[schema(minimum = 64, maximum = 64)]
     pub fraction_bits: i32,
-    /// Sum of the RMS errors, fixed point.
-    #[schema(example = "123456789012345678901")]
+    /// Sum of the RMS errors, fixed point (a decimal integer).
+    #[schema(example = "123456789012345678901", pattern = "^[+-]?[0-9]{1,38}$")]
     pub sum_fixed: String,
-    /// Sum of the squared RMS errors, fixed point.
+    /// Sum of the squared RMS errors, fixed point (a decimal integer).
+    #[schema(pattern = "^[+-]?[0-9]{1,38}$")]
     pub sum_squares_fixed: String,
     /// Smallest RMS error (null when no run).
     pub min: Option<f64>,

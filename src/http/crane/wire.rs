@@ -67,6 +67,7 @@ pub enum PathWire {
     /// Circle through `center + radius [cos a, sin a]`, `a` from `start_angle` over `turns` turns.
     Circle {
         /// Centre (m).
+        #[schema(min_items = 2, max_items = 2)]
         center: [f64; 2],
         /// Radius (m).
         #[schema(exclusive_minimum = 0, maximum = 1000000)]
@@ -99,6 +100,7 @@ pub enum PathWire {
     Spiral {
         /// Centre (m); default the origin.
         #[serde(default)]
+        #[schema(min_items = 2, max_items = 2)]
         center: [f64; 2],
         /// Radius at the start (m).
         #[schema(minimum = 0, maximum = 1000000)]
