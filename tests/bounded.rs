@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 
-use crate::support::post;
+use crate::support::{post, send_to};
 
 fn example(name: &str) -> Value {
     let text =
@@ -75,7 +75,9 @@ async fn out_of_scale_receptance_inputs_are_422_at_the_field_and_fast() {
             r.pointers(),
             r.body
         );
-        assert!(took < Duration::from_secs(1), "{uri} {pointer}: {took:?}");
+        // A validation answers in microseconds; 2 s is a loaded machine's scheduling, and below
+        // the 2.8 s that the analysis of a 1e6 s delay took before issue 10 (1e7: 14-17 s).
+        assert!(took < Duration::from_secs(2), "{uri} {pointer}: {took:?}");
         let detail = r.json()["detail"].as_str().unwrap_or("").to_string();
         assert!(
             detail.contains("scale") || detail.contains("beyond") || detail.contains("meaningless"),
@@ -112,15 +114,28 @@ async fn a_spectrum_too_large_to_compute_in_one_piece_is_refused_at_the_degree()
     let r = post("/v1/receptance/analyze", &body).await;
     assert_eq!(r.status, 422, "{}", r.body);
     assert_eq!(r.pointers(), ["/spectrum/collocation_degree"], "{}", r.body);
-    assert!(t0.elapsed() < Duration::from_secs(1), "{:?}", t0.elapsed());
+    // Before any work: the eigenvalue problem itself would take half a minute.
+    assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
     assert!(
         r.body.contains("1640 rows") && r.body.contains("at most 24"),
         "the answer says why and what fits: {}",
         r.body
     );
-    // The degree it names is accepted.
+    // The degree it names is accepted. It computes for seconds: a time limit of minutes, not the
+    // default 20 s, which a loaded machine passed (measured at a load average of 26).
     body["spectrum"] = json!({"collocation_degree": 24});
-    let r = post("/v1/receptance/analyze", &body).await;
+    let app = tiptrack::http::app_with(tiptrack::http::Config {
+        time_limit: Duration::from_secs(300),
+        ..tiptrack::http::Config::default()
+    });
+    let r = send_to(
+        app,
+        "POST",
+        "/v1/receptance/analyze",
+        body.to_string(),
+        None,
+    )
+    .await;
     assert_eq!(r.status, 200, "{}", r.body);
 }
 

@@ -2,7 +2,7 @@
 //! requests, clients that go away, computations past their time limit, and a bounded overload.
 //! Every loop here is bounded in count and time; every server is killed when its test ends.
 
-use std::io::{Read, Write};
+use std::io::{ErrorKind, Read, Write};
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
@@ -12,6 +12,11 @@ use crate::support::process::{eventually, example, example_with, head, request, 
 
 /// A crane plan that takes about 10 s alone and checks its `Cancel` while it runs (a 1500 s move
 /// at the 1 ms step, under the default step cap).
+///
+/// The tests below run beside the whole suite on a loaded 2-core CI machine, where a thread may
+/// wait hundreds of milliseconds for a core: they wait on states (the slot is free, the process
+/// exited), with bounds of a few seconds that a computation which ignored its `Cancel` (the rest
+/// of these 10 s of CPU, longer on a loaded machine) would still overrun.
 fn long_plan() -> String {
     let mut v: serde_json::Value =
         serde_json::from_str(&example("crane-plan-test1-circle-8s.json")).unwrap();
@@ -33,6 +38,13 @@ fn ready(server: &Server) -> bool {
     .unwrap_or(false)
 }
 
+/// How long a prompt answer or a prompt stop may take on a loaded CI machine: far beyond the
+/// milliseconds between two `Cancel` checks, far below the seconds of CPU a computation that
+/// ignored them would still run.
+/// Measured: a slot freed 3.0 s after its client left, with the suite's process tests beside it
+/// and a load average of 26 on the 2 cores.
+const PROMPT: Duration = Duration::from_secs(6);
+
 fn metric(server: &Server, name: &str) -> f64 {
     server.metrics().get(name).copied().unwrap_or(0.0)
 }
@@ -51,15 +63,19 @@ fn a_computation_past_its_time_limit_answers_503_and_frees_its_slot() {
     );
     assert_eq!(a.status, 503, "{}", a.text());
     assert_eq!(a.json()["type"], "https://tiptrack.dev/problems/deadline");
+    // The handler answers 0.5 s past the limit at the latest (ANSWER_MARGIN), the computation
+    // itself at its next check; the rest is scheduling on a loaded machine.
     assert!(
-        a.elapsed < Duration::from_millis(1600),
+        a.elapsed < PROMPT + Duration::from_secs(1),
         "answered after {:?}, limit 1 s",
         a.elapsed
     );
     assert!(
-        eventually(Duration::from_secs(1), || ready(&server)),
-        "the slot must be free after the deadline"
+        eventually(PROMPT, || ready(&server)),
+        "the slot must be free after the deadline (the computation stopped)"
     );
+    assert_eq!(metric(&server, "tiptrack_computations_running"), 0.0);
+    // Counted once, whether the computation saw its deadline first or the handler answered first.
     assert_eq!(
         metric(
             &server,
@@ -104,8 +120,9 @@ fn a_computation_that_ignores_its_deadline_is_answered_at_the_deadline_anyway() 
         a.status,
         a.text()
     );
+    // Before issue 10 it answered after 14-17 s (1e7), or never (1e9).
     assert!(
-        a.elapsed < Duration::from_millis(2000),
+        a.elapsed < PROMPT + Duration::from_secs(1),
         "answered after {:?}, limit 1 s",
         a.elapsed
     );
@@ -154,12 +171,14 @@ fn sigterm_exits_within_the_grace_period_while_computations_run() {
     std::thread::sleep(Duration::from_millis(300));
     let t0 = Instant::now();
     server.signal("TERM");
-    let status = server.wait_exit(Duration::from_secs(6));
+    let status = server.wait_exit(Duration::from_secs(2) + PROMPT + Duration::from_secs(2));
     let took = t0.elapsed();
     let status = status.unwrap_or_else(|| panic!("still running {took:?} after SIGTERM"));
     assert!(status.success(), "{status:?}");
+    // The process exits at the end of the 2 s grace period at the latest (before issue 10 it
+    // lived on until SIGKILL); the margin is scheduling on a loaded machine.
     assert!(
-        took < Duration::from_millis(2800),
+        took < Duration::from_secs(2) + PROMPT,
         "exit took {took:?}, grace 2 s"
     );
     for c in clients {
@@ -185,6 +204,7 @@ fn sigterm_exits_within_the_grace_period_while_computations_run() {
 
 #[test]
 fn half_sent_requests_time_out() {
+    const HELD: Duration = Duration::from_secs(8);
     let server = Server::start(&[
         ("TIPTRACK_HEADER_TIMEOUT", "1"),
         ("TIPTRACK_BODY_TIMEOUT", "1"),
@@ -203,7 +223,7 @@ fn half_sent_requests_time_out() {
                     .unwrap();
                 s.write_all(&[b' '; 100]).unwrap();
             }
-            s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+            s.set_read_timeout(Some(HELD)).unwrap();
             (i % 2 == 1, s)
         })
         .collect();
@@ -214,24 +234,24 @@ fn half_sent_requests_time_out() {
     for (had_head, s) in &mut conns {
         let mut raw = Vec::new();
         let r = s.read_to_end(&mut raw);
+        // Closed (or reset) by the server; a read that times out is a connection still held.
+        assert!(
+            !matches!(&r, Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut)),
+            "a half-sent request held for {:?}",
+            t0.elapsed()
+        );
         assert!(
             r.is_ok() || raw.is_empty(),
             "the server closes the connection"
-        );
-        assert!(
-            t0.elapsed() < Duration::from_secs(4),
-            "held for {:?}",
-            t0.elapsed()
         );
         if *had_head && raw.starts_with(b"HTTP/1.1 408") {
             body_timeouts += 1;
         }
     }
+    // Both timeouts are 1 s (before issue 10 they were held for 21 s); the rest is opening 500
+    // connections and scheduling on a loaded machine.
     let took = t0.elapsed();
-    assert!(
-        took < Duration::from_secs(4),
-        "500 half-sent requests held for {took:?}"
-    );
+    assert!(took < HELD, "500 half-sent requests held for {took:?}");
     assert!(
         body_timeouts > 200,
         "a stalled body is answered 408 ({body_timeouts} of 250)"
@@ -250,22 +270,22 @@ fn a_disconnected_clients_work_stops_and_frees_its_slot() {
         .unwrap();
     s.write_all(body.as_bytes()).unwrap();
     assert!(
-        eventually(Duration::from_secs(5), || !ready(&server)),
+        eventually(Duration::from_secs(10), || !ready(&server)),
         "the one slot is busy"
     );
     std::thread::sleep(Duration::from_millis(300));
     let t0 = Instant::now();
     drop(s);
     assert!(
-        eventually(Duration::from_secs(3), || ready(&server)),
-        "the slot must be freed once the client is gone"
+        eventually(PROMPT, || ready(&server)),
+        "the slot must be freed once the client is gone, not when the plan ends"
     );
     let freed = t0.elapsed();
+    eprintln!("slot freed {freed:?} after the client left");
     assert_eq!(
         metric(&server, "tiptrack_cancelled_total{endpoint=\"crane/plan\"}"),
         1.0
     );
-    assert!(freed < Duration::from_secs(3), "freed after {freed:?}");
     let ok = server.request(
         "POST",
         "/v1/crane/plan",
@@ -286,9 +306,14 @@ fn overload_is_shed_fast_with_bounded_latency_and_memory() {
         ("TIPTRACK_TIME_LIMIT", "10"),
     ]);
     let body = example("crane-plan-test1-circle-8s.json");
-    // One request alone, for scale.
-    let alone = server.request("POST", "/v1/crane/plan", &body, Duration::from_secs(30));
-    assert_eq!(alone.status, 200);
+    // One request alone, for scale: the median of three, so that one unlucky moment of a loaded
+    // machine does not set the scale.
+    let mut alone: Vec<_> = (0..3)
+        .map(|_| server.request("POST", "/v1/crane/plan", &body, Duration::from_secs(30)))
+        .collect();
+    assert!(alone.iter().all(|a| a.status == 200));
+    alone.sort_by_key(|a| a.elapsed);
+    let alone = alone.swap_remove(1);
     let rss_before = server.rss_kib().unwrap_or(0);
     let addr = server.addr;
     let run_for = Duration::from_secs(4);
@@ -331,9 +356,10 @@ fn overload_is_shed_fast_with_bounded_latency_and_memory() {
         .into_iter()
         .flat_map(|w| w.join().unwrap())
         .collect();
-    let p99 = |mut v: Vec<Duration>| -> Duration {
+    let quantile = |v: &[Duration], q: f64| -> Duration {
+        let mut v = v.to_vec();
         v.sort();
-        v.get(((v.len() as f64) * 0.99) as usize)
+        v.get(((v.len() as f64) * q) as usize)
             .or(v.last())
             .copied()
             .unwrap_or_default()
@@ -353,22 +379,28 @@ fn overload_is_shed_fast_with_bounded_latency_and_memory() {
         .filter(|(s, _)| *s != 200 && *s != 503)
         .collect();
     let (ok_n, shed_n) = (ok.len(), shed.len());
-    let (ok_p99, shed_p99) = (p99(ok), p99(shed));
+    let (ok_p99, shed_p50, shed_p99) = (
+        quantile(&ok, 0.99),
+        quantile(&shed, 0.5),
+        quantile(&shed, 0.99),
+    );
     eprintln!(
-        "overload: alone {:?}; {ok_n} ok (p99 {ok_p99:?}), {shed_n} shed (p99 {shed_p99:?}), \
+        "overload: alone {:?}; {ok_n} ok (p99 {ok_p99:?}), {shed_n} shed (p50 {shed_p50:?}, p99 {shed_p99:?}), \
          {} other; RSS {rss_before} -> peak {peak_rss} KiB",
         alone.elapsed,
         other.len()
     );
     assert!(other.is_empty(), "only 200 and 503: {other:?}");
     assert!(ok_n >= 1 && shed_n >= 10, "{ok_n} ok, {shed_n} shed");
+    // A 503 waits for no slot: immediate, but for the scheduling of a loaded machine (a refusal
+    // that waited for a slot would take a computation's time, most of them).
     assert!(
-        shed_p99 < Duration::from_millis(100),
-        "503s must be immediate: p99 {shed_p99:?}"
+        shed_p50 < Duration::from_millis(100) && shed_p99 < Duration::from_secs(1),
+        "503s must be immediate: p50 {shed_p50:?}, p99 {shed_p99:?}"
     );
     // Two slots on a shared machine: a success waits at most for its own computation, slowed by
-    // the others running beside it.
-    let bound = alone.elapsed * 6 + Duration::from_millis(500);
+    // the others running beside it (a queue of the 20 clients would be 10 computations deep).
+    let bound = alone.elapsed * 8 + Duration::from_secs(1);
     assert!(ok_p99 < bound, "success p99 {ok_p99:?} over {bound:?}");
     assert!(
         peak_rss < rss_before + 256 * 1024,
@@ -560,14 +592,15 @@ fn a_200_dof_feedforward_stops_at_the_deadline_in_its_setup() {
     assert_eq!(a.status, 503, "{}", a.text());
     assert_eq!(a.json()["type"], "https://tiptrack.dev/problems/deadline");
     // The handler answers 0.5 s past the limit at the latest; the margin beyond covers a loaded
-    // machine (before the fix the slot stayed wedged for over a minute).
+    // machine (3.2 s measured at a load average of 26; before the fix the slot stayed wedged for
+    // over a minute).
     assert!(
-        a.elapsed < Duration::from_millis(3000),
+        a.elapsed < Duration::from_secs(2) + PROMPT,
         "answered after {:?}, limit 2 s",
         a.elapsed
     );
     assert!(
-        eventually(Duration::from_millis(1000), || ready(&server)),
+        eventually(PROMPT, || ready(&server)),
         "the computation must stop (and free its slot) at the deadline"
     );
     assert_eq!(metric(&server, "tiptrack_computations_wedged"), 0.0);

@@ -13,6 +13,11 @@ use crate::support::{example, Reply};
 use tiptrack::http::jobs::JobsConfig;
 use tiptrack::http::Config;
 
+/// How long a job may take to stop after its `DELETE` on a loaded CI machine (the whole suite runs
+/// beside it on 2 cores): far beyond the milliseconds between two `Cancel` checks, far below the
+/// seconds a 1500 s plan would still run uncancelled.
+const PROMPT: Duration = Duration::from_secs(6);
+
 async fn call(app: &axum::Router, method: &str, uri: &str, body: &str, prefer: bool) -> Reply {
     let mut req = Request::builder()
         .method(method)
@@ -232,9 +237,11 @@ async fn delete_cancels_a_running_job_and_frees_its_slot_promptly() {
         if call(&app, "GET", "/readyz", "", false).await.status == 200 {
             break;
         }
+        // The job stops at its next check (milliseconds apart); the bound is a loaded machine's
+        // scheduling, far below the seconds the 1500 s plan would still run uncancelled.
         assert!(
-            t1.elapsed() < Duration::from_millis(500),
-            "the slot must be free within 0.5 s of the DELETE"
+            t1.elapsed() < PROMPT,
+            "the slot must be free within {PROMPT:?} of the DELETE"
         );
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
@@ -260,7 +267,7 @@ async fn a_queued_job_waits_for_a_slot_and_can_be_cancelled_before_it_starts() {
     let app = tiptrack::http::app_with(config(1, JobsConfig::default()));
     let first = submit(&app, "/v1/crane/plan", &long_plan(1500.0)).await;
     let second = submit(&app, "/v1/crane/plan", &long_plan(1500.0)).await;
-    // The first runs (past its reference table, which has no check yet) and holds the one slot.
+    // The first runs (its progress has left 0: past its reference table) and holds the one slot.
     let t0 = Instant::now();
     while call(&app, "GET", &first, "", false).await.json()["progress"] == 0.0 {
         assert!(t0.elapsed() < Duration::from_secs(30));
@@ -281,7 +288,10 @@ async fn a_queued_job_waits_for_a_slot_and_can_be_cancelled_before_it_starts() {
     // Neither holds the slot now.
     let t0 = Instant::now();
     while call(&app, "GET", "/readyz", "", false).await.status != 200 {
-        assert!(t0.elapsed() < Duration::from_millis(500));
+        assert!(
+            t0.elapsed() < PROMPT,
+            "the slot must be freed by the DELETEs"
+        );
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
     // The cancelled queued job never started.
@@ -371,8 +381,10 @@ async fn the_number_of_jobs_is_capped() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn finished_jobs_expire_after_their_ttl() {
+    // Long enough that the GET right after the poll is within it on a loaded machine.
+    let ttl = Duration::from_secs(2);
     let jobs = JobsConfig {
-        ttl: Duration::from_millis(300),
+        ttl,
         ..JobsConfig::default()
     };
     let app = tiptrack::http::app_with(config(2, jobs));
@@ -389,10 +401,15 @@ async fn finished_jobs_expire_after_their_ttl() {
     .unwrap();
     assert_eq!(last["state"], "succeeded", "{last}");
     // Still there within the TTL...
+    let ended = Instant::now();
     assert_eq!(call(&app, "GET", &url, "", false).await.status, 200);
-    tokio::time::sleep(Duration::from_millis(400)).await;
-    // ... and gone after it.
-    let gone = call(&app, "GET", &url, "", false).await;
+    tokio::time::sleep(ttl).await;
+    // ... and gone after it (at the next sweep: waited for, within a bound far below forever).
+    let mut gone = call(&app, "GET", &url, "", false).await;
+    while gone.status == 200 && ended.elapsed() < ttl + PROMPT {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        gone = call(&app, "GET", &url, "", false).await;
+    }
     assert_eq!(gone.status, 404, "{}", gone.body);
     assert_eq!(gone.content_type, "application/problem+json");
 }
@@ -444,7 +461,9 @@ fn the_cli_progress_bar_shows_on_a_terminal_only() {
     let dir = std::env::temp_dir().join(format!("tiptrack-bar-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let request = dir.join("plan.json");
-    std::fs::write(&request, long_plan(1500.0)).unwrap();
+    // Seconds alone (the bar's delay is 1.2 s), and well inside the 20 s limit of `tiptrack run`
+    // on a loaded machine too (the 1500 s plan's 10 s of CPU passed it at a load average of 26).
+    std::fs::write(&request, long_plan(600.0)).unwrap();
     let out = dir.join("out.json");
     let bin = env!("CARGO_BIN_EXE_tiptrack");
     let t0 = Instant::now();

@@ -134,7 +134,9 @@ async fn readyz_is_503_while_every_slot_is_busy() {
         ),
     );
     let mut saw_busy = false;
-    for _ in 0..200 {
+    let t0 = std::time::Instant::now();
+    // Until the plan holds the slot (waited for: on a loaded machine it may take a while to start).
+    while t0.elapsed() < std::time::Duration::from_secs(10) {
         let res = app
             .clone()
             .oneshot(Request::get("/readyz").body(Body::empty()).unwrap())
@@ -225,17 +227,16 @@ async fn a_computation_that_ignores_its_deadline_is_answered_503_and_counted_wed
         .oneshot(
             Request::post("/stuck")
                 .header("content-type", "application/json")
-                .body(Body::from(r#"{"seconds": 2.5}"#))
+                .body(Body::from(r#"{"seconds": 5.0}"#))
                 .unwrap(),
         )
         .await
         .unwrap();
     let took = t0.elapsed();
     assert_eq!(res.status(), StatusCode::SERVICE_UNAVAILABLE);
-    assert!(
-        took < Duration::from_millis(1200),
-        "answered after {took:?}"
-    );
+    // The handler's answer comes 0.5 s past the 0.2 s limit; the margin is a loaded machine's
+    // scheduling, well below the 5 s after which the computation itself would answer.
+    assert!(took < Duration::from_secs(3), "answered after {took:?}");
     // The computation still holds its slot, and is reported wedged past the margin.
     assert_eq!(running.len(), 1);
     tokio::time::sleep(Duration::from_millis(200) + WEDGED_MARGIN + Duration::from_millis(200))
@@ -254,7 +255,7 @@ async fn a_computation_that_ignores_its_deadline_is_answered_503_and_counted_wed
     assert_eq!(res.status(), StatusCode::SERVICE_UNAVAILABLE);
     // Once it ends, the registry is empty again.
     let t1 = Instant::now();
-    while !running.is_empty() && t1.elapsed() < Duration::from_secs(5) {
+    while !running.is_empty() && t1.elapsed() < Duration::from_secs(15) {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     assert!(running.is_empty());
