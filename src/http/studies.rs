@@ -94,10 +94,10 @@ pub struct StudyStatistics {
     #[schema(minimum = 64, maximum = 64)]
     pub fraction_bits: i32,
     /// Sum of the RMS errors, fixed point (a decimal integer).
-    #[schema(example = "123456789012345678901", pattern = "^[+-]?[0-9]{1,38}$")]
+    #[schema(example = "123456789012345678901", pattern = "^[+-]?[0-9]{1,39}$")]
     pub sum_fixed: String,
     /// Sum of the squared RMS errors, fixed point (a decimal integer).
-    #[schema(pattern = "^[+-]?[0-9]{1,38}$")]
+    #[schema(pattern = "^[+-]?[0-9]{1,39}$")]
     pub sum_squares_fixed: String,
     /// Smallest RMS error (null when no run).
     pub min: Option<f64>,
