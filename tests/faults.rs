@@ -380,9 +380,9 @@ fn overload_is_shed_fast_with_bounded_latency_and_memory() {
         .collect();
     let (ok_n, shed_n) = (ok.len(), shed.len());
     let (ok_p99, shed_p50, shed_p99) = (
-        quantile(&ok, 0.99),
-        quantile(&shed, 0.5),
-        quantile(&shed, 0.99),
+        quantile(&ok[..], 0.99),
+        quantile(&shed[..], 0.5),
+        quantile(&shed[..], 0.99),
     );
     eprintln!(
         "overload: alone {:?}; {ok_n} ok (p99 {ok_p99:?}), {shed_n} shed (p50 {shed_p50:?}, p99 {shed_p99:?}), \
