@@ -570,7 +570,8 @@ fn negotiate(query: &FormatQuery, headers: &HeaderMap) -> Result<Format, ApiErro
 }
 
 /// The verdict as response headers: `Tiptrack-Within-Limits`, `Tiptrack-Max-Tracking-Error` (m),
-/// `Tiptrack-Violations` and `Tiptrack-Warnings` (comma-separated; absent when empty).
+/// `Tiptrack-Violations` (comma-separated) and `Tiptrack-Warnings` (`; `-separated); absent when
+/// empty.
 pub fn verdict_headers(headers: &mut HeaderMap, v: &contract::Verdict) {
     let mut put = |name: &'static str, value: String| {
         if let Ok(value) = axum::http::HeaderValue::from_str(&value) {
@@ -585,18 +586,17 @@ pub fn verdict_headers(headers: &mut HeaderMap, v: &contract::Verdict) {
         put(VIOLATIONS, v.violations.join(", "));
     }
     if !v.warnings.is_empty() {
-        // Header values are visible ASCII: keep each warning to that.
+        // Header values are visible ASCII: keep each warning to that, and `;` separates them
+        // (a `;` inside a warning becomes `,`, so that a client splits them unambiguously).
         let ascii: Vec<String> = v
             .warnings
             .iter()
             .map(|w| {
                 w.chars()
-                    .map(|c| {
-                        if c.is_ascii_graphic() || c == ' ' {
-                            c
-                        } else {
-                            '?'
-                        }
+                    .map(|c| match c {
+                        ';' => ',',
+                        c if c.is_ascii_graphic() || c == ' ' => c,
+                        _ => '?',
                     })
                     .collect()
             })

@@ -75,3 +75,23 @@ def test_to_arrays_converts_nested_values() -> None:
     assert v["z"][0] == 1 - 1j
     assert v["s"] == "x" and v["e"] == []
     assert json.dumps({"ok": True})
+
+
+def test_feedforward_verdict_and_warnings_from_the_headers(client: Client, examples: Path) -> None:
+    request = load_request(str(examples / "feedforward-contract.json"))
+    ff = client.feedforward(request)
+    measured = ff["metrics"]["max_tracking_error"]
+    assert ff.verdict.within_limits is True
+    assert ff.verdict.max_tracking_error == measured
+    # A bound below what the verification measured is missed; strict refuses it at its pointer.
+    request["limits"] = {"max_tracking_error": 0.5 * measured}
+    table = client.csv("feedforward", request)
+    assert table.verdict.within_limits is False
+    assert table.verdict.violations == ["max_tracking_error"]
+    with pytest.raises(ProblemError) as e:
+        client.feedforward(request, strict=True)
+    assert e.value.status == 422 and e.value.pointers == ["/limits/max_tracking_error"]
+    # The thesis's crane plan at 16 ms warns once (aliasing), one entry however many commas.
+    plan = client.crane_plan(load_request(str(examples / "crane-plan-test1-circle-8s.json")))
+    assert len(plan.verdict.warnings) == len(plan.raw["settings"]["warnings"]) == 1
+    assert plan.verdict.warnings[0].startswith("aliasing")

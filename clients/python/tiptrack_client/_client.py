@@ -73,12 +73,13 @@ class Verdict:
             within_limits=None if within is None else within.strip().lower() == "true",
             max_tracking_error=None if err is None else float(err),
             violations=_list(h.get(VIOLATIONS)),
-            warnings=_list(h.get(WARNINGS)),
+            # The service separates warnings by `;` (a warning's own text has none).
+            warnings=_list(h.get(WARNINGS), ";"),
         )
 
 
-def _list(value: Optional[str]) -> List[str]:
-    return [v.strip() for v in value.split(",") if v.strip()] if value else []
+def _list(value: Optional[str], sep: str = ",") -> List[str]:
+    return [v.strip() for v in value.split(sep) if v.strip()] if value else []
 
 
 class Result(dict):  # type: ignore[type-arg]
