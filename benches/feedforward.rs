@@ -1,6 +1,7 @@
 //! Stable-inversion feedforward (thesis Chapter 6): each test case, inversion alone and with the
-//! open-loop verification; for the feeder also the whole `POST /v1/feedforward` computation of
-//! its example request (JSON in, inversion, verification, JSON out).
+//! open-loop verification; for the feeder, the crane circle and the arm at 30 degrees also the
+//! whole `POST /v1/feedforward` computation of their example requests (JSON in, inversion,
+//! verification, JSON out).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use tiptrack::cancel::Cancel;
@@ -12,20 +13,58 @@ use tiptrack::inversion::{solve, Settings};
 use tiptrack::model::{CranePlant, FlexibleArm, VibratoryFeeder};
 use tiptrack::motion::{Law, Moves, Path, PeriodicWave, PlanarTrajectory, Timing};
 
+/// The text of `examples/NAME.json`.
+fn example(name: &str) -> String {
+    std::fs::read_to_string(format!(
+        "{}/examples/{name}.json",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+}
+
+/// The whole computation of an example request, JSON in and JSON out (the CLI's path).
+fn request(c: &mut Criterion, label: &str, name: &str) {
+    let body = example(name);
+    c.bench_function(label, |b| {
+        b.iter(|| {
+            tiptrack::contract::run::<FeedforwardEndpoint>(
+                body.as_bytes(),
+                &Format::Json.into(),
+                &Budget::unlimited(),
+            )
+            .unwrap()
+        })
+    });
+}
+
+/// The feeder's wave of Section 6.3.1 as the example request states it.
+fn example_wave() -> PeriodicWave {
+    let body: serde_json::Value = serde_json::from_str(&example("feedforward-feeder")).unwrap();
+    let r = &body["reference"];
+    assert_eq!(r["law"], "poly5");
+    let list = |key: &str| -> Vec<f64> {
+        let values = r[key].as_array().unwrap();
+        values.iter().map(|v| v.as_f64().unwrap()).collect()
+    };
+    let cycles = r["cycles"].as_u64().unwrap() as usize;
+    let (levels, durations) = (list("levels"), list("durations"));
+    let hold = r["hold"].as_f64().unwrap();
+    PeriodicWave::new(
+        list("base"),
+        list("amplitude"),
+        list("phase"),
+        &levels,
+        &durations,
+        Law::Poly5,
+        cycles,
+        hold,
+    )
+    .unwrap()
+}
+
 fn feeder(c: &mut Criterion) {
     let plant = VibratoryFeeder::default().assemble().unwrap();
-    let phase = 40f64.to_radians();
-    let wave = PeriodicWave::new(
-        vec![0.0; 3],
-        vec![5e-3; 3],
-        vec![0.0, phase, 2.0 * phase],
-        &[1.0, -1.0],
-        &[0.025, 0.005],
-        Law::Poly5,
-        6,
-        0.2,
-    )
-    .unwrap();
+    let wave = example_wave();
     let mut settings = Settings::new(1e-5, 1e-4);
     settings.alpha = Some(0.99);
     c.bench_function("feeder 13 DOF, 0.39 s at 10 us: inversion", |b| {
@@ -35,23 +74,10 @@ fn feeder(c: &mut Criterion) {
     c.bench_function("feeder 13 DOF: verification at 5 us", |b| {
         b.iter(|| simulate(&plant, &wave, &ff, &SimOptions::default(), &Cancel::never()).unwrap())
     });
-    let body = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/examples/feedforward-feeder.json"
-    ))
-    .unwrap();
-    c.bench_function(
+    request(
+        c,
         "feeder 13 DOF: example request, JSON in, JSON out (CLI path)",
-        |b| {
-            b.iter(|| {
-                tiptrack::contract::run::<FeedforwardEndpoint>(
-                    body.as_bytes(),
-                    &Format::Json.into(),
-                    &Budget::unlimited(),
-                )
-                .unwrap()
-            })
-        },
+        "feedforward-feeder",
     );
 }
 
@@ -95,6 +121,11 @@ fn crane(c: &mut Criterion) {
             .unwrap()
         })
     });
+    request(
+        c,
+        "crane circle: example request (inversion at 0.1 ms, verification at 50 us, JSON)",
+        "feedforward-crane-circle",
+    );
 }
 
 fn arm(c: &mut Criterion) {
@@ -119,6 +150,11 @@ fn arm(c: &mut Criterion) {
             .unwrap()
         })
     });
+    request(
+        c,
+        "flexible arm 30 deg: example request, JSON in, JSON out",
+        "feedforward-arm-30deg",
+    );
     // Section 6.5.4's Monte Carlo study (the thesis runs 2000), rayon over all cores, at the
     // automatic simulation step (1 ms here).
     let study = StudySettings::thesis(200, 1);

@@ -10,7 +10,7 @@ use super::{AlphaChoice, InternalDynamics, InversionError, Partition, Partitione
 use crate::cancel::Cancel;
 use crate::model::{linearize, LinearPlant, Plant};
 use crate::motion::{Kinematics, Reference};
-use crate::numeric::{solve_in_place, Rk4};
+use crate::numeric::{rk4_step_array, solve_in_place, Rk4};
 
 /// How the actuated references are computed from `y_des` and `q_U` (Eqs. 113-115).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -94,10 +94,17 @@ pub struct Feedforward {
 impl Feedforward {
     /// `u` at time `t`, linearly interpolated between the steps (held after the end).
     pub fn force_at(&self, t: f64, out: &mut DVector<f64>) {
+        self.force_into(t, out.as_mut_slice());
+    }
+
+    /// [`Feedforward::force_at`] into a slice of `inputs` values.
+    #[inline]
+    pub(crate) fn force_into(&self, t: f64, out: &mut [f64]) {
         let m = self.inputs;
         let last = self.samples.len() / m - 1;
         let s = (t / self.step).max(0.0);
-        let i = (s.floor() as usize).min(last);
+        // Truncation is the floor for `s >= 0` (and cheaper than `f64::floor`, a library call).
+        let i = (s as usize).min(last);
         let frac = if i == last { 0.0 } else { s - i as f64 };
         let j = (i + 1).min(last);
         for r in 0..m {
@@ -283,7 +290,7 @@ pub(crate) fn solve_with(
             if i % ratio == 0 {
                 fast.coordinates(&x, &w[..m], &mut work.q);
                 to_original(&work, &mut z);
-                out.push(t, &work.u, &work.q, m, &z);
+                out.push(t, work.u.as_slice(), work.q.as_slice(), m, z.as_slice());
             }
             if i < steps {
                 let (_, wh, w1) = fast.lti.inputs_mut();
@@ -299,6 +306,21 @@ pub(crate) fn solve_with(
                 }
             }
         }
+    } else if let Some(small) = work.small.filter(|_| {
+        settings.mode == InversionMode::Exact
+            && work_plant.invert4(&[[0.0; 2]; 3], &[[0.0; 2]; 3]).is_some()
+    }) {
+        let x = [x[0], x[1], x[2], x[3]];
+        let run = Run { steps, step, ratio };
+        small.run(
+            work_plant,
+            reference,
+            x,
+            run,
+            &mut out,
+            &mut samples,
+            cancel,
+        )?;
     } else {
         let mut rk = Rk4::new(2 * k);
         let mut acc = DVector::zeros(k);
@@ -312,7 +334,7 @@ pub(crate) fn solve_with(
             samples.extend(work.u.iter().copied());
             if i % ratio == 0 {
                 to_original(&work, &mut z);
-                out.push(t, &work.u, &work.q, m, &z);
+                out.push(t, work.u.as_slice(), work.q.as_slice(), m, z.as_slice());
             }
             if i < steps {
                 if !rk.step_with_k1(&mut |t, x, o| work.rhs(t, x, o), t, &mut x, step) {
@@ -378,7 +400,7 @@ impl Output {
         }
     }
 
-    fn push(&mut self, t: f64, u: &DVector<f64>, q: &DVector<f64>, m: usize, z: &DVector<f64>) {
+    fn push(&mut self, t: f64, u: &[f64], q: &[f64], m: usize, z: &[f64]) {
         self.t.push(t);
         for (s, v) in self.forces.iter_mut().zip(u.iter()) {
             s.push(*v);
@@ -547,6 +569,87 @@ impl Small {
             -b[2 + i] - (mm[(2 + i, 0)] * tmp[0] + mm[(2 + i, 1)] * tmp[1])
         });
         solve2(a, r)
+    }
+}
+
+/// The grid of the main loop: `steps` steps of `step`, a record every `ratio` steps.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    steps: usize,
+    step: f64,
+    ratio: usize,
+}
+
+impl Small {
+    /// `[q_U', q_U'']` at the reference rows `y = [y, y', y'']` and the state `x`: Eq. 112's
+    /// right-hand side; `None` where it is singular or not finite.
+    #[inline]
+    fn rhs(&self, plant: &dyn Plant, y: &[[f64; 2]; 3], x: &[f64; 4]) -> Option<[f64; 4]> {
+        let acc = self.acceleration(plant, y[0], y[1], y[2], *x)?;
+        let out = [x[2], x[3], acc[0], acc[1]];
+        out.iter().all(|v| v.is_finite()).then_some(out)
+    }
+
+    /// The main loop of [`solve_with`] for a plant with [`Plant::invert4`] (the crane), exact
+    /// inversion: the internal state `x = [q_U; q_U']`, the RK4 stages
+    /// ([`crate::numeric::rk4_step_array`]) and the algebraic part (Eqs. 113-116) on the stack,
+    /// no allocation per step; the reference is evaluated at `t_i` (shared by the end of one step
+    /// and the start of the next) and at `t_i + step / 2` (shared by the two middle stages).
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &self,
+        plant: &dyn Plant,
+        reference: &dyn Reference,
+        mut x: [f64; 4],
+        run: Run,
+        out: &mut Output,
+        samples: &mut Vec<f64>,
+        cancel: &Cancel,
+    ) -> Result<(), InversionError> {
+        let Run { steps, step, ratio } = run;
+        let mut kin = [Kinematics::default(); 2];
+        let mut rows = |t: f64| {
+            reference.eval(t, &mut kin);
+            [
+                [kin[0].p, kin[1].p],
+                [kin[0].v, kin[1].v],
+                [kin[0].a, kin[1].a],
+            ]
+        };
+        let mut y0 = rows(0.0);
+        for i in 0..=steps {
+            let t = i as f64 * step;
+            let Some(k1) = self.rhs(plant, &y0, &x) else {
+                return Err(InversionError::Diverged { time: t });
+            };
+            let qu = [[x[0], x[1]], [x[2], x[3]], [k1[2], k1[3]]];
+            let ([qa, _, _], u) = plant
+                .invert4(&y0, &qu)
+                .ok_or(InversionError::InverseOutput { time: t })?;
+            let q = [qa[0], qa[1], x[0], x[1]];
+            if !u.iter().chain(q.iter()).all(|v| v.is_finite()) {
+                return Err(InversionError::Diverged { time: t });
+            }
+            samples.extend_from_slice(&u);
+            if i % ratio == 0 {
+                out.push(t, &u, &q, 2, &q);
+            }
+            if i < steps {
+                let (yh, y1) = (rows(t + 0.5 * step), rows((i + 1) as f64 * step));
+                let t_half = t + 0.5 * step;
+                let mut f =
+                    |s: f64, x: &[f64; 4]| self.rhs(plant, if s == t_half { &yh } else { &y1 }, x);
+                if !rk4_step_array(&mut f, t, &mut x, &k1, step) {
+                    return Err(InversionError::Diverged { time: t });
+                }
+                y0 = y1;
+                if i % 4096 == 0 {
+                    cancel.check_now()?;
+                    cancel.report(i as f64 / steps as f64);
+                }
+            }
+        }
+        Ok(())
     }
 }
 

@@ -23,32 +23,32 @@ use crate::numeric::rk4_amplification;
 
 /// The linearised partitioned plant and its linearly combined output (Eq. 108).
 #[derive(Debug, Clone)]
-pub struct InternalDynamics {
+pub(crate) struct InternalDynamics {
     m: usize,
     mass: DMatrix<f64>,
     damping: DMatrix<f64>,
     stiffness: DMatrix<f64>,
     /// `Gamma_A` (`m x m`).
-    pub gamma_a: DMatrix<f64>,
+    pub(crate) gamma_a: DMatrix<f64>,
     /// `Gamma_U` (`m x (n - m)`).
-    pub gamma_u: DMatrix<f64>,
+    pub(crate) gamma_u: DMatrix<f64>,
     gamma_a_inv: DMatrix<f64>,
 }
 
 /// The matrices of the linear internal dynamics at one `alpha`, solved for `q_U''`:
 /// `q_U'' = a_q q_U + a_v q_U' + e_p y + e_v y' + e_a y''`.
 #[derive(Debug, Clone)]
-pub struct IdMatrices {
+pub(crate) struct IdMatrices {
     /// `-M_ID^{-1} K_ID`.
-    pub a_q: DMatrix<f64>,
+    pub(crate) a_q: DMatrix<f64>,
     /// `-M_ID^{-1} C_ID`.
-    pub a_v: DMatrix<f64>,
+    pub(crate) a_v: DMatrix<f64>,
     /// `-M_ID^{-1} K_UA Gamma_A^{-1}`.
-    pub e_p: DMatrix<f64>,
+    pub(crate) e_p: DMatrix<f64>,
     /// `-M_ID^{-1} C_UA Gamma_A^{-1}`.
-    pub e_v: DMatrix<f64>,
+    pub(crate) e_v: DMatrix<f64>,
     /// `-M_ID^{-1} M_UA Gamma_A^{-1}`.
-    pub e_a: DMatrix<f64>,
+    pub(crate) e_a: DMatrix<f64>,
 }
 
 /// How `alpha` was chosen, and the limits found.
@@ -67,7 +67,7 @@ pub struct AlphaChoice {
 impl InternalDynamics {
     /// From the linearised partitioned plant (`mass`, `damping`, `stiffness` in `q` coordinates,
     /// `n x n`) and the output Jacobian `h` at the equilibrium in `q` coordinates (`m x n`).
-    pub fn new(
+    pub(crate) fn new(
         mass: DMatrix<f64>,
         damping: DMatrix<f64>,
         stiffness: DMatrix<f64>,
@@ -99,17 +99,17 @@ impl InternalDynamics {
     }
 
     /// `Gamma_A^{-1}`.
-    pub fn gamma_a_inv(&self) -> &DMatrix<f64> {
+    pub(crate) fn gamma_a_inv(&self) -> &DMatrix<f64> {
         &self.gamma_a_inv
     }
 
     /// `G = Gamma_A^{-1} alpha Gamma_U`.
-    pub fn g(&self, alpha: f64) -> DMatrix<f64> {
+    pub(crate) fn g(&self, alpha: f64) -> DMatrix<f64> {
         &self.gamma_a_inv * &self.gamma_u * alpha
     }
 
     /// The linear internal dynamics at `alpha`; `None` if `M_ID` is singular.
-    pub fn matrices(&self, alpha: f64) -> Option<IdMatrices> {
+    pub(crate) fn matrices(&self, alpha: f64) -> Option<IdMatrices> {
         let m = self.m;
         let n = self.mass.nrows();
         let k = n - m;
@@ -137,7 +137,7 @@ impl InternalDynamics {
     }
 
     /// Poles of the internal dynamics at `alpha`; `None` if `M_ID` is singular (poles at infinity).
-    pub fn poles(&self, alpha: f64) -> Option<Vec<Complex<f64>>> {
+    pub(crate) fn poles(&self, alpha: f64) -> Option<Vec<Complex<f64>>> {
         let id = self.matrices(alpha)?;
         let k = id.a_q.nrows();
         let mut a = DMatrix::zeros(2 * k, 2 * k);
@@ -157,7 +157,11 @@ impl InternalDynamics {
     }
 
     /// Check a given alpha: stable, and integrable by RK4 at `step`.
-    pub fn check_alpha(&self, alpha: f64, step: f64) -> Result<Vec<Complex<f64>>, InversionError> {
+    pub(crate) fn check_alpha(
+        &self,
+        alpha: f64,
+        step: f64,
+    ) -> Result<Vec<Complex<f64>>, InversionError> {
         let poles = self.poles(alpha).ok_or(InversionError::Unstable {
             alpha,
             poles: Vec::new(),
@@ -188,7 +192,7 @@ impl InternalDynamics {
     /// alpha in `[0, 1]` up to which the internal dynamics is stable) and the integrator limit (the
     /// largest alpha with `step |lambda| <= rk4_margin` for every pole, so that RK4 integrates it
     /// accurately even where the nonlinear poles move), or 1 if neither binds on `[0, 1]`.
-    pub fn choose_alpha(
+    pub(crate) fn choose_alpha(
         &self,
         step: f64,
         margin: f64,
@@ -212,7 +216,7 @@ impl InternalDynamics {
 
     /// The stability limit and the integrator limit (`None`: not binding on `[0, 1]`), without a
     /// deadline (see [`InternalDynamics::limits_within`]).
-    pub fn limits(&self, step: f64, rk4_margin: f64) -> (Option<f64>, Option<f64>) {
+    pub(crate) fn limits(&self, step: f64, rk4_margin: f64) -> (Option<f64>, Option<f64>) {
         // `Cancel::never()` is never stopped, so the `Err` arm is unreachable; it answers "no
         // stable alpha" rather than panic.
         self.limits_within(step, rk4_margin, &Cancel::never())
@@ -226,7 +230,7 @@ impl InternalDynamics {
     /// are read from them: for the feeder this halves the eigenvalue problems (from 166 to 83).
     /// At most `2 (64 + 18)` eigenvalue problems of size `2 (n - m)`; `cancel` is checked (with
     /// the clock) before each, since one takes a good fraction of a second for a 200-DOF plant.
-    pub fn limits_within(
+    pub(crate) fn limits_within(
         &self,
         step: f64,
         rk4_margin: f64,

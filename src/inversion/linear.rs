@@ -30,7 +30,7 @@ use crate::numeric::LtiRk4;
 /// The precomputed maps of one feedforward request on a linear plant.
 pub(super) struct LinearInversion {
     /// RK4 at `step` of the internal dynamics.
-    pub lti: LtiRk4,
+    pub(crate) lti: LtiRk4,
     /// `U` of `u = U [x; w]` (`m x (2k + 3m)`), column-major.
     u_map: DMatrix<f64>,
     /// `[G_y, -G_U]` of `q_A = G_y y - G_U q_U` (`m x (m + k)`), column-major.
@@ -45,7 +45,7 @@ impl LinearInversion {
     /// From the plant in partitioned coordinates (`B = [B_A; 0]`), its internal dynamics, the
     /// alpha used, the mode and the RK4 step. `None` if `M_ID` or `B_A` is singular (the generic
     /// path then reports the error).
-    pub fn new(
+    pub(crate) fn new(
         plant: &LinearPlant,
         internal: &InternalDynamics,
         alpha: f64,
@@ -116,7 +116,7 @@ impl LinearInversion {
     }
 
     /// `u` (Eq. 116) at the state `x` and the reference `w = [y; y'; y'']` at the same instant.
-    pub fn force(&mut self, x: &DVector<f64>, w: &[f64], u: &mut DVector<f64>) {
+    pub(crate) fn force(&mut self, x: &DVector<f64>, w: &[f64], u: &mut DVector<f64>) {
         let nx = 2 * self.k;
         // Entry by entry: the slices are a few entries long (no `memcpy` call per step).
         let (ox, ow) = self.operand.split_at_mut(nx);
@@ -136,7 +136,7 @@ impl LinearInversion {
     }
 
     /// `q = [q_A; q_U]` with `q_A` from Eq. 113 at the state `x` and the output `y`.
-    pub fn coordinates(&mut self, x: &DVector<f64>, y: &[f64], q: &mut DVector<f64>) {
+    pub(crate) fn coordinates(&mut self, x: &DVector<f64>, y: &[f64], q: &mut DVector<f64>) {
         let (m, k) = (self.m, self.k);
         self.operand[..m].copy_from_slice(y);
         self.operand[m..m + k].copy_from_slice(&x.as_slice()[..k]);

@@ -5,12 +5,12 @@
 //! ([`crate::model::Plant`], thesis Eqs. 100-101) and a twice-differentiable reference `y_des(t)`,
 //! find `u(t)` that makes `y` track `y_des` causally, without pre-actuation:
 //!
-//! 1. **Partitioning** ([`Partition`], Eqs. 102-105): `B_z = Q [B_A; 0]`, `q = Q^T z = [q_A; q_U]`.
+//! 1. **Partitioning** (`partition.rs`, Eqs. 102-105): `B_z = Q [B_A; 0]`, `q = Q^T z = [q_A; q_U]`.
 //! 2. **Linearly combined output** (Eq. 108): `y ~ Gamma_A q_A + Gamma_U q_U`, from the output
 //!    matrix of a linear plant (exact) or the output Jacobian at the equilibrium `z = 0`.
 //! 3. **Internal dynamics** (Eqs. 110, 124, 129, 137): eliminating `q_A` with Eq. 109 from the
 //!    unactuated rows gives `M_ID q_U'' + ... = ...`; its poles come from the linearisation about
-//!    the equilibrium ([`InternalDynamics`]).
+//!    the equilibrium (`internal.rs`).
 //! 4. **Output redefinition** (Eqs. 111-112): `Gamma_U` is replaced by `alpha Gamma_U` so that the
 //!    internal dynamics is stable. `alpha` is given, or chosen as `(1 - alpha_margin)` times the
 //!    largest value below which the internal dynamics is stable *and* RK4 at `step` integrates all of
@@ -46,8 +46,9 @@ pub mod verify;
 mod golden;
 
 pub use feedforward::{solve, Feedforward, InversionMode, Settings};
-pub use internal::{AlphaChoice, InternalDynamics};
-pub use partition::{Partition, PartitionedPlant};
+pub use internal::AlphaChoice;
+pub(crate) use internal::InternalDynamics;
+pub(crate) use partition::{Partition, PartitionedPlant};
 
 use nalgebra::Complex;
 

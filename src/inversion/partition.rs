@@ -13,16 +13,16 @@ use crate::model::Plant;
 /// `Q` of Eq. 102 with column signs chosen so that `B_A` has a positive diagonal and every
 /// unactuated column's largest entry is positive (so a plant that is already partitioned gets `Q = I`).
 #[derive(Debug, Clone)]
-pub struct Partition {
+pub(crate) struct Partition {
     /// `Q` (`n x n`), `z = Q q`.
-    pub q: DMatrix<f64>,
+    pub(crate) q: DMatrix<f64>,
     /// Whether `Q` is the identity.
-    pub identity: bool,
+    pub(crate) identity: bool,
 }
 
 impl Partition {
     /// Partition the input matrix `b` (`n x m`, full column rank).
-    pub fn new(b: &DMatrix<f64>) -> Result<Partition, InversionError> {
+    pub(crate) fn new(b: &DMatrix<f64>) -> Result<Partition, InversionError> {
         let (n, m) = b.shape();
         let scale = b.amax();
         let tol = 1e-12 * scale.max(f64::MIN_POSITIVE);
@@ -63,7 +63,7 @@ impl Partition {
 }
 
 /// A plant seen in the partitioned coordinates `q`, with its own scratch buffers (one per thread).
-pub struct PartitionedPlant<'a> {
+pub(crate) struct PartitionedPlant<'a> {
     plant: &'a dyn Plant,
     q: &'a DMatrix<f64>,
     identity: bool,
@@ -80,7 +80,7 @@ pub struct PartitionedPlant<'a> {
 
 impl<'a> PartitionedPlant<'a> {
     /// Wrap `plant` with the partition `q`.
-    pub fn new(plant: &'a dyn Plant, partition: &'a Partition) -> Self {
+    pub(crate) fn new(plant: &'a dyn Plant, partition: &'a Partition) -> Self {
         let n = plant.dofs();
         let m = plant.inputs();
         PartitionedPlant {
@@ -100,15 +100,15 @@ impl<'a> PartitionedPlant<'a> {
     }
 
     /// Degrees of freedom.
-    pub fn dofs(&self) -> usize {
+    pub(crate) fn dofs(&self) -> usize {
         self.n
     }
     /// Inputs.
-    pub fn inputs(&self) -> usize {
+    pub(crate) fn inputs(&self) -> usize {
         self.m
     }
     /// The wrapped plant.
-    pub fn plant(&self) -> &'a dyn Plant {
+    pub(crate) fn plant(&self) -> &'a dyn Plant {
         self.plant
     }
 
@@ -128,7 +128,7 @@ impl<'a> PartitionedPlant<'a> {
     }
 
     /// `z = Q q`.
-    pub fn to_original(&self, q: &DVector<f64>, z: &mut DVector<f64>) {
+    pub(crate) fn to_original(&self, q: &DVector<f64>, z: &mut DVector<f64>) {
         if self.identity {
             z.copy_from(q);
         } else {
@@ -137,7 +137,7 @@ impl<'a> PartitionedPlant<'a> {
     }
 
     /// `M(q) = Q^T M_z Q`.
-    pub fn mass(&mut self, q: &DVector<f64>, out: &mut DMatrix<f64>) {
+    pub(crate) fn mass(&mut self, q: &DVector<f64>, out: &mut DMatrix<f64>) {
         self.set_z(q);
         if self.identity {
             self.plant.mass(&self.z, out);
@@ -149,7 +149,7 @@ impl<'a> PartitionedPlant<'a> {
     }
 
     /// `b(q, q') = Q^T b_z`.
-    pub fn bias(&mut self, q: &DVector<f64>, qd: &DVector<f64>, out: &mut DVector<f64>) {
+    pub(crate) fn bias(&mut self, q: &DVector<f64>, qd: &DVector<f64>, out: &mut DVector<f64>) {
         self.set_z(q);
         self.set_zd(qd);
         if self.identity {
@@ -162,7 +162,7 @@ impl<'a> PartitionedPlant<'a> {
 
     /// [`PartitionedPlant::mass`] and [`PartitionedPlant::bias`] at once
     /// ([`Plant::mass_and_bias`]).
-    pub fn mass_and_bias(
+    pub(crate) fn mass_and_bias(
         &mut self,
         q: &DVector<f64>,
         qd: &DVector<f64>,
@@ -180,7 +180,7 @@ impl<'a> PartitionedPlant<'a> {
     }
 
     /// `Q^T B_z(z)`; its first `m` rows are `B_A`.
-    pub fn input_matrix(&mut self, q: &DVector<f64>, out: &mut DMatrix<f64>) {
+    pub(crate) fn input_matrix(&mut self, q: &DVector<f64>, out: &mut DMatrix<f64>) {
         self.set_z(q);
         if self.identity {
             self.plant.input_matrix(&self.z, out);
@@ -191,13 +191,13 @@ impl<'a> PartitionedPlant<'a> {
     }
 
     /// `y = h_z(Q q)`.
-    pub fn output(&mut self, q: &DVector<f64>, out: &mut DVector<f64>) {
+    pub(crate) fn output(&mut self, q: &DVector<f64>, out: &mut DVector<f64>) {
         self.set_z(q);
         self.plant.output(&self.z, out);
     }
 
     /// `H(q) = H_z Q`.
-    pub fn output_jacobian(&mut self, q: &DVector<f64>, out: &mut DMatrix<f64>) {
+    pub(crate) fn output_jacobian(&mut self, q: &DVector<f64>, out: &mut DMatrix<f64>) {
         self.set_z(q);
         if self.identity {
             self.plant.output_jacobian(&self.z, out);
@@ -208,7 +208,7 @@ impl<'a> PartitionedPlant<'a> {
     }
 
     /// `H' q'` (equal to `H_z' z'`).
-    pub fn output_jacobian_rate(
+    pub(crate) fn output_jacobian_rate(
         &mut self,
         q: &DVector<f64>,
         qd: &DVector<f64>,
@@ -220,7 +220,7 @@ impl<'a> PartitionedPlant<'a> {
     }
 
     /// Closed-form `g` of Eq. 113 where the plant has one and `Q = I`.
-    pub fn inverse_output(&self, y: &DVector<f64>, q: &mut DVector<f64>) -> bool {
+    pub(crate) fn inverse_output(&self, y: &DVector<f64>, q: &mut DVector<f64>) -> bool {
         self.identity && self.plant.inverse_output(y, q)
     }
 }

@@ -125,7 +125,7 @@ const MIN_FACTOR: f64 = 0.05;
 
 /// Bound on `h |lambda_max|` of the automatic simulation step: RK4's relative error per step on
 /// the fastest mode is then about `(h lambda)^5 / 120 < 1e-7`.
-pub const RK4_ACCURACY_BOUND: f64 = 0.1;
+pub(crate) const RK4_ACCURACY_BOUND: f64 = 0.1;
 
 /// Largest automatic refinement.
 const MAX_REFINEMENT: usize = 16;
@@ -335,6 +335,16 @@ mod tests {
         (arm, reference, ff)
     }
 
+    /// The study of `settings`, without a deadline.
+    fn run(
+        arm: &FlexibleArm,
+        reference: &Moves,
+        ff: &Feedforward,
+        settings: &StudySettings,
+    ) -> Study {
+        monte_carlo(arm, reference, ff, settings, &Cancel::never()).unwrap()
+    }
+
     fn quiet(runs: usize) -> StudySettings {
         StudySettings {
             relative_std: 0.0,
@@ -346,7 +356,7 @@ mod tests {
     #[test]
     fn zero_perturbation_and_no_lag_reproduce_the_nominal_rms_exactly() {
         let (arm, reference, ff) = arm_case();
-        let s = monte_carlo(&arm, &reference, &ff, &quiet(4), &Cancel::never()).unwrap();
+        let s = run(&arm, &reference, &ff, &quiet(4));
         assert!(s.nominal_rms > 0.0);
         for r in &s.rms {
             assert_eq!(*r, s.nominal_rms);
@@ -373,8 +383,8 @@ mod tests {
     fn seeded_runs_repeat_and_perturbations_hurt() {
         let (arm, reference, ff) = arm_case();
         let noisy = StudySettings::thesis(16, 7);
-        let a = monte_carlo(&arm, &reference, &ff, &noisy, &Cancel::never()).unwrap();
-        let b = monte_carlo(&arm, &reference, &ff, &noisy, &Cancel::never()).unwrap();
+        let a = run(&arm, &reference, &ff, &noisy);
+        let b = run(&arm, &reference, &ff, &noisy);
         assert_eq!(a.rms, b.rms, "seeded runs must repeat");
         assert!(
             a.mean_rms > a.nominal_rms,
@@ -384,7 +394,7 @@ mod tests {
         for i in 0..a.t.len() {
             assert!(a.lower[0][i] <= a.upper[0][i]);
         }
-        let other = monte_carlo(
+        let other = run(
             &arm,
             &reference,
             &ff,
@@ -392,9 +402,7 @@ mod tests {
                 seed: 8,
                 ..noisy.clone()
             },
-            &Cancel::never(),
-        )
-        .unwrap();
+        );
         assert_ne!(a.rms, other.rms, "another seed draws other plants");
     }
 
@@ -407,9 +415,7 @@ mod tests {
                 .num_threads(threads)
                 .build()
                 .unwrap()
-                .install(|| {
-                    monte_carlo(&arm, &reference, &ff, &settings, &Cancel::never()).unwrap()
-                })
+                .install(|| run(&arm, &reference, &ff, &settings))
         };
         let one = on(1);
         for threads in [2, 3] {
@@ -430,7 +436,7 @@ mod tests {
             actuator_bandwidth: None,
             ..StudySettings::thesis(12, 5)
         };
-        let a = monte_carlo(&arm, &reference, &ff, &thesis, &Cancel::never()).unwrap();
+        let a = run(&arm, &reference, &ff, &thesis);
         assert!(!a.perturbed_parameters.contains(&"joint_mass"));
         assert_eq!(a.perturbed_parameters.len(), 8);
         let only = |names: &[&str]| {
@@ -438,7 +444,7 @@ mod tests {
                 perturbed_parameters: Some(names.iter().map(|n| n.to_string()).collect()),
                 ..thesis.clone()
             };
-            monte_carlo(&arm, &reference, &ff, &s, &Cancel::never()).unwrap()
+            run(&arm, &reference, &ff, &s)
         };
         // Listing the defaults explicitly is the same study (the draws do not depend on the list).
         let listed = only(&a.perturbed_parameters.clone());
@@ -465,7 +471,7 @@ mod tests {
         assert_eq!(verification_refinement(&arm, 1e-3), 1);
         assert_eq!(verification_refinement(&arm, 1e-2), 4);
         let (_, reference, ff) = arm_case();
-        let fine = monte_carlo(
+        let fine = run(
             &arm,
             &reference,
             &ff,
@@ -473,17 +479,8 @@ mod tests {
                 refinement: Some(4),
                 ..StudySettings::thesis(8, 2)
             },
-            &Cancel::never(),
-        )
-        .unwrap();
-        let auto = monte_carlo(
-            &arm,
-            &reference,
-            &ff,
-            &StudySettings::thesis(8, 2),
-            &Cancel::never(),
-        )
-        .unwrap();
+        );
+        let auto = run(&arm, &reference, &ff, &StudySettings::thesis(8, 2));
         assert_eq!(auto.refinement, 1);
         for (a, f) in auto.rms.iter().zip(&fine.rms) {
             assert!((a - f).abs() < 1e-3 * f, "h = 1 ms {a} vs 0.25 ms {f}");
@@ -498,9 +495,7 @@ mod tests {
                 actuator_bandwidth: Some((f, f)),
                 ..quiet(1)
             };
-            monte_carlo(&arm, &reference, &ff, &s, &Cancel::never())
-                .unwrap()
-                .mean_rms
+            run(&arm, &reference, &ff, &s).mean_rms
         };
         let (slow, fast) = (study(20.0), study(5000.0));
         assert!(slow > fast, "20 Hz {slow} vs 5 kHz {fast}");

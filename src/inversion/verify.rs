@@ -10,7 +10,7 @@ use crate::cancel::Cancel;
 use crate::model::{LinearPlant, Plant};
 use crate::motion::{Kinematics, Reference};
 use crate::numeric::matvec;
-use crate::numeric::{solve_in_place, Rk4};
+use crate::numeric::{rk4_step_array, solve_in_place, Rk4};
 use crate::numeric::{LtiRk4, LtiRk4Block};
 use crate::sim::reference_path;
 
@@ -121,9 +121,9 @@ pub(crate) fn simulate_with(
 
     let refinement = options.refinement.max(1);
     let lag = lag.map(|w| Lag::new(w, ff, refinement));
-    let force = |t: f64, out: &mut DVector<f64>| match &lag {
+    let force = |t: f64, out: &mut [f64]| match &lag {
         Some(lag) => lag.force_at(ff, t, out),
-        None => ff.force_at(t, out),
+        None => ff.force_into(t, out),
     };
     let h = ff.step / refinement as f64;
     let steps = ((ff.samples.len() / m - 1) * refinement).max(1);
@@ -145,7 +145,6 @@ pub(crate) fn simulate_with(
         let mut c = DMatrix::zeros(m, dim);
         c.view_mut((0, 0), (m, n)).copy_from(lin.output_matrix());
         let mut block = LtiRk4Block::new(&single, &c, LTI_BLOCK);
-        let mut u = DVector::zeros(m);
         let mut y = vec![0.0; m];
         matvec(c.as_slice(), m, x.as_slice(), &mut y);
         stats.observe(0, 0.0, &y)?;
@@ -153,8 +152,7 @@ pub(crate) fn simulate_with(
         while i + LTI_BLOCK <= steps {
             let w = block.inputs_mut();
             for l in 0..=2 * LTI_BLOCK {
-                force((2 * i + l) as f64 * 0.5 * h, &mut u);
-                w[l * m..(l + 1) * m].copy_from_slice(u.as_slice());
+                force((2 * i + l) as f64 * 0.5 * h, &mut w[l * m..(l + 1) * m]);
             }
             let ys = block.step(&mut x);
             if !x.iter().all(|v| v.is_finite()) {
@@ -174,14 +172,15 @@ pub(crate) fn simulate_with(
             let t = i as f64 * h;
             let (w0, wh, w1) = single.inputs_mut();
             for (time, w) in [(t, w0), (t + 0.5 * h, wh), ((i + 1) as f64 * h, w1)] {
-                force(time, &mut u);
-                w.copy_from_slice(u.as_slice());
+                force(time, w);
             }
             single.step(&mut x);
             matvec(c.as_slice(), m, x.as_slice(), &mut y);
             i += 1;
             stats.observe(i, i as f64 * h, &y)?;
         }
+    } else if let Some(run) = closed_form(plant, path) {
+        run(plant, &force, &mut x, steps, h, &mut stats, cancel)?;
     } else {
         let mut sim = Sim::new(plant, ff, &lag);
         let mut rk = Rk4::new(dim);
@@ -225,6 +224,83 @@ pub(crate) fn simulate_with(
         contour,
         step: h,
     })
+}
+
+/// The simulation loop of a plant with a closed-form [`Plant::acceleration`] and a state of `D`
+/// numbers.
+type ClosedFormRun = fn(
+    &dyn Plant,
+    &dyn Fn(f64, &mut [f64]),
+    &mut DVector<f64>,
+    usize,
+    f64,
+    &mut Stats<'_>,
+    &Cancel,
+) -> Result<(), InversionError>;
+
+/// The fixed-size loop for `plant` where it has a closed-form [`Plant::acceleration`] and is not
+/// linear: the crane (8 states) and the arms (4 states).
+fn closed_form(plant: &dyn Plant, path: Path) -> Option<ClosedFormRun> {
+    let (n, m) = (plant.dofs(), plant.inputs());
+    let closed = plant.as_linear().is_none()
+        && m <= n
+        && plant.acceleration(
+            &vec![0.0; n],
+            &vec![0.0; n],
+            &vec![0.0; m],
+            &mut vec![0.0; n],
+        );
+    match (closed && path == Path::Auto, 2 * n) {
+        (true, 4) => Some(run_closed_form::<4>),
+        (true, 8) => Some(run_closed_form::<8>),
+        _ => None,
+    }
+}
+
+/// RK4 of `[z; z']' = [z'; a(z, z', u(t))]` with the state and the stages on the stack
+/// ([`crate::numeric::rk4_step_array`], the same operations as the generic [`Rk4`]), observing the
+/// output at every step.
+fn run_closed_form<const D: usize>(
+    plant: &dyn Plant,
+    force: &dyn Fn(f64, &mut [f64]),
+    state: &mut DVector<f64>,
+    steps: usize,
+    h: f64,
+    stats: &mut Stats<'_>,
+    cancel: &Cancel,
+) -> Result<(), InversionError> {
+    let (n, m) = (D / 2, plant.inputs());
+    let mut u = [0.0; D];
+    let mut f = |t: f64, x: &[f64; D]| -> Option<[f64; D]> {
+        force(t, &mut u[..m]);
+        let mut out = [0.0; D];
+        let (velocity, acceleration) = out.split_at_mut(n);
+        velocity.copy_from_slice(&x[n..]);
+        plant.acceleration(&x[..n], &x[n..], &u[..m], acceleration);
+        acceleration.iter().all(|v| v.is_finite()).then_some(out)
+    };
+    let mut x: [f64; D] = std::array::from_fn(|i| state[i]);
+    let (mut z, mut y) = (DVector::zeros(n), DVector::zeros(m));
+    for i in 0..=steps {
+        let t = i as f64 * h;
+        z.copy_from_slice(&x[..n]);
+        plant.output(&z, &mut y);
+        stats.observe(i, t, y.as_slice())?;
+        if i < steps {
+            let Some(k1) = f(t, &x) else {
+                return Err(InversionError::Diverged { time: t });
+            };
+            if !rk4_step_array(&mut f, t, &mut x, &k1, h) {
+                return Err(InversionError::Diverged { time: t });
+            }
+            if i % 8192 == 0 {
+                cancel.check_now()?;
+                cancel.report(i as f64 / steps as f64);
+            }
+        }
+    }
+    state.copy_from_slice(&x);
+    Ok(())
 }
 
 /// Steps per block of the linear verification ([`LtiRk4Block`]): 4 halves the work per step for
@@ -381,7 +457,7 @@ impl Lag {
         }
     }
 
-    fn force_at(&self, ff: &Feedforward, t: f64, out: &mut DVector<f64>) {
+    fn force_at(&self, ff: &Feedforward, t: f64, out: &mut [f64]) {
         let m = ff.inputs;
         let last = ff.samples.len() / m - 1;
         // Truncation is the floor for `t >= 0`.
@@ -476,8 +552,8 @@ impl<'a> Sim<'a> {
     fn rhs(&mut self, t: f64, x: &DVector<f64>, out: &mut DVector<f64>) -> bool {
         let n = self.n;
         match self.lag {
-            Some(lag) => lag.force_at(self.ff, t, &mut self.u),
-            None => self.ff.force_at(t, &mut self.u),
+            Some(lag) => lag.force_at(self.ff, t, self.u.as_mut_slice()),
+            None => self.ff.force_into(t, self.u.as_mut_slice()),
         }
         if self.closed_form && self.linear.is_none() {
             let (z, zd) = x.as_slice().split_at(n);

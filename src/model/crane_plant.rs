@@ -144,26 +144,75 @@ impl Plant for CranePlant {
     }
     fn mass_and_bias4(&self, z: &[f64; 4], zd: &[f64; 4]) -> Option<(Matrix4<f64>, Vector4<f64>)> {
         let (crane, platform) = (&self.crane, &self.platform);
-        let sc = [z[2].sin_cos(), z[3].sin_cos()];
+        let sc = [small_sin_cos(z[2]), small_sin_cos(z[3])];
         let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
         Some((
             crane.mass_matrix_sc(sc, platform),
             crane.bias_sc(sc, &qd, platform) - crane.gravity_forces_sc(sc),
         ))
     }
-    /// Eq. 126 solved for the accelerations with fixed-size matrices (the mass matrix is positive
-    /// definite: Cholesky), for the verification's hot path; the terms from one sine and cosine per
-    /// swing angle ([`small_sin_cos`]: within one ulp of the standard library's).
+    /// Eqs. 113-116 for the crane, whose output is `y = q_A + g(q_U)` (Eq. 145) and `B_A = I`:
+    /// `q_A = y - g(q_U)`, `q_A' = y' - J_g q_U'`, `q_A'' = y'' - J_g q_U'' - gamma_g` (Eq. 147),
+    /// `u = M_A q'' + b_A` (Eq. 153), from one [`small_sin_cos`] per swing angle.
+    fn invert4(&self, y: &[[f64; 2]; 3], qu: &[[f64; 2]; 3]) -> Option<([[f64; 2]; 3], [f64; 2])> {
+        let (crane, platform) = (&self.crane, &self.platform);
+        let h = crane.cable_length;
+        let sc @ [(sx, cx), (sy, cy)] = [small_sin_cos(qu[0][0]), small_sin_cos(qu[0][1])];
+        let [_, [wx, wy], acc] = *qu;
+        // J_g = h [[cx cy, -sx sy], [0, cy]]; gamma_g = J_g' q_U'.
+        let j = [[h * (cx * cy), h * (-sx * sy)], [0.0, h * cy]];
+        let gamma = [
+            h * (-sx * cy * wx * wx - 2.0 * cx * sy * wx * wy - sx * cy * wy * wy),
+            h * (-sy * wy * wy),
+        ];
+        let jv = |v: [f64; 2]| {
+            [
+                j[0][0] * v[0] + j[0][1] * v[1],
+                j[1][0] * v[0] + j[1][1] * v[1],
+            ]
+        };
+        let (jw, ja) = (jv([wx, wy]), jv(acc));
+        let qa = [y[0][0] - h * (sx * cy), y[0][1] - h * sy];
+        let qad = [y[1][0] - jw[0], y[1][1] - jw[1]];
+        let qadd = [(y[2][0] - gamma[0]) - ja[0], (y[2][1] - gamma[1]) - ja[1]];
+        let qd = Vector4::new(qad[0], qad[1], wx, wy);
+        let mm = crane.mass_matrix_sc(sc, platform);
+        let b = crane.bias_sc(sc, &qd, platform);
+        let qdd = [qadd[0], qadd[1], acc[0], acc[1]];
+        let u = std::array::from_fn(|i| {
+            b[i] + (0..4).map(|k| mm[(i, k)] * qdd[k]).fold(0.0, |s, v| s + v)
+        });
+        Some(([qa, qad, qadd], u))
+    }
+    /// Eq. 126 solved for the accelerations in closed form, for the verification's hot path:
+    /// the swing rows eliminated (`M_UU` is diagonal), then the platform's 2 x 2 Schur complement
+    /// `M_AA - M_AU M_UU^{-1} M_UA` solved by Cramer's rule; the terms from one sine and cosine
+    /// per swing angle ([`small_sin_cos`]: within one ulp of the standard library's). A cable at
+    /// `theta_y = 90 deg` (`M` singular) gives non-finite values.
     fn acceleration(&self, z: &[f64], zd: &[f64], u: &[f64], zdd: &mut [f64]) -> bool {
         let (crane, platform) = (&self.crane, &self.platform);
-        let sc = [small_sin_cos(z[2]), small_sin_cos(z[3])];
+        let (m, h) = (crane.load_mass, crane.cable_length);
+        let sc @ [(sx, cx), (sy, cy)] = [small_sin_cos(z[2]), small_sin_cos(z[3])];
         let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
-        let rhs = Vector4::new(u[0], u[1], 0.0, 0.0) - crane.bias_sc(sc, &qd, platform)
-            + crane.gravity_forces_sc(sc);
-        match crane.mass_matrix_sc(sc, platform).cholesky() {
-            Some(m) => zdd.copy_from_slice(m.solve(&rhs).as_slice()),
-            None => zdd.fill(f64::NAN),
-        }
+        let r = crane.gravity_forces_sc(sc) - crane.bias_sc(sc, &qd, platform);
+        let r = [u[0] + r[0], u[1] + r[1], r[2], r[3]];
+        // M = [[mx, 0, a, b], [0, my, 0, c], [a, 0, d, 0], [b, c, 0, e]] (Eq. 126).
+        let (a, b, c) = (m * h * cx * cy, -m * h * sx * sy, m * h * cy);
+        // Three divisions: 1 / d, 1 / e and 1 / det.
+        let (inv_d, inv_e) = (1.0 / (m * h * h * cy * cy), 1.0 / (m * h * h));
+        let (ad, be, ce) = (a * inv_d, b * inv_e, c * inv_e);
+        let s00 = platform.mass[0] + m - a * ad - b * be;
+        let s01 = -b * ce;
+        let s11 = platform.mass[1] + m - c * ce;
+        let g0 = r[0] - ad * r[2] - be * r[3];
+        let g1 = r[1] - ce * r[3];
+        let inv_det = 1.0 / (s00 * s11 - s01 * s01);
+        let x0 = (g0 * s11 - s01 * g1) * inv_det;
+        let x1 = (s00 * g1 - s01 * g0) * inv_det;
+        zdd[0] = x0;
+        zdd[1] = x1;
+        zdd[2] = (r[2] - a * x0) * inv_d;
+        zdd[3] = (r[3] - b * x0 - c * x1) * inv_e;
         true
     }
     fn input_matrix(&self, _z: &DVector<f64>, out: &mut DMatrix<f64>) {
@@ -171,11 +220,13 @@ impl Plant for CranePlant {
         out[(0, 0)] = 1.0;
         out[(1, 1)] = 1.0;
     }
+    /// The load position (Eq. 142) from one [`small_sin_cos`] per swing angle (the verification
+    /// measures it at every step).
     fn output(&self, z: &DVector<f64>, out: &mut DVector<f64>) {
-        let load = self
-            .crane
-            .load_position(&Vector2::new(z[0], z[1]), &swing(z));
-        out.copy_from(&load);
+        let h = self.crane.cable_length;
+        let ((sx, _), (sy, cy)) = (small_sin_cos(z[2]), small_sin_cos(z[3]));
+        out[0] = z[0] + h * (sx * cy);
+        out[1] = z[1] + h * sy;
     }
     fn output_jacobian(&self, z: &DVector<f64>, out: &mut DMatrix<f64>) {
         // y = q_A + g(q_U) (Eq. 145): [I, J_g].
@@ -268,16 +319,7 @@ mod tests {
         let mut x = DVector::from_vec(vec![0.0, 0.0, 0.5, -0.3, 0.2, -0.1, 0.0, 1.0]);
         let energy = |x: &DVector<f64>| crane.energy(&x.rows(0, 4).into(), &x.rows(4, 4).into());
         let e0 = energy(&x);
-        let mut f = |_t: f64, x: &DVector<f64>| {
-            let z: DVector<f64> = x.rows(0, 4).into();
-            let zd: DVector<f64> = x.rows(4, 4).into();
-            let mut m = DMatrix::zeros(4, 4);
-            let mut b = DVector::zeros(4);
-            crane.mass(&z, &mut m);
-            crane.bias(&z, &zd, &mut b);
-            let acc = m.lu().solve(&(-b)).unwrap();
-            DVector::from_iterator(8, zd.iter().chain(acc.iter()).copied())
-        };
+        let mut f = |_t: f64, x: &DVector<f64>| testing::free_motion(&crane, x);
         for i in 0..20_000 {
             x = crate::numeric::rk4_step(&mut f, i as f64 * 1e-4, &x, 1e-4);
         }

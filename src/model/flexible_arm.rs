@@ -13,27 +13,13 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::two_link_arm::two_link_parameters;
 use super::{ModelError, Plant, UncertainParameter};
 
+two_link_parameters! {
 /// Parameters of the flexible arm (SI units). [`Default`] is Table 9 with the documented damping.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlexibleArm {
-    /// `l1`, length of the actuated link (m).
-    pub link1_length: f64,
-    /// `l2`, length of the passive link (m).
-    pub link2_length: f64,
-    /// `m1` (kg).
-    pub link1_mass: f64,
-    /// `m2` (kg).
-    pub link2_mass: f64,
-    /// `J1`, about joint A (kg m^2).
-    pub link1_inertia: f64,
-    /// `J2`, about joint B (kg m^2).
-    pub link2_inertia: f64,
-    /// `J_m`, motor rotor (kg m^2).
-    pub motor_inertia: f64,
-    /// `J_d`, rigid coupling (kg m^2).
-    pub coupling_inertia: f64,
     /// `m_B`, encoder mass lumped at joint B (kg).
     pub joint_mass: f64,
     /// `k_s`, torsional stiffness of joint B (N m/rad).
@@ -48,6 +34,7 @@ pub struct FlexibleArm {
     pub coulomb_friction: f64,
     /// Velocity scale `v_c` of the smoothed sign (rad/s). Default 1e-3.
     pub coulomb_velocity: f64,
+}
 }
 
 impl Default for FlexibleArm {
@@ -408,16 +395,7 @@ mod tests {
         };
         let mut x = DVector::from_vec(vec![0.8, -0.5, 0.0, 3.0]);
         let e0 = arm.energy(&x.rows(0, 2).into(), &x.rows(2, 2).into());
-        let mut f = |_t: f64, x: &DVector<f64>| {
-            let z: DVector<f64> = x.rows(0, 2).into();
-            let zd: DVector<f64> = x.rows(2, 2).into();
-            let mut m = DMatrix::zeros(2, 2);
-            let mut b = DVector::zeros(2);
-            arm.mass(&z, &mut m);
-            arm.bias(&z, &zd, &mut b);
-            let acc = m.lu().solve(&(-b)).unwrap();
-            DVector::from_iterator(4, zd.iter().chain(acc.iter()).copied())
-        };
+        let mut f = |_t: f64, x: &DVector<f64>| crate::model::testing::free_motion(&arm, x);
         for i in 0..20_000 {
             x = crate::numeric::rk4_step(&mut f, i as f64 * 1e-4, &x, 1e-4);
         }

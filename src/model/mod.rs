@@ -137,6 +137,19 @@ pub trait Plant: Send + Sync {
     ) -> Option<(nalgebra::Matrix4<f64>, nalgebra::Vector4<f64>)> {
         None
     }
+    /// The algebraic part of the inversion (thesis Eqs. 113-116) in closed, fixed-size form for a
+    /// plant of 4 coordinates and 2 inputs that is already partitioned (`z = [q_A; q_U]`,
+    /// `B = [B_A; 0]`): from the reference `y, y', y''` (`y[0..3]`) and the internal state
+    /// `q_U, q_U', q_U''` (`qu[0..3]`), the actuated `q_A, q_A', q_A''` and the inputs `u`, from
+    /// one sine and cosine per angle. `None` (the default) where the plant has no such form.
+    #[allow(clippy::type_complexity)]
+    fn invert4(
+        &self,
+        _y: &[[f64; 2]; 3],
+        _qu: &[[f64; 2]; 3],
+    ) -> Option<([[f64; 2]; 3], [f64; 2])> {
+        None
+    }
     /// Input matrix `B(z)` (`n x m`).
     fn input_matrix(&self, z: &DVector<f64>, out: &mut DMatrix<f64>);
     /// Output map `y = h(z)` (`m`).
@@ -290,6 +303,20 @@ pub(crate) fn check_symmetric(
 pub(crate) mod testing {
     //! Shared checks of the plant contract.
     use super::*;
+
+    /// The unforced plant's state derivative `[z'; -M^{-1} b]` for `x = [z; z']`, by the generic
+    /// solve (the reference of the energy tests).
+    pub fn free_motion(plant: &dyn Plant, x: &DVector<f64>) -> DVector<f64> {
+        let n = plant.dofs();
+        let z: DVector<f64> = x.rows(0, n).into();
+        let zd: DVector<f64> = x.rows(n, n).into();
+        let mut m = DMatrix::zeros(n, n);
+        let mut b = DVector::zeros(n);
+        plant.mass(&z, &mut m);
+        plant.bias(&z, &zd, &mut b);
+        let acc = m.lu().solve(&(-b)).unwrap();
+        DVector::from_iterator(2 * n, zd.iter().chain(acc.iter()).copied())
+    }
 
     /// `H` and `H' z'` agree with central differences of `h` along a random-ish state.
     pub fn check_output_derivatives(plant: &dyn Plant, z: &DVector<f64>, zd: &DVector<f64>) {

@@ -22,25 +22,38 @@ use nalgebra::{DMatrix, DVector};
 
 use super::{ModelError, Plant, UncertainParameter};
 
+/// A struct of the two arms' parameters: the links and the drive that both have (lengths, masses,
+/// inertias, motor and coupling), then the given fields.
+macro_rules! two_link_parameters {
+    ($(#[$meta:meta])* pub struct $name:ident { $($rest:tt)* }) => {
+        $(#[$meta])*
+        pub struct $name {
+            /// `l1`, length of the actuated link (m).
+            pub link1_length: f64,
+            /// `l2`, length of the passive link (m).
+            pub link2_length: f64,
+            /// `m1` (kg).
+            pub link1_mass: f64,
+            /// `m2` (kg).
+            pub link2_mass: f64,
+            /// `J1`, about joint A (kg m^2).
+            pub link1_inertia: f64,
+            /// `J2`, about joint B (kg m^2).
+            pub link2_inertia: f64,
+            /// `J_m`, motor rotor (kg m^2).
+            pub motor_inertia: f64,
+            /// `J_d`, rigid coupling (kg m^2).
+            pub coupling_inertia: f64,
+            $($rest)*
+        }
+    };
+}
+pub(super) use two_link_parameters;
+
+two_link_parameters! {
 /// Parameters of the Chapter 2 arm (SI units). [`Default`] is Table 1.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TwoLinkArm {
-    /// `l1`, length of the actuated link (m).
-    pub link1_length: f64,
-    /// `l2`, length of the passive link (m).
-    pub link2_length: f64,
-    /// `m1` (kg).
-    pub link1_mass: f64,
-    /// `m2` (kg).
-    pub link2_mass: f64,
-    /// `J1`, about joint A (kg m^2).
-    pub link1_inertia: f64,
-    /// `J2`, about joint B (kg m^2).
-    pub link2_inertia: f64,
-    /// `J_m`, motor rotor (kg m^2).
-    pub motor_inertia: f64,
-    /// `J_d`, rigid coupling (kg m^2).
-    pub coupling_inertia: f64,
     /// `m_enc`, the encoder of joint B, at the end of link 1 (kg).
     pub encoder_mass: f64,
     /// `m_b`, its mounting bracket (kg).
@@ -57,6 +70,7 @@ pub struct TwoLinkArm {
     pub damping_22: f64,
     /// `g` (m/s^2).
     pub gravity: f64,
+}
 }
 
 impl Default for TwoLinkArm {

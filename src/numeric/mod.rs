@@ -15,5 +15,5 @@ pub mod trig;
 pub use dense::solve_in_place;
 pub use eigen::{eigenvalues, eigenvalues_or_nan};
 pub use lti::{matvec, LtiRk4, LtiRk4Block};
-pub use rk4::{rk4_amplification, rk4_step, Rk4};
+pub use rk4::{rk4_amplification, rk4_step, rk4_step_array, Rk4};
 pub use spline::CubicSpline;

@@ -27,6 +27,43 @@ where
     x.clone() + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
 }
 
+/// [`Rk4::step_with_k1`] for a state of `N` numbers on the stack (no buffers, no allocation): the
+/// same operations in the same order, so the same numbers. `f(t, x)` is the derivative (`None`
+/// stops the step), `k1` is `f(t, x)` already evaluated; `false` if a stage returned `None`.
+#[inline]
+pub fn rk4_step_array<const N: usize, F>(
+    f: &mut F,
+    t: f64,
+    x: &mut [f64; N],
+    k1: &[f64; N],
+    h: f64,
+) -> bool
+where
+    F: FnMut(f64, &[f64; N]) -> Option<[f64; N]>,
+{
+    let stage = |a: f64, k: &[f64; N]| -> [f64; N] { std::array::from_fn(|i| a * k[i] + x[i]) };
+    let Some(k2) = f(t + 0.5 * h, &stage(0.5 * h, k1)) else {
+        return false;
+    };
+    let Some(k3) = f(t + 0.5 * h, &stage(0.5 * h, &k2)) else {
+        return false;
+    };
+    let Some(k4) = f(t + h, &stage(h, &k3)) else {
+        return false;
+    };
+    for (a, k) in [
+        (h / 6.0, k1),
+        (h / 3.0, &k2),
+        (h / 3.0, &k3),
+        (h / 6.0, &k4),
+    ] {
+        for i in 0..N {
+            x[i] = a * k[i] + x[i];
+        }
+    }
+    true
+}
+
 /// Whether the RK4 stability polynomial `R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24` has `|R| <= bound`
 /// at `z = h * lambda`: the test that a linear mode `lambda` is integrated without growth.
 pub fn rk4_amplification(h: f64, re: f64, im: f64) -> f64 {
@@ -156,5 +193,33 @@ mod tests {
             y = rk4_step(&mut g, t, &y, 0.01);
         }
         assert!((x - y).norm() < 1e-14);
+    }
+
+    #[test]
+    fn the_array_step_is_the_buffered_step() {
+        // Same operations in the same order: the same bits.
+        let mut f = |t: f64, x: &DVector<f64>, out: &mut DVector<f64>| {
+            out[0] = x[1];
+            out[1] = -x[0].sin() - 0.1 * x[1] + t.cos();
+            true
+        };
+        let mut g = |t: f64, x: &[f64; 2]| Some([x[1], -x[0].sin() - 0.1 * x[1] + t.cos()]);
+        let mut x = DVector::from_vec(vec![1.0, 0.0]);
+        let mut y = [1.0, 0.0];
+        let mut rk = Rk4::new(2);
+        for i in 0..100 {
+            let t = i as f64 * 0.01;
+            assert!(rk.step(&mut f, t, &mut x, 0.01));
+            let k1 = g(t, &y).unwrap();
+            assert!(rk4_step_array(&mut g, t, &mut y, &k1, 0.01));
+        }
+        assert_eq!(x.as_slice(), &y);
+        assert!(!rk4_step_array(
+            &mut |_, _| None,
+            0.0,
+            &mut y,
+            &[0.0; 2],
+            0.01
+        ));
     }
 }
