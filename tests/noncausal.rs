@@ -375,19 +375,108 @@ fn undamped_chain_is_not_hyperbolic() {
     assert!(err.to_string().contains("imaginary axis"));
 }
 
+/// The flexible arm and the 30 degree out-and-back of `examples/feedforward-arm-30deg.json`
+/// (0.1625 m of tip displacement, 1.2 s poly5 each way, 1 s rests).
+fn arm_30deg() -> (FlexibleArm, Moves) {
+    let arm = FlexibleArm {
+        motor_damping: 0.0063,
+        joint_damping: 0.0003,
+        ..FlexibleArm::default()
+    };
+    (
+        arm,
+        Moves::out_and_back(0.1625, 1.2, 1.0, Law::Poly5).unwrap(),
+    )
+}
+
 #[test]
-fn nonlinear_plants_are_refused_and_slow_zeros_need_a_preview() {
-    let arm = FlexibleArm::default();
-    let reference = Moves::out_and_back(0.05, 1.2, 1.0, Law::Poly5).unwrap();
+fn nonlinear_arm_iterates_to_exact_tracking_where_the_causal_method_needs_alpha_below_one() {
+    let (arm, reference) = arm_30deg();
+    let s = NoncausalSettings::new(1e-3, 1e-2);
+    let nc = noncausal_of(&arm, &reference, &s);
+    let it = nc.iteration.as_ref().expect("a nonlinear plant iterates");
+    // The residual (the change of the internal state between two iterates, relative to its
+    // range) falls below the tolerance, and it decreases from one iteration to the next after
+    // the linear solution (the first entry is that solution's change from zero).
+    assert!(it.residuals.len() >= 3, "{:?}", it.residuals);
+    assert!(*it.residuals.last().unwrap() <= s.iteration_tolerance);
+    for w in it.residuals[1..].windows(2) {
+        assert!(w[1] < w[0], "residuals {:?}", it.residuals);
+    }
+    assert!(nc.unstable_zeros >= 1 && nc.pre_actuation > 0.0);
+    let v = verify(&arm, &reference, &nc);
+    let (causal, alpha) = causal_error(&arm, &reference, 1e-3);
+    assert!(alpha < 1.0);
+    let noncausal = v.max_tracking_error[0];
+    // Thesis Fig. 31: the causal method's tip error is a fraction of a millimetre; the noncausal
+    // inversion of the true output tracks to the tail tolerance and RK4's error, over 10 times
+    // better.
+    assert!(
+        noncausal < causal / 10.0,
+        "noncausal {noncausal:e} m, causal {causal:e} m"
+    );
+    eprintln!(
+        "arm 30 deg: noncausal {noncausal:e} m ({} iterations), causal {causal:e} m at alpha {alpha}",
+        it.iterations
+    );
+    // The input is continuous from the holding torque at rest: the plant rests at the first
+    // sample, and the first torque holds it.
+    let u0 = nc.feedforward.forces[0][0];
+    let u1 = nc.feedforward.forces[0][1];
+    assert!(
+        (u1 - u0).abs() < 1e-3 * amax_of(&nc.feedforward.forces[0]),
+        "{u0} {u1}"
+    );
+}
+
+fn amax_of(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |s, x| s.max(x.abs()))
+}
+
+#[test]
+fn nonlinear_iteration_says_why_it_stops() {
+    let (arm, reference) = arm_30deg();
+    // The iteration budget: one iteration is the linear solution, short of the tolerance.
+    let mut s = NoncausalSettings::new(1e-3, 1e-2);
+    s.max_iterations = 2;
+    match noncausal::solve(&arm, &reference, &s, &Cancel::never()) {
+        Err(NoncausalError::IterationBudget {
+            iterations,
+            residual,
+            tolerance,
+        }) => {
+            assert_eq!(iterations, 2);
+            assert!(residual > tolerance);
+        }
+        other => panic!("{other:?}"),
+    }
+    // A preview is the linear plants' truncation.
+    let mut s = NoncausalSettings::new(1e-3, 1e-2);
+    s.preview = Some(0.5);
     assert!(matches!(
-        noncausal::solve(
-            &arm,
-            &reference,
-            &NoncausalSettings::new(1e-3, 1e-2),
-            &Cancel::never()
-        ),
-        Err(NoncausalError::NotLinear)
+        noncausal::solve(&arm, &reference, &s, &Cancel::never()),
+        Err(NoncausalError::PreviewNonlinear)
     ));
+    // A swing the linearisation cannot follow: the residual grows.
+    let fast = Moves::out_and_back(0.3, 0.25, 0.5, Law::Poly5).unwrap();
+    let r = noncausal::solve(
+        &arm,
+        &fast,
+        &NoncausalSettings::new(1e-3, 1e-2),
+        &Cancel::never(),
+    );
+    assert!(
+        matches!(
+            r,
+            Err(NoncausalError::IterationDiverged { .. })
+                | Err(NoncausalError::NotHyperbolicAlongPath { .. })
+        ),
+        "{r:?}"
+    );
+}
+
+#[test]
+fn slow_zeros_need_a_preview() {
     let mut s = NoncausalSettings::new(1e-3, 1e-2);
     s.max_span = 15.0;
     assert!(matches!(

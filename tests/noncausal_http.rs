@@ -2,8 +2,8 @@
 //! (tracking, pre- and post-actuation, bounded input, rest at the end) checked by an independent
 //! simulation of the returned forces, the 5 s preview against the causal method and its predicted
 //! error, `compare: true`, a minimum-phase plant (noncausal equals the exact causal inversion), the
-//! refusals (imaginary-axis zeros, the feeder's singular zero dynamics, nonlinear plants, bad
-//! settings, spans over the step cap), CSV and SVG from `t = -pre_actuation`.
+//! refusals (imaginary-axis zeros, the feeder's singular zero dynamics, the iteration's budget
+//! and a preview on a nonlinear plant, bad settings, spans over the step cap), CSV and SVG from `t = -pre_actuation`.
 
 use axum::http::StatusCode;
 use nalgebra::{DMatrix, DVector};
@@ -329,24 +329,30 @@ async fn refusals_name_the_reason_and_point_at_the_field() {
     assert_eq!(r.pointers(), ["/plant/output"]);
     assert!(r.body.contains("singular"), "{}", r.body);
 
-    // The built-in nonlinear plants: NotLinear at /method.
-    for name in [
-        "feedforward-arm-30deg.json",
-        "feedforward-crane-circle.json",
-    ] {
-        let mut b = example(name);
-        b["method"] = json!("noncausal");
-        b.as_object_mut().unwrap().remove("alpha");
-        let r = post(FF, &b).await;
-        assert_eq!(
-            r.status,
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "{name}: {}",
-            r.body
-        );
-        assert_eq!(r.pointers(), ["/method"], "{name}");
-        assert!(r.body.contains("NotLinear"), "{}", r.body);
-    }
+    // The built-in nonlinear plants: a preview is the linear plants' truncation, and an iteration
+    // budget that the iteration cannot meet names itself.
+    let mut arm = example("feedforward-arm-30deg.json");
+    arm["method"] = json!("noncausal");
+    arm["preview"] = json!(0.5);
+    let r = post(FF, &arm).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+    assert_eq!(r.pointers(), ["/preview"]);
+    arm.as_object_mut().unwrap().remove("preview");
+    arm["max_iterations"] = json!(2);
+    let r = post(FF, &arm).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+    assert_eq!(r.pointers(), ["/max_iterations"]);
+    assert!(
+        r.body.contains("did not converge in 2 iterations"),
+        "{}",
+        r.body
+    );
+    // The iteration's fields are the nonlinear plants'.
+    let mut lin = good.clone();
+    lin["max_iterations"] = json!(5);
+    let r = post(FF, &lin).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+    assert_eq!(r.pointers(), ["/max_iterations"]);
 
     // Spans over the step cap: the pre-actuation the tolerance asks does not fit.
     let config = tiptrack::http::Config {

@@ -38,6 +38,7 @@ mod feedforward;
 mod internal;
 mod linear;
 pub mod noncausal;
+mod noncausal_nonlinear;
 mod partition;
 pub mod robustness;
 pub mod verify;

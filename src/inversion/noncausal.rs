@@ -39,6 +39,7 @@
 use nalgebra::{Complex, DMatrix, DVector};
 
 use super::linear::LinearInversion;
+pub use super::noncausal_nonlinear::IterationReport;
 use super::{AlphaChoice, Feedforward, InternalDynamics, InversionError, InversionMode, Partition};
 use crate::cancel::{Cancel, Stopped};
 use crate::model::{LinearPlant, ModelError, Plant};
@@ -61,6 +62,11 @@ pub struct NoncausalSettings {
     pub preview: Option<f64>,
     /// Longest pre- or post-actuation searched (s, default 600).
     pub max_span: f64,
+    /// Nonlinear plants: the iteration ends when the largest change of the internal state
+    /// between two iterates, relative to its range, is at most this (default 1e-8).
+    pub iteration_tolerance: f64,
+    /// Nonlinear plants: the most iterations (default 50; the first is the linear solution).
+    pub max_iterations: usize,
 }
 
 impl NoncausalSettings {
@@ -72,12 +78,18 @@ impl NoncausalSettings {
             tail_tolerance: DEFAULT_TAIL_TOLERANCE,
             preview: None,
             max_span: 600.0,
+            iteration_tolerance: DEFAULT_ITERATION_TOLERANCE,
+            max_iterations: DEFAULT_MAX_ITERATIONS,
         }
     }
 }
 
 /// Default relative tail tolerance.
 pub const DEFAULT_TAIL_TOLERANCE: f64 = 1e-5;
+/// Default relative tolerance of the iteration for nonlinear plants.
+pub const DEFAULT_ITERATION_TOLERANCE: f64 = 1e-8;
+/// Default iteration budget for nonlinear plants.
+pub const DEFAULT_MAX_ITERATIONS: usize = 50;
 
 /// Why a noncausal inversion could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -85,9 +97,38 @@ pub enum NoncausalError {
     /// An error shared with the causal method (plant, partition, `Gamma_A`, divergence).
     #[error(transparent)]
     Inversion(#[from] InversionError),
-    /// The plant is not linear (the noncausal method needs the linear plant).
-    #[error("noncausal inversion needs a linear plant (kind: linear)")]
-    NotLinear,
+    /// A preview was given for a nonlinear plant (the truncation is linear only).
+    #[error("a finite preview applies to linear plants only (kind: linear); omit preview for this plant")]
+    PreviewNonlinear,
+    /// Nonlinear plant: the residual of the iteration around the linear solution grew.
+    #[error("the iteration around the linear solution diverges at iteration {iteration}: {reason}; the nonlinearity along this reference is too strong for the linearisation: use a slower or smaller motion, or method causal")]
+    IterationDiverged {
+        /// The iteration (1 is the linear solution).
+        iteration: usize,
+        /// What grew: the residual, or the iterate out of the plant's reach.
+        reason: String,
+    },
+    /// Nonlinear plant: the iteration did not reach its tolerance within its budget.
+    #[error("the iteration around the linear solution did not converge in {iterations} iterations: residual {residual:e} above iteration_tolerance {tolerance:e}; raise max_iterations or iteration_tolerance")]
+    IterationBudget {
+        /// Iterations run.
+        iterations: usize,
+        /// The last residual.
+        residual: f64,
+        /// The tolerance.
+        tolerance: f64,
+    },
+    /// Nonlinear plant: the zero dynamics linearised along the path is not hyperbolic, or its
+    /// number of unstable zeros changes (a zero crosses the imaginary axis).
+    #[error("the zero dynamics at alpha = 1 is not hyperbolic along the path: at t = {time} s its linearisation has the zeros {} ({unstable} unstable at the start)", list(.zeros))]
+    NotHyperbolicAlongPath {
+        /// Time on the reference's axis (s).
+        time: f64,
+        /// The zeros there.
+        zeros: Vec<Complex<f64>>,
+        /// Unstable zeros at the reference's start.
+        unstable: usize,
+    },
     /// `M_ID` at `alpha = 1` is singular: the zero dynamics has fewer states than `2 (n - m)`.
     #[error("the internal dynamics of the true output is singular (M_ID at alpha = 1 is not invertible)")]
     SingularZeroDynamics,
@@ -165,6 +206,8 @@ pub struct Noncausal {
     pub predicted_preview_error: Option<Vec<f64>>,
     /// The tail tolerance used.
     pub tail_tolerance: f64,
+    /// Nonlinear plants: the iteration around the linear solution (`None` for a linear plant).
+    pub iteration: Option<IterationReport>,
 }
 
 impl Noncausal {
@@ -211,14 +254,19 @@ impl Reference for Shifted<'_> {
 }
 
 /// The spectral split of `x' = A x + E w` into stable and unstable parts.
-struct Split {
+pub(crate) struct Split {
     /// `[V_s, V_u]`.
-    v: DMatrix<f64>,
-    ns: usize,
-    a_s: DMatrix<f64>,
-    e_s: DMatrix<f64>,
-    a_u: DMatrix<f64>,
-    e_u: DMatrix<f64>,
+    pub(crate) v: DMatrix<f64>,
+    /// Stable states.
+    pub(crate) ns: usize,
+    /// `A_s`.
+    pub(crate) a_s: DMatrix<f64>,
+    /// `E_s`.
+    pub(crate) e_s: DMatrix<f64>,
+    /// `A_u`.
+    pub(crate) a_u: DMatrix<f64>,
+    /// `E_u`.
+    pub(crate) e_u: DMatrix<f64>,
 }
 
 /// `sign(A)` by Newton's iteration with determinant scaling (Higham, Functions of Matrices, 5.3),
@@ -278,7 +326,9 @@ fn range_basis(p: &DMatrix<f64>, rank: usize) -> Option<DMatrix<f64>> {
     Some(qr.q().columns(0, rank).clone_owned())
 }
 
-fn split(a: &DMatrix<f64>, e: &DMatrix<f64>, unstable: usize) -> Option<Split> {
+/// The split of `x' = A x + E w` with `unstable` unstable eigenvalues; `None` if the projectors
+/// do not separate them accurately.
+pub(crate) fn split(a: &DMatrix<f64>, e: &DMatrix<f64>, unstable: usize) -> Option<Split> {
     let n = a.nrows();
     let sign = matrix_sign(a)?;
     let id = DMatrix::<f64>::identity(n, n);
@@ -363,19 +413,109 @@ fn estimated_steps(
     ((1.05 * span / step) as usize + 2 * ratio).min(limit.saturating_add(ratio))
 }
 
+/// One tail: a part's deviation from its rest state outside the reference's span.
+struct Decay<'a> {
+    /// `P`, the RK4 transition of the part (forward, or backward for the unstable part).
+    p: DMatrix<f64>,
+    /// The part's basis `V_s` or `V_u` in `x`.
+    basis: &'a DMatrix<f64>,
+    /// Output step in steps: the tail is measured every `ratio` steps.
+    ratio: usize,
+    /// The preview in steps: the tail is cut there.
+    stop_at: Option<usize>,
+    max_steps: usize,
+    tol: f64,
+    /// Decay rate of the slowest zero (1/s), for the capacity.
+    rate: f64,
+    step: f64,
+    /// The error when `max_steps` pass.
+    too_long: NoncausalError,
+}
+
+/// How a tail ended: after `steps` steps with the tail `reached`, cut by the preview or not.
+struct TailEnd {
+    steps: usize,
+    reached: f64,
+    cut: bool,
+}
+
+/// `d_{j+1} = P d_j` from `d0`, written in place into `dev` (`d_j` at `(j - 1) * len` for `j >= 1`,
+/// from the previous entry into the next, the capacity estimated from the slowest zero), until
+/// `tail(basis d_j)` (measured every output step) is at most the tolerance, or the preview cuts.
+fn decay(
+    s: &Decay,
+    d0: &[f64],
+    dev: &mut Vec<f64>,
+    tail: &mut dyn FnMut(&DVector<f64>) -> f64,
+    dx: &mut DVector<f64>,
+    cancel: &Cancel,
+) -> Result<TailEnd, NoncausalError> {
+    let len = d0.len();
+    let nx = dx.len();
+    let mut j = 0;
+    loop {
+        if j % s.ratio == 0 {
+            let d = if j == 0 {
+                d0
+            } else {
+                &dev[(j - 1) * len..j * len]
+            };
+            matvec(s.basis.as_slice(), nx, d, dx.as_mut_slice());
+            let reached = tail(dx);
+            if j == 0 {
+                let limit = s.stop_at.map_or(s.max_steps, |p| p.min(s.max_steps));
+                dev.reserve(estimated_steps(reached, s.tol, s.rate, s.step, limit, s.ratio) * len);
+            }
+            let cut = s.stop_at.is_some_and(|p| j >= p);
+            if reached <= s.tol || cut {
+                // A binding preview: the truncation sets the rest.
+                return Ok(TailEnd {
+                    steps: j,
+                    reached,
+                    cut: cut && reached > s.tol,
+                });
+            }
+            if j >= s.max_steps {
+                return Err(s.too_long.clone());
+            }
+        }
+        dev.resize((j + 1) * len, 0.0);
+        let (done, next) = dev.split_at_mut(j * len);
+        let d = if j == 0 { d0 } else { &done[(j - 1) * len..] };
+        matvec(s.p.as_slice(), len, d, next);
+        j += 1;
+        if j % CHECK_EVERY == 0 {
+            cancel.check()?;
+        }
+    }
+}
+
 /// Largest entry of `v` in absolute value (0 for an empty vector).
 fn amax(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |s, x| s.max(x.abs()))
 }
 
-/// Compute the noncausal feedforward of the linear `plant` for `reference` (see the module docs).
+/// Compute the noncausal feedforward of `plant` for `reference`: for a linear plant as the module
+/// docs say, for a nonlinear one by the iteration of [`super::noncausal_nonlinear`].
 pub fn solve(
     plant: &dyn Plant,
     reference: &dyn Reference,
     settings: &NoncausalSettings,
     cancel: &Cancel,
 ) -> Result<Noncausal, NoncausalError> {
-    let lin = plant.as_linear().ok_or(NoncausalError::NotLinear)?;
+    match plant.as_linear() {
+        Some(lin) => solve_linear(lin, reference, settings, cancel),
+        None => super::noncausal_nonlinear::solve(plant, reference, settings, cancel),
+    }
+}
+
+/// [`solve`] for a linear plant.
+pub(crate) fn solve_linear(
+    lin: &LinearPlant,
+    reference: &dyn Reference,
+    settings: &NoncausalSettings,
+    cancel: &Cancel,
+) -> Result<Noncausal, NoncausalError> {
     let n = lin.mass().nrows();
     let m = lin.input().ncols();
     if reference.dim() != m {
@@ -577,126 +717,66 @@ pub fn solve(
     let preview_steps = settings.preview.map(|p| (p / step + 1e-9).floor() as usize);
     // The deviation from the rest state evolves by the transition matrix alone (RK4's fixed point
     // under a constant input is the exact rest state); the tail is checked every output step.
-    // The deviations are written in place, `d_{j+1} = P d_j` from the previous entry of `pre_dev`
-    // into the next (`d_0` is not stored), with the capacity estimated from the slowest zero.
-    let p_back = bwd.transition().clone_owned();
-    let mut pre_dev: Vec<f64> = Vec::new();
-    let d0: Vec<f64> = xi_u[..nu]
-        .iter()
-        .zip(rest_u0.iter())
-        .map(|(a, b)| a - b)
-        .collect();
-    let mut cut = None;
-    let mut pre_tail = 0.0;
-    let needed_pre = {
-        let mut j = 0;
-        loop {
-            if j % ratio == 0 {
-                let d = if j == 0 {
-                    &d0[..]
-                } else {
-                    &pre_dev[(j - 1) * nu..j * nu]
-                };
-                matvec(v_u.as_slice(), nx, d, dx.as_mut_slice());
-                let reached = tail(&dx, &mut inversion);
-                if j == 0 {
-                    let limit = preview_steps.map_or(max_steps, |p| p.min(max_steps));
-                    pre_dev.reserve(
-                        estimated_steps(reached, tol, slowest(true).re, step, limit, ratio) * nu,
-                    );
-                }
-                if reached <= tol {
-                    pre_tail = reached;
-                    break j;
-                }
-                if preview_steps.is_some_and(|p| j >= p) {
-                    // The preview binds: the truncation below sets the rest. The span the
-                    // tolerance would ask is estimated from the slowest unstable zero's decay.
-                    cut = Some(reached);
-                    break j;
-                }
-                if j >= max_steps {
-                    return Err(NoncausalError::SpanTooLong {
-                        which: "pre",
-                        max_span: settings.max_span,
-                        tolerance: tol,
-                        slowest: slowest(true),
-                    });
-                }
-            }
-            pre_dev.resize((j + 1) * nu, 0.0);
-            let (done, next) = pre_dev.split_at_mut(j * nu);
-            let d = if j == 0 {
-                &d0[..]
-            } else {
-                &done[(j - 1) * nu..]
-            };
-            matvec(p_back.as_slice(), nu, d, next);
-            j += 1;
-            if j % CHECK_EVERY == 0 {
-                cancel.check()?;
-            }
-        }
+    let deviation = |a: &[f64], b: &DVector<f64>| -> Vec<f64> {
+        a.iter().zip(b.iter()).map(|(a, b)| a - b).collect()
     };
+    let mut pre_dev: Vec<f64> = Vec::new();
+    let pre = decay(
+        &Decay {
+            p: bwd.transition().clone_owned(),
+            basis: &v_u,
+            ratio,
+            stop_at: preview_steps,
+            max_steps,
+            tol,
+            rate: slowest(true).re,
+            step,
+            too_long: NoncausalError::SpanTooLong {
+                which: "pre",
+                max_span: settings.max_span,
+                tolerance: tol,
+                slowest: slowest(true),
+            },
+        },
+        &deviation(&xi_u[..nu], &rest_u0),
+        &mut pre_dev,
+        &mut |d| tail(d, &mut inversion),
+        &mut dx,
+        cancel,
+    )?;
+    let (needed_pre, cut) = (pre.steps, pre.cut.then_some(pre.reached));
+    let pre_tail = if pre.cut { 0.0 } else { pre.reached };
     let preview_binds = cut.is_some();
     let pre_steps = match preview_steps {
         Some(p) if preview_binds => p.div_ceil(ratio) * ratio,
         _ => needed_pre.div_ceil(ratio) * ratio,
     };
-    // xi_u on the full span: the deviations before 0 (index `pre_steps - j` is `-j step`).
     // Post-actuation: the stable part forward with w(T) held.
-    let p_fwd = fwd.transition().clone_owned();
-    let mut post_tail: f64;
     let mut post_dev: Vec<f64> = Vec::new();
-    let d0: Vec<f64> = xi_s[steps * ns..]
-        .iter()
-        .zip(rest_s_end.iter())
-        .map(|(a, b)| a - b)
-        .collect();
-    let needed_post = {
-        let mut j = 0;
-        loop {
-            if j % ratio == 0 {
-                let d = if j == 0 {
-                    &d0[..]
-                } else {
-                    &post_dev[(j - 1) * ns..j * ns]
-                };
-                matvec(v_s.as_slice(), nx, d, dx.as_mut_slice());
-                post_tail = tail(&dx, &mut inversion);
-                if j == 0 {
-                    let rate = -slowest(false).re;
-                    post_dev.reserve(
-                        estimated_steps(post_tail, tol, rate, step, max_steps, ratio) * ns,
-                    );
-                }
-                if post_tail <= tol {
-                    break j;
-                }
-                if j >= max_steps {
-                    return Err(NoncausalError::SpanTooLong {
-                        which: "post",
-                        max_span: settings.max_span,
-                        tolerance: tol,
-                        slowest: slowest(false),
-                    });
-                }
-            }
-            post_dev.resize((j + 1) * ns, 0.0);
-            let (done, next) = post_dev.split_at_mut(j * ns);
-            let d = if j == 0 {
-                &d0[..]
-            } else {
-                &done[(j - 1) * ns..]
-            };
-            matvec(p_fwd.as_slice(), ns, d, next);
-            j += 1;
-            if j % CHECK_EVERY == 0 {
-                cancel.check()?;
-            }
-        }
-    };
-    let post_steps = needed_post;
+    let post = decay(
+        &Decay {
+            p: fwd.transition().clone_owned(),
+            basis: &v_s,
+            ratio,
+            stop_at: None,
+            max_steps,
+            tol,
+            rate: -slowest(false).re,
+            step,
+            too_long: NoncausalError::SpanTooLong {
+                which: "post",
+                max_span: settings.max_span,
+                tolerance: tol,
+                slowest: slowest(false),
+            },
+        },
+        &deviation(&xi_s[steps * ns..], &rest_s_end),
+        &mut post_dev,
+        &mut |d| tail(d, &mut inversion),
+        &mut dx,
+        cancel,
+    )?;
+    let (post_steps, post_tail) = (post.steps, post.reached);
 
     // The whole grid: index g = pre_steps + i is t_i = i step on the reference's axis.
     let total = pre_steps + steps + post_steps;
@@ -916,6 +996,7 @@ pub fn solve(
         tails,
         predicted_preview_error,
         tail_tolerance: tol,
+        iteration: None,
     })
 }
 
@@ -991,7 +1072,7 @@ fn predict(
 }
 
 /// Eigenvalues of `a` (real Schur form), the unstable first; `None` if they do not converge.
-fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
+pub(crate) fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     if a.nrows() == 0 {
         return Some(Vec::new());
     }

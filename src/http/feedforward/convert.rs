@@ -5,7 +5,10 @@ use super::wire::*;
 use crate::contract::{ApiError, Check, Violation};
 use crate::http::crane::reference_from_wire as planar_reference;
 use crate::http::crane::wire::LawWire;
-use crate::inversion::noncausal::{NoncausalError, NoncausalSettings, DEFAULT_TAIL_TOLERANCE};
+use crate::inversion::noncausal::{
+    NoncausalError, NoncausalSettings, DEFAULT_ITERATION_TOLERANCE, DEFAULT_MAX_ITERATIONS,
+    DEFAULT_TAIL_TOLERANCE,
+};
 use crate::inversion::robustness::{unknown_parameter, StudySettings};
 use crate::inversion::{InversionError, InversionMode, Settings};
 use crate::model::{Crane, CranePlant, FlexibleArm, LinearPlant, ModelError, Plant, Platform};
@@ -425,6 +428,8 @@ pub(super) fn noncausal_from_wire(
         for (given, ptr) in [
             (req.preview.is_some(), "/preview"),
             (req.tail_tolerance.is_some(), "/tail_tolerance"),
+            (req.iteration_tolerance.is_some(), "/iteration_tolerance"),
+            (req.max_iterations.is_some(), "/max_iterations"),
         ] {
             c.require(
                 !given,
@@ -467,28 +472,55 @@ pub(super) fn noncausal_from_wire(
         "/tail_tolerance",
         "must lie in (0, 0.1]",
     );
+    let it_tol = req
+        .iteration_tolerance
+        .unwrap_or(DEFAULT_ITERATION_TOLERANCE);
+    ok &= c.require(
+        it_tol.is_finite() && (1e-14..=0.1).contains(&it_tol),
+        "/iteration_tolerance",
+        "must lie in [1e-14, 0.1]",
+    );
+    let max_it = req
+        .max_iterations
+        .map_or(DEFAULT_MAX_ITERATIONS, |n| n as usize);
+    ok &= c.require(
+        (1..=200).contains(&max_it),
+        "/max_iterations",
+        "must lie in [1, 200]",
+    );
     let v = v?;
     if !ok {
         return None;
     }
-    if v.plant.as_linear().is_none() {
-        c.fail(
-            "/method",
-            noncausal_error_message(&NoncausalError::NotLinear),
-        );
+    let linear = v.plant.as_linear().is_some();
+    for (given, ptr, why) in [
+        (
+            !linear && req.preview.is_some(),
+            "/preview",
+            "a finite preview applies to linear plants only (kind: linear)",
+        ),
+        (
+            linear && req.iteration_tolerance.is_some(),
+            "/iteration_tolerance",
+            "applies to the nonlinear built-in plants only (a linear plant needs no iteration)",
+        ),
+        (
+            linear && req.max_iterations.is_some(),
+            "/max_iterations",
+            "applies to the nonlinear built-in plants only (a linear plant needs no iteration)",
+        ),
+    ] {
+        ok &= c.require(!given, ptr, why);
+    }
+    if !ok {
         return None;
     }
     let mut s = NoncausalSettings::new(v.settings.step, v.settings.output_step);
     s.tail_tolerance = tol;
     s.preview = req.preview;
+    s.iteration_tolerance = it_tol;
+    s.max_iterations = max_it;
     Some(s)
-}
-
-fn noncausal_error_message(e: &NoncausalError) -> String {
-    match e {
-        NoncausalError::NotLinear => "NotLinear: the noncausal method needs a linear plant (kind: linear); the built-in crane and flexible_arm are nonlinear, and an iteration around a linearisation is not offered (see docs/feedforward.md); use method causal".into(),
-        other => other.to_string(),
-    }
 }
 
 /// Map a noncausal solver error to a 422 (or 503) pointing at the field a client can change.
@@ -496,13 +528,16 @@ pub(super) fn noncausal_error(e: NoncausalError) -> ApiError {
     let ptr = match &e {
         NoncausalError::Inversion(inner) => return inversion_error(inner.clone()),
         NoncausalError::Stopped(s) => return ApiError::from(*s),
-        NoncausalError::NotLinear => "/method",
+        NoncausalError::PreviewNonlinear => "/preview",
+        NoncausalError::IterationDiverged { .. }
+        | NoncausalError::NotHyperbolicAlongPath { .. } => "/reference",
+        NoncausalError::IterationBudget { .. } => "/max_iterations",
         NoncausalError::SingularZeroDynamics => "/plant/output",
         NoncausalError::NotHyperbolic { .. } | NoncausalError::SplitFailed { .. } => "/plant",
         NoncausalError::StepTooLarge { .. } => "/step",
         NoncausalError::SpanTooLong { .. } => "/tail_tolerance",
     };
-    ApiError::Invalid(vec![Violation::new(ptr, noncausal_error_message(&e))])
+    ApiError::Invalid(vec![Violation::new(ptr, e.to_string())])
 }
 
 pub(super) struct Validated {

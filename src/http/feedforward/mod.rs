@@ -22,7 +22,7 @@ use super::{compute, AppState, FormatQuery, Problem};
 use crate::cancel::Cancel;
 use crate::contract::{ApiError, Budget, Check, CsvOptions, Endpoint};
 use crate::http::common::ComplexWire;
-use crate::inversion::noncausal::{self, NoncausalError, NoncausalSettings};
+use crate::inversion::noncausal::{self, NoncausalSettings};
 use crate::inversion::robustness::{monte_carlo, verification_refinement, Study};
 use crate::inversion::verify::{simulate, SimOptions, Verification};
 use crate::inversion::{solve, Feedforward, InversionMode, Settings};
@@ -59,6 +59,8 @@ fn settings_wire(
         post_actuation: None,
         tail_tolerance: None,
         preview: None,
+        iteration_tolerance: None,
+        max_iterations: None,
     }
 }
 
@@ -192,9 +194,6 @@ fn noncausal(
     budget: &Budget,
     cancel: &Cancel,
 ) -> Result<FeedforwardResponse, ApiError> {
-    if v.plant.as_linear().is_none() {
-        return Err(noncausal_error(NoncausalError::NotLinear));
-    }
     let step = nc_settings.step;
     let per_step = 1.0 + v.substeps as f64;
     let steps = v.reference.end_time() / step;
@@ -248,6 +247,10 @@ fn noncausal(
     r.settings.post_actuation = Some(nc.post_actuation);
     r.settings.tail_tolerance = Some(nc.tail_tolerance);
     r.settings.preview = nc.preview;
+    if let Some(it) = &nc.iteration {
+        r.settings.iteration_tolerance = Some(it.tolerance);
+        r.settings.max_iterations = Some(nc_settings.max_iterations as u32);
+    }
     r.noncausal = Some(NoncausalWire {
         zeros: nc
             .zeros
@@ -263,6 +266,7 @@ fn noncausal(
         preview_binds: nc.preview_binds,
         tails: [nc.tails.0, nc.tails.1],
         predicted_preview_error: nc.predicted_preview_error.clone(),
+        iteration_residuals: nc.iteration.as_ref().map(|it| it.residuals.clone()),
     });
     Ok(r)
 }

@@ -254,7 +254,8 @@ pub struct FeedforwardRequest {
     #[schema(minimum = 1, maximum = 16)]
     pub verification_substeps: Option<u32>,
     /// `causal` (default: the thesis's method) or `noncausal` (exact tracking of the true output
-    /// with pre- and post-actuation; linear plants only).
+    /// with pre- and post-actuation; for the nonlinear built-in plants by an iteration around the
+    /// linear solution).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub method: Option<FeedforwardMethod>,
     /// `noncausal` only: bound on the pre-actuation (s), positive; default none (as long as
@@ -266,6 +267,15 @@ pub struct FeedforwardRequest {
     /// post-actuation, in (0, 0.1]; default 1e-5.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tail_tolerance: Option<f64>,
+    /// `noncausal`, nonlinear plants only: the iteration around the linear solution ends when the
+    /// largest change of the internal state between two iterates, relative to its range, is at
+    /// most this; in [1e-14, 0.1], default 1e-8.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iteration_tolerance: Option<f64>,
+    /// `noncausal`, nonlinear plants only: the most iterations, in [1, 200]; default 50.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1, maximum = 200)]
+    pub max_iterations: Option<u32>,
     /// Also compute the other method and return both side by side in `comparison`; default false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub compare: bool,
@@ -379,6 +389,12 @@ pub struct FeedforwardSettings {
     /// Preview used (s) (noncausal, when given).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub preview: Option<f64>,
+    /// Tolerance of the iteration used (noncausal, nonlinear plants).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iteration_tolerance: Option<f64>,
+    /// Iteration budget used (noncausal, nonlinear plants).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_iterations: Option<u32>,
 }
 
 /// Coordinate partitioning (Eqs. 102-108).
@@ -443,6 +459,10 @@ pub struct NoncausalWire {
     /// Largest tracking error per output that the preview costs, predicted from the linear model
     /// (m or rad); null unless the preview binds.
     pub predicted_preview_error: Option<Vec<f64>>,
+    /// Nonlinear plants: the residual of the iteration around the linear solution after each
+    /// iteration (the first is the linear solution's change from zero); absent for linear plants.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iteration_residuals: Option<Vec<f64>>,
 }
 
 /// One method's result in a comparison.
