@@ -7,10 +7,9 @@ use nalgebra::Vector3;
 use tiptrack::cancel::Cancel;
 use tiptrack::cspr::StepInput;
 use tiptrack::cspr::{
-    simulate, CableModel, Formulation, MpcSettings, Path3, Robot, Scenario, Sensors, TensionMpc,
-    Trajectory3,
+    simulate, test3_spiral, CableModel, Formulation, MpcSettings, Robot, Scenario, Sensors,
+    TensionMpc, Trajectory3,
 };
-use tiptrack::motion::{Law, Timing};
 use tiptrack::numeric::qp::QpMethod;
 
 fn spiral() -> Scenario {
@@ -18,24 +17,10 @@ fn spiral() -> Scenario {
         robot: Robot::default(),
         model: CableModel::Flexible,
         unilateral: true,
-        trajectory: Trajectory3::new(
-            &Path3::Spiral {
-                center: [0.0, 0.3],
-                radius_start: 0.05,
-                radius_end: 0.4,
-                start_angle: 1.57,
-                turns: 4.0,
-                z_start: -1.5,
-                z_end: -0.5,
-                clockwise: false,
-            },
-            Timing {
-                law: Law::Poly5,
-                start: 1.0,
-                duration: 12.0,
-                hold: 1.0,
-            },
-        ),
+        trajectory: {
+            let (path, timing) = test3_spiral();
+            Trajectory3::new(&path, timing)
+        },
         mpc: MpcSettings::default(),
         sensors: Sensors::default(),
         substeps: 8,
@@ -55,6 +40,7 @@ fn bench(c: &mut Criterion) {
         v_prev: Vector3::new(0.19, -0.1, 0.05),
         u_prev: u,
         reference: [0.05, 0.32, -0.905, 0.2, -0.1, 0.05, 0.0, 0.0, 0.0],
+        reference_acc_prev: Vector3::zeros(),
         bounds: &bounds,
     };
     for (name, method) in [

@@ -6,8 +6,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use tiptrack::cancel::Cancel;
 use tiptrack::model::two_link_arm::TwoLinkArm;
-use tiptrack::motion::{Law, Moves, Segment};
-use tiptrack::mpc::prepare;
+use tiptrack::mpc::{pick_place_cycle, prepare};
 use tiptrack::mpc::{
     simulate, Bounds, Controller, Formulation, Initial, MpcSettings, ReferenceModelKind, Sensors,
     SimulationSettings,
@@ -16,41 +15,22 @@ use tiptrack::numeric::qp::QpMethod;
 
 fn settings(formulation: Formulation, nc: usize, qp: QpMethod) -> MpcSettings {
     MpcSettings {
-        sample_time: 1e-3,
-        formulation,
-        reference_model: ReferenceModelKind::PositionVelocityAcceleration,
-        rank: None,
-        prediction_horizon: 140,
         control_horizon: nc,
-        output_weight: vec![1.0],
-        terminal_weight: vec![1.0],
-        move_weight: vec![50.0],
-        input_bounds: Some(Bounds {
-            min: vec![-0.4],
-            max: vec![0.4],
-        }),
         move_bounds: (nc > 1).then(|| Bounds {
             min: vec![-2e-3],
             max: vec![2e-3],
         }),
-        output_bounds: None,
         qp_solver: qp,
+        ..MpcSettings::table2(
+            formulation,
+            ReferenceModelKind::PositionVelocityAcceleration,
+        )
     }
-}
-
-fn cycle(task: f64) -> Moves {
-    let x = 0.31 * 20f64.to_radians().sin();
-    let mv = |to: f64| Segment::Move {
-        to: vec![to],
-        duration: task,
-        law: Law::Poly5,
-    };
-    Moves::new(vec![-x], &[mv(x), mv(-x)]).unwrap()
 }
 
 fn bench(c: &mut Criterion) {
     let arm = TwoLinkArm::default();
-    let r = cycle(3.0);
+    let r = pick_place_cycle(3.0);
     let never = Cancel::never();
     // one step from a state in the middle of a move, bounds active for N_c = 5
     let x = [2e-4, -1e-4, 0.2, 0.1, -0.05];

@@ -3,8 +3,8 @@
 
 use tiptrack::cancel::Cancel;
 use tiptrack::cspr::{
-    simulate, CableModel, CsprError, Formulation, MotorEnvelope, MpcSettings, Path3, Robot,
-    RunResult, Scenario, Sensors, Trajectory3,
+    simulate, CableModel, CsprError, ErdHold, Formulation, MotorEnvelope, MpcSettings, Path3,
+    Robot, RunResult, Scenario, Sensors, Trajectory3,
 };
 use tiptrack::motion::{Law, Timing};
 
@@ -49,21 +49,10 @@ pub fn triangle_path() -> (Path3, Timing) {
     )
 }
 
-/// Test 3: an Archimedean spiral, 4 turns from 1.57 rad, rising from z = -1.5 to -0.5 m in 12 s.
+/// Test 3: an Archimedean spiral, 4 turns from 1.57 rad, rising from z = -1.5 to -0.5 m in 12 s
+/// (the library's geometry, shared with the benchmark).
 pub fn spiral_path() -> (Path3, Timing) {
-    (
-        Path3::Spiral {
-            center: [0.0, 0.3],
-            radius_start: 0.05,
-            radius_end: 0.4,
-            start_angle: 1.57,
-            turns: 4.0,
-            z_start: -1.5,
-            z_end: -0.5,
-            clockwise: false,
-        },
-        timing(1.0, 12.0, 1.0),
-    )
+    tiptrack::cspr::test3_spiral()
 }
 
 pub fn scenario(path: (Path3, Timing), model: CableModel, formulation: Formulation) -> Scenario {
@@ -391,6 +380,11 @@ fn explore() {
                     erd_window: env("CSPR_WIN", 0.0) as usize,
                     erd_rank_tolerance: env("CSPR_TOL", 1e-6),
                     classic_rate_bound: env("CSPR_CLASSIC_RATE", 0.0) > 0.5,
+                    erd_hold: if env("CSPR_DEV", 0.0) > 0.5 {
+                        ErdHold::ReferenceDeviation
+                    } else {
+                        ErdHold::Tension
+                    },
                     ..MpcSettings::default()
                 };
                 let sensors = Sensors {

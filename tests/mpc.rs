@@ -17,24 +17,7 @@ use tiptrack::numeric::qp::{QpMethod, QpProblem};
 
 /// Table 2.
 fn table2(formulation: Formulation, kind: ReferenceModelKind) -> MpcSettings {
-    MpcSettings {
-        sample_time: 1e-3,
-        formulation,
-        reference_model: kind,
-        rank: None,
-        prediction_horizon: 140,
-        control_horizon: 1,
-        output_weight: vec![1.0],
-        terminal_weight: vec![1.0],
-        move_weight: vec![50.0],
-        input_bounds: Some(Bounds {
-            min: vec![-0.4],
-            max: vec![0.4],
-        }),
-        move_bounds: None,
-        output_bounds: None,
-        qp_solver: QpMethod::ActiveSet,
-    }
+    MpcSettings::table2(formulation, kind)
 }
 
 /// The Fig. 4 simulator: 2000 counts (500 ppr x4), 15 Hz speed filter, static equilibrium start.
@@ -57,13 +40,7 @@ fn fig4_sim(counts: Option<f64>) -> SimulationSettings {
 
 /// One pick-place-pick cycle at ∓(l1 + l2) sin 20°, no dwell (ERRATA item 14).
 fn cycle(task: f64) -> Moves {
-    let x = 0.31 * 20f64.to_radians().sin();
-    let mv = |to: f64| Segment::Move {
-        to: vec![to],
-        duration: task,
-        law: Law::Poly5,
-    };
-    Moves::new(vec![-x], &[mv(x), mv(-x)]).unwrap()
+    tiptrack::mpc::pick_place_cycle(task)
 }
 
 fn arm_run(f: Formulation, kind: ReferenceModelKind, task: f64, counts: Option<f64>) -> Run {

@@ -50,6 +50,31 @@ impl Formulation {
     }
 }
 
+/// erd: what the move blocking holds past the control horizon `N_c`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ErdHold {
+    /// The tensions (the increments `Delta u` past `N_c` are zero, Eqs. 37 and 40 of Chapter 2, as
+    /// in `ei`): every predicted motion past `N_c` is an arc of constant tension.
+    #[default]
+    Tension,
+    /// The deviation `u - u_ref` from the tensions that make the prediction model follow the
+    /// reference, `u_ref(k+j) = m V(p)^-1 (g - a_ref(k+j))` with `a_ref` from the DMD model
+    /// (`V(p)` frozen as in the prediction): the increments of that deviation are the decision
+    /// variables and are zero past `N_c`, so a held input still follows the previewed curve.
+    /// The thesis does not print this (Chapter 5 is unpublished; ERRATA item 22).
+    ReferenceDeviation,
+}
+
+impl ErdHold {
+    /// The wire name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ErdHold::Tension => "tension",
+            ErdHold::ReferenceDeviation => "reference_deviation",
+        }
+    }
+}
+
 /// Motor torque envelope: `tau_peak` up to `base_speed`, then linear to zero at `max_speed`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MotorEnvelope {
@@ -105,6 +130,8 @@ pub struct MpcSettings {
     /// (truncated DMD, Eqs. 22-32 with rank `r`), so that a short window's nearly dependent
     /// directions do not make the model extrapolate unstably.
     pub erd_rank_tolerance: f64,
+    /// erd: what is held past the control horizon (default the tensions, as the thesis prints).
+    pub erd_hold: ErdHold,
     /// classic: whether the tension-rate bound `|u(k) - u(k-1)| <= rate dt` applies; default false:
     /// the thesis presents that bound as a feature of the `Delta u` formulation (Section 4.3.3.4)
     /// and gives its benchmark the same horizons and a tuned `R_u` only (ERRATA item 20).
@@ -128,6 +155,7 @@ impl Default for MpcSettings {
             motor_envelope: None,
             erd_window: 0,
             erd_rank_tolerance: 1e-6,
+            erd_hold: ErdHold::Tension,
             classic_rate_bound: false,
             qp_method: QpMethod::ActiveSet,
         }
@@ -208,6 +236,44 @@ fn erd_matrix(model: &ReferenceModel, np: usize) -> DMatrix<f64> {
     nerd
 }
 
+/// `ErdHold::ReferenceDeviation`: the reference-consistent tensions change the predicted
+/// accelerations by `a_ref(k+j) - a_ref(k-1)` (the frozen `V(p)` cancels, and gravity with it),
+/// which Eq. 90's embedded-integrator prediction turns into outputs through `Theta_acc`, the
+/// condensing of acceleration increments over all `N_p` steps. With `a_ref(k+j) = C_a A_r^j x_r`
+/// (`C_a = [0 0 I]`) that is `Y_ff = M x_r - Theta_acc,0 a_ref(k-1)`; this returns
+/// `Theta_0^T M` from `Theta_0^T Theta_acc` (`t0acc`, 3 N_c x 3 N_p).
+fn feedforward_matrix(t0acc: &DMatrix<f64>, model: &ReferenceModel, np: usize) -> DMatrix<f64> {
+    let rows = t0acc.nrows();
+    let mut out = DMatrix::zeros(rows, 9);
+    // C_a A_r^(j-1) and C_a A_r^j, starting at j = 0 with C_a A_r^0 = C_a.
+    let mut last = DMatrix::<f64>::zeros(3, 9);
+    let mut now = DMatrix::<f64>::zeros(3, 9);
+    for i in 0..3 {
+        now[(i, 6 + i)] = 1.0;
+    }
+    for j in 0..np {
+        let delta = &now - &last;
+        out += t0acc.columns(3 * j, 3) * delta;
+        last = now.clone();
+        now = &now * &model.a;
+    }
+    out
+}
+
+/// `C_a A_r^j` for `j < count`: the model's reference accelerations over the control horizon.
+fn acceleration_rows(model: &ReferenceModel, count: usize) -> Vec<DMatrix<f64>> {
+    let mut now = DMatrix::<f64>::zeros(3, 9);
+    for i in 0..3 {
+        now[(i, 6 + i)] = 1.0;
+    }
+    let mut out = Vec::with_capacity(count);
+    for _ in 0..count {
+        out.push(now.clone());
+        now = &now * &model.a;
+    }
+    out
+}
+
 /// Precomputed prediction matrices and the per-step QP.
 #[derive(Debug)]
 pub struct TensionMpc {
@@ -228,6 +294,16 @@ pub struct TensionMpc {
     tdes: DMatrix<f64>,
     /// erd: the model's mean position.
     mean: [f64; 3],
+    /// End-effector mass (kg).
+    mass: f64,
+    /// `ErdHold::ReferenceDeviation`: `Theta_0^T Theta_acc` (3 N_c x 3 N_p), kept to re-project a
+    /// new reference model (empty otherwise).
+    t0acc: DMatrix<f64>,
+    /// `ErdHold::ReferenceDeviation`: `Theta_0^T Theta_acc,0` (3 N_c x 3), the weight of
+    /// `a_ref(k-1)`.
+    tprev: DMatrix<f64>,
+    /// `ErdHold::ReferenceDeviation`: `C_a A_r^j`, `j < N_c`.
+    acc_rows: Vec<DMatrix<f64>>,
     /// The QP solver, its workspace and the last active set (warm start).
     solver: QpSolver,
     warm: Vec<Active>,
@@ -249,6 +325,8 @@ pub struct StepInput<'a> {
     pub u_prev: Vector3<f64>,
     /// Reference state `[p; p'; p'']` at `k`.
     pub reference: [f64; 9],
+    /// Reference acceleration at `k - 1` (erd with `ErdHold::ReferenceDeviation`).
+    pub reference_acc_prev: Vector3<f64>,
     /// Tension bounds `[lo, hi]` on each of the `N_c` control steps.
     pub bounds: &'a [([f64; 3], [f64; 3])],
 }
@@ -385,9 +463,25 @@ impl TensionMpc {
             }
         }
         let tdes = &t0t * fdes;
-        let (tr, mean) = match (settings.formulation, reference_model) {
-            (Formulation::Erd, Some(rm)) => (&t0t * erd_matrix(rm, np), rm.mean),
-            _ => (tdes.clone(), [0.0; 3]),
+        let deviation = settings.formulation == Formulation::Erd
+            && settings.erd_hold == ErdHold::ReferenceDeviation;
+        let (t0acc, tprev) = if deviation {
+            // Acceleration increments enter the velocity rows as dt I: B_acc = -m B_0.
+            let theta_acc = condense(&a, &(&b0 * -robot.end_effector_mass), &c, np, np, false);
+            let t0acc = &t0t * &theta_acc;
+            let tprev = t0acc.columns(0, 3).into_owned();
+            (t0acc, tprev)
+        } else {
+            (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0))
+        };
+        let (tr, mean, acc_rows) = match (settings.formulation, reference_model) {
+            (Formulation::Erd, Some(rm)) if deviation => (
+                &t0t * erd_matrix(rm, np) - feedforward_matrix(&t0acc, rm, np),
+                rm.mean,
+                acceleration_rows(rm, nc),
+            ),
+            (Formulation::Erd, Some(rm)) => (&t0t * erd_matrix(rm, np), rm.mean, Vec::new()),
+            _ => (tdes.clone(), [0.0; 3], Vec::new()),
         };
         let tg = if classic {
             // Gamma: gravity through B_gd = dt [I; 0] accumulated over the horizon.
@@ -442,6 +536,10 @@ impl TensionMpc {
             theta0t: t0t,
             tdes,
             mean,
+            mass: robot.end_effector_mass,
+            t0acc,
+            tprev,
+            acc_rows,
             solver: QpSolver::new(method, 3 * nc, rows),
             warm: Vec::new(),
             qp: QpProblem::new(3 * nc, rows),
@@ -450,7 +548,12 @@ impl TensionMpc {
 
     /// Replace the reference model (erd with a moving DMD window): `Theta_0^T N_erd` again.
     pub fn set_reference_model(&mut self, model: &ReferenceModel) {
-        self.tr = &self.theta0t * erd_matrix(model, self.settings.prediction_horizon);
+        let np = self.settings.prediction_horizon;
+        self.tr = &self.theta0t * erd_matrix(model, np);
+        if self.deviation() {
+            self.tr -= feedforward_matrix(&self.t0acc, model, np);
+            self.acc_rows = acceleration_rows(model, self.settings.control_horizon);
+        }
         self.mean = model.mean;
     }
 
@@ -459,8 +562,49 @@ impl TensionMpc {
         &self.settings
     }
 
+    /// Whether the decision variables are the increments of the deviation from the reference's
+    /// tensions (erd with `ErdHold::ReferenceDeviation`).
+    fn deviation(&self) -> bool {
+        self.t0acc.nrows() > 0
+    }
+
+    /// `ErdHold::ReferenceDeviation`: the change `u_ref(k+j) - u_ref(k-1) =
+    /// -m V^-1 (a_ref(k+j) - a_ref(k-1))` of the reference's tensions on each control step (zero
+    /// otherwise, and where `V` is singular).
+    fn feedforward(&self, v_mat: &Matrix3<f64>, input: &StepInput<'_>) -> Vec<Vector3<f64>> {
+        let nc = self.settings.control_horizon;
+        if !self.deviation() || self.acc_rows.len() != nc {
+            return vec![Vector3::zeros(); nc];
+        }
+        let mut dev = DVector::from_column_slice(&input.reference);
+        for i in 0..3 {
+            dev[i] -= self.mean[i];
+        }
+        let lu = v_mat.lu();
+        let m = self.mass;
+        self.acc_rows
+            .iter()
+            .map(|row| {
+                let a = row * &dev;
+                let da = Vector3::new(a[0], a[1], a[2]) - input.reference_acc_prev;
+                lu.solve(&(-m * da)).unwrap_or_else(Vector3::zeros)
+            })
+            .collect()
+    }
+
     /// The QP of one step: Hessian and gradient with `Theta = Theta_0 (I ⊗ V)`.
     pub fn build_qp(&self, v_mat: &Matrix3<f64>, input: &StepInput<'_>) -> QpProblem {
+        let ff = self.feedforward(v_mat, input);
+        self.build_qp_with(v_mat, input, &ff)
+    }
+
+    /// [`Self::build_qp`] with the reference's tension changes `ff` of [`Self::feedforward`].
+    fn build_qp_with(
+        &self,
+        v_mat: &Matrix3<f64>,
+        input: &StepInput<'_>,
+        ff: &[Vector3<f64>],
+    ) -> QpProblem {
         let s = &self.settings;
         let nc = s.control_horizon;
         let classic = s.formulation == Formulation::Classic;
@@ -483,7 +627,13 @@ impl TensionMpc {
                 dev[i] -= self.mean[i];
             }
             let mean = DVector::from_column_slice(&self.mean);
-            &self.tr * dev + &self.tdes * mean - &self.tf * x - &self.tg
+            let e = &self.tr * dev + &self.tdes * mean - &self.tf * x - &self.tg;
+            if self.deviation() {
+                // Y_ff = M x_r - Theta_acc,0 a_ref(k-1), M folded into `tr`.
+                e + &self.tprev * input.reference_acc_prev
+            } else {
+                e
+            }
         } else {
             &self.tr * DVector::from_column_slice(&input.reference[..3]) - &self.tf * x - &self.tg
         };
@@ -516,13 +666,22 @@ impl TensionMpc {
             let (lo, hi) = input.bounds[j.min(input.bounds.len() - 1)];
             for k in 0..3 {
                 let row = 3 * j + k;
-                let shift = if classic { 0.0 } else { input.u_prev[k] };
+                // Row 3j + k is u(k+j) - u(k-1) - ff_j (ei, erd; ff = 0 unless the deviation
+                // from the reference's tensions is the variable), u(k+j) itself for classic.
+                let shift = if classic {
+                    0.0
+                } else {
+                    input.u_prev[k] + ff[j][k]
+                };
                 lower[row] = lo[k] - shift;
                 upper[row] = hi[k] - shift;
                 let rate_shift = if classic && j == 0 {
                     input.u_prev[k]
+                } else if j == 0 {
+                    -ff[0][k]
                 } else {
-                    0.0
+                    // u(k+j) - u(k+j-1) = Delta u~(k+j) + ff_j - ff_(j-1).
+                    ff[j - 1][k] - ff[j][k]
                 };
                 let (rate_lo, rate_hi) = if classic && !s.classic_rate_bound {
                     (f64::NEG_INFINITY, f64::INFINITY)
@@ -550,7 +709,8 @@ impl TensionMpc {
 
     /// One control step: solve the QP for the estimated pose and apply the first move.
     pub fn step(&mut self, v_mat: &Matrix3<f64>, input: &StepInput<'_>) -> StepOutput {
-        self.qp = self.build_qp(v_mat, input);
+        let ff = self.feedforward(v_mat, input);
+        self.qp = self.build_qp_with(v_mat, input, &ff);
         let (solved, x) = match self.solver.solve(&self.qp, &self.warm) {
             Ok(sol) => {
                 self.warm.clone_from(&sol.active);
@@ -573,7 +733,7 @@ impl TensionMpc {
             raw[k] = if classic {
                 x[k]
             } else {
-                input.u_prev[k] + x[k]
+                input.u_prev[k] + ff[0][k] + x[k]
             };
         }
         let ok = solved && raw.iter().all(|v| v.is_finite());
@@ -605,6 +765,7 @@ impl TensionMpc {
 mod tests {
     use super::*;
     use crate::cspr::robot::Robot;
+    use crate::motion::Reference;
 
     /// `Theta(p) = Theta_0 (I ⊗ V(p))` against condensing `A`, `B(p) = B_0 V(p)` directly.
     #[test]
@@ -628,6 +789,69 @@ mod tests {
                 assert!(err < 1e-15 * naive.amax().max(1e-12) + 1e-18, "{err}");
             }
         }
+    }
+
+    /// The DMD reference model's prediction over one horizon (Eq. 33, 120 steps of 2 ms) on the
+    /// spiral of Test 3, against the true reference and against the held reference of `ei`
+    /// (Eq. 92): one model of the whole path, and one fitted on the horizon ahead (`erd_window`
+    /// 121). Printed with `--nocapture`.
+    #[test]
+    fn dmd_predicts_the_spiral_over_the_horizon() {
+        let (path, timing) = crate::cspr::test3_spiral();
+        let tr = crate::cspr::Trajectory3::new(&path, timing);
+        let (dt, np) = (2e-3, 120);
+        let steps = (tr.end_time() / dt).round() as usize + 1;
+        let snaps: Vec<[f64; 9]> = (0..steps + np)
+            .map(|k| {
+                let [p, v, a] = tr.at((k as f64 * dt).min(tr.end_time()));
+                [p.x, p.y, p.z, v.x, v.y, v.z, a.x, a.y, a.z]
+            })
+            .collect();
+        let whole = fit_dmd(&snaps[..steps], 1e-6).unwrap();
+        let predict = |m: &ReferenceModel, k: usize| -> f64 {
+            let mut dev = DVector::from_column_slice(&snaps[k]);
+            for i in 0..3 {
+                dev[i] -= m.mean[i];
+            }
+            let mut worst: f64 = 0.0;
+            for i in 1..=np {
+                dev = &m.a * dev;
+                let e = (0..3)
+                    .map(|c| (dev[c] + m.mean[c] - snaps[k + i][c]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                worst = worst.max(e);
+            }
+            worst
+        };
+        let hold = |k: usize| -> f64 {
+            (1..=np)
+                .map(|i| {
+                    (0..3)
+                        .map(|c| (snaps[k][c] - snaps[k + i][c]).powi(2))
+                        .sum::<f64>()
+                        .sqrt()
+                })
+                .fold(0.0, f64::max)
+        };
+        let (mut e_whole, mut e_window, mut e_hold): (f64, f64, f64) = (0.0, 0.0, 0.0);
+        // Every 50 ms through the motion (1 s .. 13 s).
+        for k in (500..6500).step_by(25) {
+            e_whole = e_whole.max(predict(&whole, k));
+            let window = fit_dmd(&snaps[k..k + np + 1], 1e-6).unwrap();
+            e_window = e_window.max(predict(&window, k));
+            e_hold = e_hold.max(hold(k));
+        }
+        println!(
+            "spiral, worst position error over 120 steps: whole-path DMD {:.3} mm, \
+             horizon DMD {:.3} mm, held reference {:.1} mm",
+            e_whole * 1e3,
+            e_window * 1e3,
+            e_hold * 1e3
+        );
+        assert!(e_hold > 0.1, "{e_hold}");
+        assert!(e_whole < 0.05 * e_hold, "{e_whole} vs {e_hold}");
+        assert!(e_window < 1e-3, "{e_window}");
     }
 
     /// The embedded-integrator model of Eq. 88 predicts what Eq. 83 simulated step by step gives.

@@ -25,8 +25,8 @@ mod plant;
 mod robot;
 mod simulate;
 
-pub use controller::{Formulation, MotorEnvelope, MpcSettings, StepInput, TensionMpc};
-pub use path::{Path3, Trajectory3};
+pub use controller::{ErdHold, Formulation, MotorEnvelope, MpcSettings, StepInput, TensionMpc};
+pub use path::{test3_spiral, Path3, Trajectory3};
 pub use plant::{CableModel, CablePlant};
 pub use robot::Robot;
 pub use simulate::{simulate, Metrics, RunResult, Scenario, Sensors};

@@ -191,6 +191,30 @@ impl Trajectory3 {
     }
 }
 
+/// Test 3 of thesis Section 4.4.2.4 with the geometry of `docs/cspr.md` (the thesis gives none):
+/// an Archimedean spiral about `[0, 0.3]`, radius 0.05 -> 0.4 m, 4 turns from 1.57 rad, `z` rising
+/// from -1.5 to -0.5 m in 12 s under the poly5 law, with 1 s rests before and after.
+pub fn test3_spiral() -> (Path3, Timing) {
+    (
+        Path3::Spiral {
+            center: [0.0, 0.3],
+            radius_start: 0.05,
+            radius_end: 0.4,
+            start_angle: 1.57,
+            turns: 4.0,
+            z_start: -1.5,
+            z_end: -0.5,
+            clockwise: false,
+        },
+        Timing {
+            law: Law::Poly5,
+            start: 1.0,
+            duration: 12.0,
+            hold: 1.0,
+        },
+    )
+}
+
 fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
@@ -294,17 +318,8 @@ mod tests {
 
     #[test]
     fn spiral_derivatives_match_differences() {
-        let sp = Path3::Spiral {
-            center: [0.0, 0.3],
-            radius_start: 0.05,
-            radius_end: 0.4,
-            start_angle: 1.57,
-            turns: 4.0,
-            z_start: -1.5,
-            z_end: -0.5,
-            clockwise: false,
-        };
-        let tr = Trajectory3::new(&sp, timing(1.0, 12.0, 1.0));
+        let (sp, timing) = test3_spiral();
+        let tr = Trajectory3::new(&sp, timing);
         let h = 1e-6;
         for k in 0..100 {
             let t = 14.0 * (k as f64 + 0.31) / 100.0;

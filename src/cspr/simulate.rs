@@ -390,6 +390,7 @@ pub fn simulate(s: &Scenario, cancel: &Cancel) -> Result<RunResult, CsprError> {
                 v_prev,
                 u_prev,
                 reference: stack(&refs[k]),
+                reference_acc_prev: refs[k.saturating_sub(1)][2],
                 bounds: &bounds,
             },
         );

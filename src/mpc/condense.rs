@@ -252,14 +252,22 @@ impl Condensed {
             info: RowInfo,
         }
         let mut list: Vec<Row> = Vec::new();
-        if let Some(b) = &settings.input_bounds {
+        // Input bounds (Eq. 43) on `u(k+j) = u(k-1) + sum_(l<=j) Δu(k+l)`, move bounds (Eq. 39) on
+        // `Δu(k+j)`: one row per step and bounded channel.
+        let bounds = [
+            (&settings.input_bounds, RowKind::Input),
+            (&settings.move_bounds, RowKind::Move),
+        ];
+        for (b, kind) in bounds {
+            let Some(b) = b else { continue };
+            let cumulative = kind == RowKind::Input;
             for j in 0..nc {
                 for i in 0..m {
                     if b.min[i] == f64::NEG_INFINITY && b.max[i] == f64::INFINITY {
                         continue;
                     }
                     let mut a = vec![0.0; nv];
-                    for l in 0..=j {
+                    for l in (if cumulative { 0 } else { j })..=j {
                         a[l * m + i] = 1.0;
                     }
                     list.push(Row {
@@ -268,33 +276,9 @@ impl Condensed {
                         u: b.max[i],
                         sx: None,
                         srho: None,
-                        su: Some(i),
+                        su: cumulative.then_some(i),
                         info: RowInfo {
-                            kind: RowKind::Input,
-                            step: j,
-                            channel: i,
-                        },
-                    });
-                }
-            }
-        }
-        if let Some(b) = &settings.move_bounds {
-            for j in 0..nc {
-                for i in 0..m {
-                    if b.min[i] == f64::NEG_INFINITY && b.max[i] == f64::INFINITY {
-                        continue;
-                    }
-                    let mut a = vec![0.0; nv];
-                    a[j * m + i] = 1.0;
-                    list.push(Row {
-                        a,
-                        l: b.min[i],
-                        u: b.max[i],
-                        sx: None,
-                        srho: None,
-                        su: None,
-                        info: RowInfo {
-                            kind: RowKind::Move,
+                            kind,
                             step: j,
                             channel: i,
                         },
@@ -458,28 +442,19 @@ impl Condensed {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::model::{linearize, two_link_arm::TwoLinkArm};
     use crate::mpc::model::DiscreteModel;
     use crate::mpc::reference::{Formulation, ReferenceModelKind};
-    use crate::numeric::qp::QpMethod;
 
+    /// The arm's settings of Table 2 with other horizons, `ei`, and no bounds.
     pub(crate) fn settings(np: usize, nc: usize) -> MpcSettings {
         MpcSettings {
-            sample_time: 1e-3,
-            formulation: Formulation::Ei,
-            reference_model: ReferenceModelKind::PositionVelocity,
-            rank: None,
             prediction_horizon: np,
             control_horizon: nc,
-            output_weight: vec![1.0],
-            terminal_weight: vec![1.0],
-            move_weight: vec![50.0],
             input_bounds: None,
-            move_bounds: None,
-            output_bounds: None,
-            qp_solver: QpMethod::ActiveSet,
+            ..MpcSettings::table2(Formulation::Ei, ReferenceModelKind::PositionVelocity)
         }
     }
 

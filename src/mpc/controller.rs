@@ -270,7 +270,6 @@ mod tests {
     use super::*;
     use crate::model::{linearize, two_link_arm::TwoLinkArm};
     use crate::mpc::model::DiscreteModel;
-    use crate::mpc::reference::{Formulation, ReferenceModelKind};
     use crate::mpc::{Bounds, MpcSettings, OutputBounds, SoftPenalty};
     use crate::numeric::qp::{ActiveSetSolver, ClarabelQp};
     use nalgebra::DMatrix;
@@ -284,15 +283,6 @@ mod tests {
         let mut n = DMatrix::zeros(np, 1);
         n.fill(1.0);
         let s = MpcSettings {
-            sample_time: 1e-3,
-            formulation: Formulation::Ei,
-            reference_model: ReferenceModelKind::PositionVelocity,
-            rank: None,
-            prediction_horizon: np,
-            control_horizon: nc,
-            output_weight: vec![1.0],
-            terminal_weight: vec![1.0],
-            move_weight: vec![50.0],
             input_bounds: bounds.then(|| Bounds {
                 min: vec![-0.4],
                 max: vec![0.4],
@@ -309,7 +299,7 @@ mod tests {
                 relative_to_reference: true,
                 soft,
             }),
-            qp_solver: QpMethod::ActiveSet,
+            ..crate::mpc::condense::tests::settings(np, nc)
         };
         Condensed::new(&aug, &s, &n).unwrap()
     }

@@ -296,39 +296,13 @@ pub fn disk_margins(p: &Prepared, cancel: &Cancel) -> Result<(DiskMargin, DiskMa
 mod tests {
     use super::*;
     use crate::model::two_link_arm::TwoLinkArm;
-    use crate::motion::{Law, Moves, Segment};
     use crate::mpc::{Formulation, ReferenceModelKind};
-    use crate::numeric::qp::QpMethod;
 
-    pub(crate) fn table2(formulation: Formulation) -> MpcSettings {
-        MpcSettings {
-            sample_time: 1e-3,
+    fn table2(formulation: Formulation) -> MpcSettings {
+        MpcSettings::table2(
             formulation,
-            reference_model: ReferenceModelKind::PositionVelocityAcceleration,
-            rank: None,
-            prediction_horizon: 140,
-            control_horizon: 1,
-            output_weight: vec![1.0],
-            terminal_weight: vec![1.0],
-            move_weight: vec![50.0],
-            input_bounds: Some(crate::mpc::Bounds {
-                min: vec![-0.4],
-                max: vec![0.4],
-            }),
-            move_bounds: None,
-            output_bounds: None,
-            qp_solver: QpMethod::ActiveSet,
-        }
-    }
-
-    pub(crate) fn cycle(task: f64) -> Moves {
-        let x = 0.31 * 20f64.to_radians().sin();
-        let mv = |to: f64| Segment::Move {
-            to: vec![to],
-            duration: task,
-            law: Law::Poly5,
-        };
-        Moves::new(vec![-x], &[mv(x), mv(-x)]).unwrap()
+            ReferenceModelKind::PositionVelocityAcceleration,
+        )
     }
 
     /// Golden case (ERRATA item 17): `K_x` is the same for `ei` and `erd`, and so are the
@@ -336,7 +310,7 @@ mod tests {
     #[test]
     fn ei_and_erd_share_the_state_gain() {
         let arm = TwoLinkArm::default();
-        let r = cycle(3.0);
+        let r = crate::mpc::pick_place_cycle(3.0);
         let c = Cancel::never();
         let ei = design(&arm, &table2(Formulation::Ei), &r, &c).unwrap();
         let erd = design(&arm, &table2(Formulation::Erd), &r, &c).unwrap();
@@ -362,7 +336,7 @@ mod tests {
     #[test]
     fn input_margin_is_consistent() {
         let arm = TwoLinkArm::default();
-        let r = cycle(3.0);
+        let r = crate::mpc::pick_place_cycle(3.0);
         let d = design(&arm, &table2(Formulation::Ei), &r, &Cancel::never()).unwrap();
         let m = d.input_margin;
         assert!(m.alpha > 0.0 && m.alpha <= 2.0, "{m:?}");

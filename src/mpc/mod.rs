@@ -40,6 +40,7 @@ pub use simulate::{
 
 use crate::cancel::Stopped;
 use crate::model::ModelError;
+use crate::motion::{Law, Moves, Segment};
 use crate::numeric::qp::{QpError, QpMethod};
 
 /// Lower and upper bounds per channel (`±∞` allowed for a missing side).
@@ -101,6 +102,20 @@ pub struct MpcSettings {
     pub output_bounds: Option<OutputBounds>,
     /// QP solver of the constrained steps.
     pub qp_solver: QpMethod,
+}
+
+/// The arm task of Chapter 2's Figs. 4 and 10: one pick-place-pick cycle of the tip between
+/// `∓(l1 + l2) sin 20°` (`l1 + l2` = 0.31 m), `task` seconds per move under the poly5 law, back
+/// to back with no dwell (ERRATA item 14).
+pub fn pick_place_cycle(task: f64) -> Moves {
+    let x = 0.31 * 20f64.to_radians().sin();
+    let mv = |to: f64| Segment::Move {
+        to: vec![to],
+        duration: task,
+        law: Law::Poly5,
+    };
+    // Two moves of one coordinate from a finite start: always a valid reference.
+    Moves::new(vec![-x], &[mv(x), mv(-x)]).expect("a valid two-move cycle")
 }
 
 /// Why a controller could not be designed or run.
@@ -165,6 +180,29 @@ impl MpcError {
 }
 
 impl MpcSettings {
+    /// Table 2 of thesis Chapter 2 (the arm): `T_s` 1 ms, `N_p` 140, `N_c` 1, `Q = S = 1`,
+    /// `R = 50`, `|u| <= 0.4` N m, no move or output bounds, the dense active-set solver.
+    pub fn table2(formulation: Formulation, reference_model: ReferenceModelKind) -> Self {
+        MpcSettings {
+            sample_time: 1e-3,
+            formulation,
+            reference_model,
+            rank: None,
+            prediction_horizon: 140,
+            control_horizon: 1,
+            output_weight: vec![1.0],
+            terminal_weight: vec![1.0],
+            move_weight: vec![50.0],
+            input_bounds: Some(Bounds {
+                min: vec![-0.4],
+                max: vec![0.4],
+            }),
+            move_bounds: None,
+            output_bounds: None,
+            qp_solver: QpMethod::ActiveSet,
+        }
+    }
+
     /// Checks every setting against the plant's numbers of inputs and outputs.
     pub fn validate(&self, inputs: usize, outputs: usize) -> Result<(), MpcError> {
         if !(self.sample_time.is_finite() && self.sample_time > 0.0) {

@@ -332,26 +332,10 @@ impl ReferencePlan {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::motion::{Law, Moves, Segment};
+    use crate::motion::Moves;
 
     fn cycle(task: f64) -> Moves {
-        let x = 0.31 * (20f64).to_radians().sin();
-        Moves::new(
-            vec![-x],
-            &[
-                Segment::Move {
-                    to: vec![x],
-                    duration: task,
-                    law: Law::Poly5,
-                },
-                Segment::Move {
-                    to: vec![-x],
-                    duration: task,
-                    law: Law::Poly5,
-                },
-            ],
-        )
-        .unwrap()
+        crate::mpc::pick_place_cycle(task)
     }
 
     /// DMD on an exactly linear autonomous signal recovers its operator (a sampled harmonic

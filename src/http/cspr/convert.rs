@@ -4,13 +4,13 @@
 use nalgebra::Vector3;
 
 use super::wire::{
-    CsprCableModelWire, CsprCablesWire, CsprControllerWire, CsprFormulationWire,
+    CsprCableModelWire, CsprCablesWire, CsprControllerWire, CsprErdHoldWire, CsprFormulationWire,
     CsprMotorEnvelopeWire, CsprPathWire, CsprQpSolverWire, CsprRequest, CsprRobotWire,
     CsprSensorsWire,
 };
 use crate::contract::{ApiError, Check};
 use crate::cspr::{
-    CableModel, CsprError, Formulation, MotorEnvelope, MpcSettings, Path3, Robot, Sensors,
+    CableModel, CsprError, ErdHold, Formulation, MotorEnvelope, MpcSettings, Path3, Robot, Sensors,
     Trajectory3,
 };
 use crate::http::crane::wire::LawWire;
@@ -295,6 +295,11 @@ fn controller_from_wire(w: &CsprControllerWire, c: &mut Check) -> MpcSettings {
         motor_envelope: None,
         erd_window: w.erd_window.unwrap_or(d.erd_window),
         erd_rank_tolerance: w.erd_rank_tolerance.unwrap_or(d.erd_rank_tolerance),
+        erd_hold: match w.erd_hold {
+            Some(CsprErdHoldWire::Tension) => ErdHold::Tension,
+            Some(CsprErdHoldWire::ReferenceDeviation) => ErdHold::ReferenceDeviation,
+            None => d.erd_hold,
+        },
         classic_rate_bound: w.classic_rate_bound.unwrap_or(d.classic_rate_bound),
         qp_method: match w.qp_solver {
             Some(CsprQpSolverWire::Clarabel) => QpMethod::Clarabel,

@@ -10,9 +10,9 @@ use crate::contract::{ApiError, Budget, Endpoint};
 use crate::cspr::{simulate, RunResult, Scenario};
 use convert::{cspr_error, formulation_wire, inputs_from_wire, model_wire, MAX_STEPS};
 use wire::{
-    CsprCablesWire, CsprControllerWire, CsprMetrics, CsprMotorEnvelopeWire, CsprQpSolverWire,
-    CsprRequest, CsprResponse, CsprRobotWire, CsprRun, CsprSensorsWire, CsprSettings,
-    CsprSolveTime, CsprXyz,
+    CsprCablesWire, CsprControllerWire, CsprErdHoldWire, CsprMetrics, CsprMotorEnvelopeWire,
+    CsprQpSolverWire, CsprRequest, CsprResponse, CsprRobotWire, CsprRun, CsprSensorsWire,
+    CsprSettings, CsprSolveTime, CsprXyz,
 };
 
 /// `POST /v1/cspr/simulate`.
@@ -158,6 +158,12 @@ impl Endpoint for CsprSimulateEndpoint {
                     }),
                     erd_window: Some(m.erd_window),
                     erd_rank_tolerance: Some(m.erd_rank_tolerance),
+                    erd_hold: Some(match m.erd_hold {
+                        crate::cspr::ErdHold::Tension => CsprErdHoldWire::Tension,
+                        crate::cspr::ErdHold::ReferenceDeviation => {
+                            CsprErdHoldWire::ReferenceDeviation
+                        }
+                    }),
                     classic_rate_bound: Some(m.classic_rate_bound),
                     qp_solver: Some(match m.qp_method {
                         crate::numeric::qp::QpMethod::ActiveSet => CsprQpSolverWire::ActiveSet,

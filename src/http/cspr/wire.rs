@@ -137,6 +137,16 @@ pub enum CsprQpSolverWire {
     Clarabel,
 }
 
+/// erd: what is held past the control horizon (ERRATA item 22).
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum CsprErdHoldWire {
+    /// The tensions (`Delta u = 0` past `N_c`, as Chapter 2 prints it).
+    Tension,
+    /// The deviation from the tensions that make the prediction follow the reference model.
+    ReferenceDeviation,
+}
+
 /// Motor torque envelope (Chapter 5's time-varying tension bounds).
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -177,6 +187,8 @@ pub struct CsprControllerWire {
     pub erd_window: Option<usize>,
     /// erd: relative singular-value cut-off of the truncated DMD; default 1e-6 (ERRATA item 22).
     pub erd_rank_tolerance: Option<f64>,
+    /// erd: what is held past the control horizon; default `tension` (ERRATA item 22).
+    pub erd_hold: Option<CsprErdHoldWire>,
     /// classic: whether the tension-rate bound applies to the benchmark too; default false
     /// (ERRATA item 20).
     pub classic_rate_bound: Option<bool>,
