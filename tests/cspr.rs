@@ -260,6 +260,22 @@ fn chapter5_erd_cuts_the_contour_error_of_step_and_triangle() {
     }
 }
 
+/// Chapter 5 on the spiral (rigid cables): with the deviation from the reference's tensions held
+/// past `N_c` (`erd_hold: reference_deviation`, ERRATA item 22) MPC-ERD cuts MPC-EI's contour
+/// error in the maximum and the RMS (measured 3.40 / 1.50 mm against 6.4 / 2.6 mm). The tensions
+/// held as printed (`tension`) do not (9.8 / 4.2 mm), nor does either with flexible cables.
+#[test]
+fn chapter5_erd_cuts_the_contour_error_of_the_spiral() {
+    let ei = run(spiral_path(), CableModel::Rigid, Formulation::Ei);
+    let mut s = scenario(spiral_path(), CableModel::Rigid, Formulation::Erd);
+    s.mpc.erd_hold = ErdHold::ReferenceDeviation;
+    let erd = simulate(&s, &Cancel::never()).unwrap();
+    show("spiral rigid erd (reference deviation)", &erd);
+    assert_feasible("spiral erd", &erd);
+    assert!(erd.metrics.max_contour_error < 0.8 * ei.metrics.max_contour_error);
+    assert!(erd.metrics.rms_contour_error < 0.8 * ei.metrics.rms_contour_error);
+}
+
 /// Chapter 5: with a motor envelope that binds on the spiral (peak 3 N m up to 20 rad/s, zero at
 /// 60 rad/s), the time-varying bound is active and every commanded tension respects it.
 #[test]
