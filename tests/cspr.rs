@@ -3,8 +3,8 @@
 
 use tiptrack::cancel::Cancel;
 use tiptrack::cspr::{
-    simulate, CableModel, CsprError, Formulation, MotorEnvelope, MpcSettings, Path3, Robot,
-    RunResult, Scenario, Sensors, Trajectory3,
+    simulate, CableModel, CsprError, ErdHold, Formulation, MotorEnvelope, MpcSettings, Path3,
+    Robot, RunResult, Scenario, Sensors, Trajectory3,
 };
 use tiptrack::motion::{Law, Timing};
 
@@ -49,21 +49,10 @@ pub fn triangle_path() -> (Path3, Timing) {
     )
 }
 
-/// Test 3: an Archimedean spiral, 4 turns from 1.57 rad, rising from z = -1.5 to -0.5 m in 12 s.
+/// Test 3: an Archimedean spiral, 4 turns from 1.57 rad, rising from z = -1.5 to -0.5 m in 12 s
+/// (the library's geometry, shared with the benchmark).
 pub fn spiral_path() -> (Path3, Timing) {
-    (
-        Path3::Spiral {
-            center: [0.0, 0.3],
-            radius_start: 0.05,
-            radius_end: 0.4,
-            start_angle: 1.57,
-            turns: 4.0,
-            z_start: -1.5,
-            z_end: -0.5,
-            clockwise: false,
-        },
-        timing(1.0, 12.0, 1.0),
-    )
+    tiptrack::cspr::test3_spiral()
 }
 
 pub fn scenario(path: (Path3, Timing), model: CableModel, formulation: Formulation) -> Scenario {
@@ -271,6 +260,22 @@ fn chapter5_erd_cuts_the_contour_error_of_step_and_triangle() {
     }
 }
 
+/// Chapter 5 on the spiral (rigid cables): with the deviation from the reference's tensions held
+/// past `N_c` (`erd_hold: reference_deviation`, ERRATA item 22) MPC-ERD cuts MPC-EI's contour
+/// error in the maximum and the RMS (measured 3.40 / 1.50 mm against 6.4 / 2.6 mm). The tensions
+/// held as printed (`tension`) do not (9.8 / 4.2 mm), nor does either with flexible cables.
+#[test]
+fn chapter5_erd_cuts_the_contour_error_of_the_spiral() {
+    let ei = run(spiral_path(), CableModel::Rigid, Formulation::Ei);
+    let mut s = scenario(spiral_path(), CableModel::Rigid, Formulation::Erd);
+    s.mpc.erd_hold = ErdHold::ReferenceDeviation;
+    let erd = simulate(&s, &Cancel::never()).unwrap();
+    show("spiral rigid erd (reference deviation)", &erd);
+    assert_feasible("spiral erd", &erd);
+    assert!(erd.metrics.max_contour_error < 0.8 * ei.metrics.max_contour_error);
+    assert!(erd.metrics.rms_contour_error < 0.8 * ei.metrics.rms_contour_error);
+}
+
 /// Chapter 5: with a motor envelope that binds on the spiral (peak 3 N m up to 20 rad/s, zero at
 /// 60 rad/s), the time-varying bound is active and every commanded tension respects it.
 #[test]
@@ -391,6 +396,11 @@ fn explore() {
                     erd_window: env("CSPR_WIN", 0.0) as usize,
                     erd_rank_tolerance: env("CSPR_TOL", 1e-6),
                     classic_rate_bound: env("CSPR_CLASSIC_RATE", 0.0) > 0.5,
+                    erd_hold: if env("CSPR_DEV", 0.0) > 0.5 {
+                        ErdHold::ReferenceDeviation
+                    } else {
+                        ErdHold::Tension
+                    },
                     ..MpcSettings::default()
                 };
                 let sensors = Sensors {
