@@ -109,33 +109,34 @@ impl TwoLinkArm {
     /// other masses, gravity and the diagonal damping non-negative; the mass matrix positive
     /// definite in every configuration (`J2 (J_m + J_d + J1 + ...) > a^2`).
     pub fn validate(&self) -> Result<(), ModelError> {
-        check_parameters(&self.parameters(), f64::is_finite, "must be finite")?;
-        check_parameters(
-            &[
-                ("link1_length", self.link1_length),
-                ("link2_length", self.link2_length),
-                ("link1_mass", self.link1_mass),
-                ("link2_mass", self.link2_mass),
-                ("link1_inertia", self.link1_inertia),
-                ("link2_inertia", self.link2_inertia),
-                ("joint_stiffness", self.joint_stiffness),
-            ],
-            |value| value > 0.0,
-            "must be positive",
-        )?;
-        check_parameters(
-            &[
-                ("motor_inertia", self.motor_inertia),
-                ("coupling_inertia", self.coupling_inertia),
-                ("encoder_mass", self.encoder_mass),
-                ("bracket_mass", self.bracket_mass),
-                ("damping_11", self.damping_11),
-                ("damping_22", self.damping_22),
-                ("gravity", self.gravity),
-            ],
-            |value| value >= 0.0,
-            "must not be negative",
-        )?;
+        let all = self.parameters();
+        let only = |names: &[&str]| -> Vec<(&'static str, f64)> {
+            all.iter()
+                .filter(|(n, _)| names.contains(n))
+                .copied()
+                .collect()
+        };
+        check_parameters(&all, f64::is_finite, "must be finite")?;
+        let positive = only(&[
+            "link1_length",
+            "link2_length",
+            "link1_mass",
+            "link2_mass",
+            "link1_inertia",
+            "link2_inertia",
+            "joint_stiffness",
+        ]);
+        check_parameters(&positive, |value| value > 0.0, "must be positive")?;
+        let non_negative = only(&[
+            "motor_inertia",
+            "coupling_inertia",
+            "encoder_mass",
+            "bracket_mass",
+            "damping_11",
+            "damping_22",
+            "gravity",
+        ]);
+        check_parameters(&non_negative, |value| value >= 0.0, "must not be negative")?;
         let a = self.coupling();
         if self.m11() * self.link2_inertia <= a * a {
             return Err(ModelError::Parameter {
