@@ -154,6 +154,7 @@ impl Plant for CranePlant {
     /// Eqs. 113-116 for the crane, whose output is `y = q_A + g(q_U)` (Eq. 145) and `B_A = I`:
     /// `q_A = y - g(q_U)`, `q_A' = y' - J_g q_U'`, `q_A'' = y'' - J_g q_U'' - gamma_g` (Eq. 147),
     /// `u = M_A q'' + b_A` (Eq. 153), from one [`small_sin_cos`] per swing angle.
+    #[allow(clippy::type_complexity)]
     fn invert4(&self, y: &[[f64; 2]; 3], qu: &[[f64; 2]; 3]) -> Option<([[f64; 2]; 3], [f64; 2])> {
         let (crane, platform) = (&self.crane, &self.platform);
         let h = crane.cable_length;
@@ -180,7 +181,10 @@ impl Plant for CranePlant {
         let b = crane.bias_sc(sc, &qd, platform);
         let qdd = [qadd[0], qadd[1], acc[0], acc[1]];
         let u = std::array::from_fn(|i| {
-            b[i] + (0..4).map(|k| mm[(i, k)] * qdd[k]).fold(0.0, |s, v| s + v)
+            b[i] + (mm[(i, 0)] * qdd[0]
+                + mm[(i, 1)] * qdd[1]
+                + mm[(i, 2)] * qdd[2]
+                + mm[(i, 3)] * qdd[3])
         });
         Some(([qa, qad, qadd], u))
     }

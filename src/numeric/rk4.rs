@@ -57,8 +57,8 @@ where
         (h / 3.0, &k3),
         (h / 6.0, &k4),
     ] {
-        for i in 0..N {
-            x[i] = a * k[i] + x[i];
+        for (xi, ki) in x.iter_mut().zip(k) {
+            *xi = a * ki + *xi;
         }
     }
     true
