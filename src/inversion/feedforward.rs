@@ -107,8 +107,8 @@ impl Feedforward {
         let i = (s as usize).min(last);
         let frac = if i == last { 0.0 } else { s - i as f64 };
         let j = (i + 1).min(last);
-        for r in 0..m {
-            out[r] = self.samples[i * m + r] * (1.0 - frac) + self.samples[j * m + r] * frac;
+        for (r, o) in out[..m].iter_mut().enumerate() {
+            *o = self.samples[i * m + r] * (1.0 - frac) + self.samples[j * m + r] * frac;
         }
     }
 }

@@ -464,7 +464,7 @@ impl Lag {
         let k = ((t / ff.step).max(0.0) as usize).min(last);
         let tau = t - k as f64 * ff.step;
         let decay = self.decay(tau);
-        for r in 0..m {
+        for (r, o) in out[..m].iter_mut().enumerate() {
             let a0 = self.at_samples[k * m + r];
             let u0 = ff.samples[k * m + r];
             let u1 = if k < last {
@@ -472,7 +472,7 @@ impl Lag {
             } else {
                 u0
             };
-            out[r] = Self::advance(self.w, a0, u0, u1, ff.step, tau, decay);
+            *o = Self::advance(self.w, a0, u0, u1, ff.step, tau, decay);
         }
     }
 }

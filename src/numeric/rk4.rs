@@ -58,7 +58,7 @@ where
         (h / 6.0, &k4),
     ] {
         for (xi, ki) in x.iter_mut().zip(k) {
-            *xi = a * ki + *xi;
+            *xi += a * ki;
         }
     }
     true
