@@ -496,7 +496,8 @@ fn amax(v: &[f64]) -> f64 {
 }
 
 /// Compute the noncausal feedforward of `plant` for `reference`: for a linear plant as the module
-/// docs say, for a nonlinear one by the iteration around the linear solution (`noncausal_nonlinear.rs`, Devasia, Chen and Paden, Section IV).
+/// docs say, for a nonlinear one by the iteration around the linear solution
+/// (`noncausal_nonlinear.rs`; Devasia, Chen and Paden, Section IV).
 pub fn solve(
     plant: &dyn Plant,
     reference: &dyn Reference,
