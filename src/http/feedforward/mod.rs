@@ -111,7 +111,7 @@ fn check_limits(metrics: &mut FeedforwardMetrics, forces: &[Vec<f64>], limits: &
     let mut missed: Vec<(&str, String)> = Vec::new();
     if let Some(lim) = limits.max_tracking_error {
         let e = metrics.max_tracking_error;
-        if !(e <= lim) {
+        if e.is_nan() || e > lim {
             missed.push((
                 "max_tracking_error",
                 format!("max tracking error {e:.4e} exceeds {lim:.4e}"),
@@ -125,7 +125,8 @@ fn check_limits(metrics: &mut FeedforwardMetrics, forces: &[Vec<f64>], limits: &
             .enumerate()
             .filter_map(|(i, (u, &b))| {
                 let peak = u.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
-                (!(peak <= b)).then(|| format!("input {i}: peak |u| {peak:.4e} exceeds {b:.4e}"))
+                (peak.is_nan() || peak > b)
+                    .then(|| format!("input {i}: peak |u| {peak:.4e} exceeds {b:.4e}"))
             })
             .collect();
         if !over.is_empty() {
