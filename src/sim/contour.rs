@@ -10,14 +10,67 @@
 #[derive(Debug, Clone)]
 pub struct ContourIndex {
     pts: Vec<[f64; 2]>,
+    /// Per segment `s` (from `pts[s]` to `pts[s + 1]`): its direction, squared length and bounding box.
+    segs: Vec<Segment>,
     origin: [f64; 2],
     cell: f64,
     nx: usize,
     ny: usize,
-    /// Segment indices per cell (row-major), a segment listed in every cell its bounding box touches.
-    cells: Vec<Vec<u32>>,
+    /// Cell `c` (row-major) lists the segments `entries[cell_start[c]..cell_start[c + 1]]`: every
+    /// segment whose bounding box touches it.
+    cell_start: Vec<u32>,
+    entries: Vec<u32>,
     /// Bounding box `[xmin, ymin, xmax, ymax]` of each chunk of `CHUNK` consecutive segments.
     chunks: Vec<[f64; 4]>,
+    /// Margin (m) on the pruning tests, far above the roundoff of a distance.
+    slack: f64,
+}
+
+/// A segment's terms of [`segment_distance`], computed once.
+#[derive(Debug, Clone, Copy)]
+struct Segment {
+    a: [f64; 2],
+    d: [f64; 2],
+    l2: f64,
+    bb: [f64; 4],
+}
+
+impl Segment {
+    fn new(a: [f64; 2], b: [f64; 2]) -> Self {
+        let d = [b[0] - a[0], b[1] - a[1]];
+        Segment {
+            a,
+            d,
+            l2: d[0] * d[0] + d[1] * d[1],
+            bb: [
+                a[0].min(b[0]),
+                a[1].min(b[1]),
+                a[0].max(b[0]),
+                a[1].max(b[1]),
+            ],
+        }
+    }
+
+    /// [`segment_distance`] to `p`, the same operations in the same order.
+    #[inline]
+    fn distance(&self, p: [f64; 2]) -> f64 {
+        let ([ax, ay], [dx, dy], l2) = (self.a, self.d, self.l2);
+        let t = if l2 > 0.0 {
+            (((p[0] - ax) * dx + (p[1] - ay) * dy) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        dist(p, [ax + t * dx, ay + t * dy])
+    }
+}
+
+/// Squared distance from `p` to the box `[xmin, ymin, xmax, ymax]` (zero inside): a lower bound
+/// of the distance to anything in it.
+#[inline]
+fn box_distance2(p: [f64; 2], bb: &[f64; 4]) -> f64 {
+    let dx = (bb[0] - p[0]).max(p[0] - bb[2]).max(0.0);
+    let dy = (bb[1] - p[1]).max(p[1] - bb[3]).max(0.0);
+    dx * dx + dy * dy
 }
 
 impl ContourIndex {
@@ -32,71 +85,103 @@ impl ContourIndex {
         }
         let span = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-9);
         let pts = simplify(&pts, SIMPLIFY_TOLERANCE * span.max(1.0));
+        let segs: Vec<Segment> = pts.windows(2).map(|w| Segment::new(w[0], w[1])).collect();
         // 256 cells across the larger extent.
         let cell = span / 256.0;
         let nx = ((hi[0] - lo[0]) / cell).floor() as usize + 1;
         let ny = ((hi[1] - lo[1]) / cell).floor() as usize + 1;
-        let mut cells = vec![Vec::new(); nx * ny];
-        let idx =
-            |v: f64, o: f64, n: usize| (((v - o) / cell).floor().max(0.0) as usize).min(n - 1);
-        for s in 0..pts.len().saturating_sub(1) {
-            let (a, b) = (pts[s], pts[s + 1]);
-            let (i0, i1) = (
-                idx(a[0].min(b[0]), lo[0], nx),
-                idx(a[0].max(b[0]), lo[0], nx),
-            );
-            let (j0, j1) = (
-                idx(a[1].min(b[1]), lo[1], ny),
-                idx(a[1].max(b[1]), lo[1], ny),
-            );
-            for j in j0..=j1 {
-                for i in i0..=i1 {
-                    cells[j * nx + i].push(s as u32);
+        // (Truncation is the floor of the non-negative quotient.)
+        let idx = |v: f64, o: f64, n: usize| ((((v - o) / cell).max(0.0)) as usize).min(n - 1);
+        let cell_range = |s: &Segment| {
+            (
+                idx(s.bb[0], lo[0], nx)..=idx(s.bb[2], lo[0], nx),
+                idx(s.bb[1], lo[1], ny)..=idx(s.bb[3], lo[1], ny),
+            )
+        };
+        // Counting sort of the (cell, segment) pairs into one array, segments in order per cell.
+        let mut cell_start = vec![0u32; nx * ny + 1];
+        for s in &segs {
+            let (is, js) = cell_range(s);
+            for j in js {
+                for i in is.clone() {
+                    cell_start[j * nx + i + 1] += 1;
                 }
             }
         }
-        let chunks = (0..pts.len().saturating_sub(1))
-            .step_by(CHUNK)
-            .map(|s0| {
-                let s1 = (s0 + CHUNK).min(pts.len() - 1);
-                let mut bb = [
-                    f64::INFINITY,
-                    f64::INFINITY,
-                    f64::NEG_INFINITY,
-                    f64::NEG_INFINITY,
-                ];
-                for p in &pts[s0..=s1] {
-                    bb = [
-                        bb[0].min(p[0]),
-                        bb[1].min(p[1]),
-                        bb[2].max(p[0]),
-                        bb[3].max(p[1]),
-                    ];
+        for c in 0..nx * ny {
+            cell_start[c + 1] += cell_start[c];
+        }
+        let mut fill: Vec<u32> = cell_start[..nx * ny].to_vec();
+        let mut entries = vec![0u32; cell_start[nx * ny] as usize];
+        for (k, s) in segs.iter().enumerate() {
+            let (is, js) = cell_range(s);
+            for j in js {
+                for i in is.clone() {
+                    let c = j * nx + i;
+                    entries[fill[c] as usize] = k as u32;
+                    fill[c] += 1;
                 }
-                bb
+            }
+        }
+        let chunks = segs
+            .chunks(CHUNK)
+            .map(|c| {
+                c.iter().fold(
+                    [
+                        f64::INFINITY,
+                        f64::INFINITY,
+                        f64::NEG_INFINITY,
+                        f64::NEG_INFINITY,
+                    ],
+                    |bb, s| {
+                        [
+                            bb[0].min(s.bb[0]),
+                            bb[1].min(s.bb[1]),
+                            bb[2].max(s.bb[2]),
+                            bb[3].max(s.bb[3]),
+                        ]
+                    },
+                )
             })
             .collect();
+        let scale = lo
+            .iter()
+            .chain(&hi)
+            .fold(span, |m, v| m.max(v.abs()))
+            .max(1.0);
         ContourIndex {
             pts,
+            segs,
             origin: lo,
             cell,
             nx,
             ny,
-            cells,
+            cell_start,
+            entries,
             chunks,
+            slack: 1e-12 * scale,
         }
+    }
+
+    /// Whether something at squared distance at least `lower2` from the query point cannot be
+    /// nearer than `best`, with the margin `slack` for the roundoff of both.
+    #[inline]
+    fn beyond(&self, lower2: f64, best: f64) -> bool {
+        let b = best + self.slack;
+        lower2 > b * b
     }
 
     /// Distance from `p` to the polyline, starting the search at segment `*hint` (updated to the
     /// nearest segment). Exact: a local walk from the hint gives an upper bound `d`, then every
-    /// cell that overlaps the square of half-side `d` around `p` is scanned. For a trajectory,
-    /// passing the previous sample's hint makes each query cost a few segments.
+    /// cell that overlaps the square of half-side `d` around `p` is visited, skipping the cells
+    /// and then the segments whose bounding boxes are farther than the best distance so far. For
+    /// a trajectory, passing the previous sample's hint makes each query cost a few segments.
     pub fn distance_from(&self, p: [f64; 2], hint: &mut usize) -> f64 {
-        let nseg = self.pts.len().saturating_sub(1);
+        let nseg = self.segs.len();
         if nseg == 0 {
             return dist(p, self.pts[0]);
         }
-        let seg = |i: usize| segment_distance(p, self.pts[i], self.pts[i + 1]);
+        let seg = |i: usize| self.segs[i].distance(p);
         let mut at = (*hint).min(nseg - 1);
         let mut best = seg(at);
         // Walk downhill along the polyline.
@@ -115,30 +200,60 @@ impl ContourIndex {
                 }
             }
         }
-        let cells_per_side = (2.0 * best / self.cell).ceil() + 1.0;
-        if cells_per_side * cells_per_side > 64.0 {
+        let reach = best + self.slack;
+        if 2.0 * reach / self.cell > FAR_SPAN {
             // Far from the path: the chunk search is cheaper than a large box of cells.
             let d = self.chunk_search(p, best, &mut at);
             *hint = at;
             return d;
         }
-        let idx =
-            |v: f64, o: f64, n: usize| (((v - o) / self.cell).floor().max(0.0) as usize).min(n - 1);
+        let idx = |v: f64, o: f64, n: usize| ((((v - o) / self.cell).max(0.0)) as usize).min(n - 1);
         let (i0, i1) = (
-            idx(p[0] - best, self.origin[0], self.nx),
-            idx(p[0] + best, self.origin[0], self.nx),
+            idx(p[0] - reach, self.origin[0], self.nx),
+            idx(p[0] + reach, self.origin[0], self.nx),
         );
         let (j0, j1) = (
-            idx(p[1] - best, self.origin[1], self.ny),
-            idx(p[1] + best, self.origin[1], self.ny),
+            idx(p[1] - reach, self.origin[1], self.ny),
+            idx(p[1] + reach, self.origin[1], self.ny),
         );
         for j in j0..=j1 {
+            let y0 = self.origin[1] + j as f64 * self.cell;
             for i in i0..=i1 {
-                for &s in &self.cells[j * self.nx + i] {
-                    let d = seg(s as usize);
+                let c = j * self.nx + i;
+                let (e0, e1) = (self.cell_start[c] as usize, self.cell_start[c + 1] as usize);
+                if e0 == e1 {
+                    continue;
+                }
+                let x0 = self.origin[0] + i as f64 * self.cell;
+                // The cell's own square (the last row and column hold what lies beyond, too).
+                let (x1, y1) = (
+                    if i + 1 == self.nx {
+                        f64::INFINITY
+                    } else {
+                        x0 + self.cell
+                    },
+                    if j + 1 == self.ny {
+                        f64::INFINITY
+                    } else {
+                        y0 + self.cell
+                    },
+                );
+                let (x0, y0) = (
+                    if i == 0 { f64::NEG_INFINITY } else { x0 },
+                    if j == 0 { f64::NEG_INFINITY } else { y0 },
+                );
+                if self.beyond(box_distance2(p, &[x0, y0, x1, y1]), best) {
+                    continue;
+                }
+                for &s in &self.entries[e0..e1] {
+                    let s = s as usize;
+                    if self.beyond(box_distance2(p, &self.segs[s].bb), best) {
+                        continue;
+                    }
+                    let d = seg(s);
                     if d < best {
                         best = d;
-                        at = s as usize;
+                        at = s;
                     }
                 }
             }
@@ -153,27 +268,35 @@ impl ContourIndex {
         self.distance_from(p, &mut hint)
     }
 
-    /// Exact search over chunks of consecutive segments, skipping every chunk whose bounding box is
-    /// farther than the best distance so far: for points far from the path.
+    /// Exact search over chunks of consecutive segments, skipping every chunk, then every segment,
+    /// whose bounding box is farther than the best distance so far: for points far from the path.
     fn chunk_search(&self, p: [f64; 2], mut best: f64, at: &mut usize) -> f64 {
         for (c, bb) in self.chunks.iter().enumerate() {
-            let dx = (bb[0] - p[0]).max(p[0] - bb[2]).max(0.0);
-            let dy = (bb[1] - p[1]).max(p[1] - bb[3]).max(0.0);
-            if dx * dx + dy * dy >= best * best {
+            if self.beyond(box_distance2(p, bb), best) {
                 continue;
             }
-            let (s0, s1) = (c * CHUNK, ((c + 1) * CHUNK).min(self.pts.len() - 1));
-            for s in s0..s1 {
-                let d = segment_distance(p, self.pts[s], self.pts[s + 1]);
+            let s0 = c * CHUNK;
+            for (k, s) in self.segs[s0..(s0 + CHUNK).min(self.segs.len())]
+                .iter()
+                .enumerate()
+            {
+                if self.beyond(box_distance2(p, &s.bb), best) {
+                    continue;
+                }
+                let d = s.distance(p);
                 if d < best {
                     best = d;
-                    *at = s;
+                    *at = s0 + k;
                 }
             }
         }
         best
     }
 }
+
+/// Width (in cells) of the square around a query above which the chunk search is used instead
+/// (beyond about 12 x 12 cells).
+const FAR_SPAN: f64 = 11.0;
 
 /// Segments per chunk of the far-point search.
 const CHUNK: usize = 32;
@@ -261,7 +384,48 @@ mod tests {
         }
     }
 
+    /// The minimum of [`segment_distance`] over the indexed (simplified) polyline, by brute force.
+    fn brute(idx: &ContourIndex, p: [f64; 2]) -> f64 {
+        idx.pts
+            .windows(2)
+            .map(|w| segment_distance(p, w[0], w[1]))
+            .fold(f64::INFINITY, f64::min)
+    }
+
     proptest! {
+        /// Random walks of a few hundred steps (some tiny, some repeated, some long jumps) and a
+        /// trajectory of query points near and far from them: every query, with the previous
+        /// query's hint, is bit for bit the brute-force minimum over the indexed segments.
+        #[test]
+        fn hinted_queries_equal_brute_force_bit_for_bit(
+            steps in proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0, 0usize..4), 2..300),
+            scale in 1e-4f64..10.0,
+            offset in -5.0f64..5.0,
+            queries in proptest::collection::vec((-1.5f64..1.5, -1.5f64..1.5), 1..60),
+            wobble in 0.0f64..1e-2,
+        ) {
+            let mut pts = vec![[offset, -offset]];
+            for &(dx, dy, kind) in &steps {
+                let last = *pts.last().unwrap();
+                let f = match kind { 0 => 1e-6, 1 => 0.0, 2 => 10.0, _ => 1.0 } * scale * 0.1;
+                pts.push([last[0] + f * dx, last[1] + f * dy]);
+            }
+            let idx = ContourIndex::new(pts.clone());
+            let mut hint = 0;
+            for (k, &(qx, qy)) in queries.iter().enumerate() {
+                // Alternate points near the polyline's vertices with points anywhere in its span.
+                let p = if k % 2 == 0 {
+                    let v = pts[(k * 7) % pts.len()];
+                    [v[0] + wobble * scale * qx, v[1] + wobble * scale * qy]
+                } else {
+                    [offset + 2.0 * scale * qx, -offset + 2.0 * scale * qy]
+                };
+                let d = idx.distance_from(p, &mut hint);
+                prop_assert_eq!(d.to_bits(), brute(&idx, p).to_bits(), "{:?} {} {}", p, d, brute(&idx, p));
+                prop_assert!(hint < idx.pts.len().max(2) - 1);
+            }
+        }
+
         #[test]
         fn grid_distance_equals_brute_force(seed in 0u64..200, px in -2.0f64..2.0, py in -2.0f64..2.0) {
             // A wiggly closed curve of 300 points.
