@@ -16,38 +16,102 @@ use crate::numeric::trig::small_sin_cos;
 use crate::numeric::CubicSpline;
 
 /// Platform motion through uniformly sampled positions (x and y), as a controller would execute it.
+///
+/// The two axes' clamped cubic splines ([`CubicSpline::clamped`]) on the same knots, their
+/// coefficients side by side so that one lookup serves both; every value is the one of
+/// [`CubicSpline::eval`], operation for operation.
 #[derive(Debug, Clone)]
 pub struct PlatformSpline {
-    axes: [CubicSpline; 2],
+    t0: f64,
+    h: f64,
+    inv_h: f64,
+    /// Per interval `i`: `[c0, c1, c2, c3]` of x, then of y (`p = c0 + c1 u + c2 u^2 + c3 u^3`,
+    /// `u = t - t_i`).
+    coef: Vec<[[f64; 4]; 2]>,
+    first: [f64; 2],
+    last: [f64; 2],
 }
 
 impl PlatformSpline {
     /// Clamped cubic splines (zero end slopes) through positions `x(i), y(i)` at `t0 + i * step`.
     pub fn through(t0: f64, step: f64, x: &[f64], y: &[f64]) -> Self {
+        let sx = CubicSpline::clamped(t0, step, x.to_vec(), 0.0, 0.0);
+        let sy = CubicSpline::clamped(t0, step, y.to_vec(), 0.0, 0.0);
         PlatformSpline {
-            axes: [
-                CubicSpline::clamped(t0, step, x.to_vec(), 0.0, 0.0),
-                CubicSpline::clamped(t0, step, y.to_vec(), 0.0, 0.0),
-            ],
+            t0,
+            h: step,
+            inv_h: 1.0 / step,
+            coef: sx
+                .pieces()
+                .iter()
+                .zip(sy.pieces())
+                .map(|(a, b)| [*a, *b])
+                .collect(),
+            first: [x[0], y[0]],
+            last: [x[x.len() - 1], y[y.len() - 1]],
         }
     }
 
-    /// Acceleration of the platform at `t`.
+    /// The interval holding `t` and the offset `u` in it; `None` outside the knots' span (with
+    /// `Some(true)` before it).
     #[inline]
-    pub fn acceleration(&self, t: f64) -> Vector2<f64> {
-        Vector2::new(self.axes[0].acceleration(t), self.axes[1].acceleration(t))
+    fn locate(&self, t: f64) -> Result<(usize, f64), bool> {
+        let s = (t - self.t0) * self.inv_h;
+        let n = self.coef.len();
+        if s <= 0.0 {
+            return Err(true);
+        }
+        if s >= n as f64 {
+            return Err(false);
+        }
+        let i = (s as usize).min(n - 1);
+        Ok((i, t - (self.t0 + i as f64 * self.h)))
+    }
+
+    /// Acceleration of the platform at `t` (zero outside the knots' span).
+    #[inline]
+    pub fn acceleration(&self, t: f64) -> [f64; 2] {
+        match self.locate(t) {
+            Ok((i, u)) => self.coef[i].map(|[_, _, c2, c3]| 2.0 * c2 + 6.0 * c3 * u),
+            Err(_) => [0.0; 2],
+        }
+    }
+
+    /// Position and acceleration of the platform at `t` (the end positions, at rest, outside the
+    /// knots' span).
+    #[inline]
+    pub(crate) fn position_and_acceleration(&self, t: f64) -> ([f64; 2], [f64; 2]) {
+        match self.locate(t) {
+            Ok((i, u)) => {
+                let [x, y] = self.coef[i];
+                let p = |[c0, c1, c2, c3]: [f64; 4]| c0 + u * (c1 + u * (c2 + u * c3));
+                let a = |[_, _, c2, c3]: [f64; 4]| 2.0 * c2 + 6.0 * c3 * u;
+                ([p(x), p(y)], [a(x), a(y)])
+            }
+            Err(before) => (if before { self.first } else { self.last }, [0.0; 2]),
+        }
     }
 
     /// Position, velocity and acceleration of the platform at `t`.
     #[inline]
     pub fn eval(&self, t: f64) -> (Vector2<f64>, Vector2<f64>, Vector2<f64>) {
-        let (px, vx, ax) = self.axes[0].eval(t);
-        let (py, vy, ay) = self.axes[1].eval(t);
-        (
-            Vector2::new(px, py),
-            Vector2::new(vx, vy),
-            Vector2::new(ax, ay),
-        )
+        match self.locate(t) {
+            Ok((i, u)) => {
+                let [x, y] = self.coef[i];
+                let p = |[c0, c1, c2, c3]: [f64; 4]| c0 + u * (c1 + u * (c2 + u * c3));
+                let v = |[_, c1, c2, c3]: [f64; 4]| c1 + u * (2.0 * c2 + u * 3.0 * c3);
+                let a = |[_, _, c2, c3]: [f64; 4]| 2.0 * c2 + 6.0 * c3 * u;
+                (
+                    Vector2::new(p(x), p(y)),
+                    Vector2::new(v(x), v(y)),
+                    Vector2::new(a(x), a(y)),
+                )
+            }
+            Err(before) => {
+                let p = if before { self.first } else { self.last };
+                (Vector2::new(p[0], p[1]), Vector2::zeros(), Vector2::zeros())
+            }
+        }
     }
 }
 
@@ -119,19 +183,13 @@ pub fn simulate_swing(
         let q = acc([small_sin_cos(x[0]), small_sin_cos(x[1])], x[2], x[3], a);
         [x[2], x[3], q[0], q[1]]
     };
-    let accel = |t: f64| {
-        [
-            platform.axes[0].acceleration(t),
-            platform.axes[1].acceleration(t),
-        ]
-    };
+    let accel = |t: f64| platform.acceleration(t);
     // State [theta_x, theta_y, theta_x', theta_y'].
     let mut x = [0.0f64; 4];
     let (half, sixth) = (0.5 * h, h / 6.0);
     for k in 0..=n {
         let t = k as f64 * h;
-        let (px, _, ax) = platform.axes[0].eval(t);
-        let (py, _, ay) = platform.axes[1].eval(t);
+        let ([px, py], [ax, ay]) = platform.position_and_acceleration(t);
         let (sx, cx) = small_sin_cos(x[0]);
         let (sy, cy) = small_sin_cos(x[1]);
         out.t.push(t);
