@@ -37,7 +37,7 @@ pub struct Peaks {
 impl Peaks {
     /// Peaks of the clamped cubic splines through positions `x(i), y(i)` at `i * step` (the
     /// motion the verification simulates). Zero for fewer than two samples.
-    pub fn of_positions(x: &[f64], y: &[f64], step: f64) -> Peaks {
+    pub(crate) fn of_positions(x: &[f64], y: &[f64], step: f64) -> Peaks {
         if x.len() < 2 || x.len() != y.len() || step.is_nan() || step <= 0.0 {
             return Peaks::default();
         }
@@ -45,6 +45,8 @@ impl Peaks {
         let sy = CubicSpline::clamped(0.0, step, y.to_vec(), 0.0, 0.0);
         let h = sx.step();
         let mut p = Peaks::default();
+        let (mut speed, mut acceleration, mut jerk) =
+            (NormMax::default(), NormMax::default(), NormMax::default());
         for (cx, cy) in sx.pieces().iter().zip(sy.pieces()) {
             let vel = |c: &[f64; 4], u: f64| c[1] + u * (2.0 * c[2] + u * 3.0 * c[3]);
             let acc = |c: &[f64; 4], u: f64| 2.0 * c[2] + 6.0 * c[3] * u;
@@ -66,21 +68,22 @@ impl Peaks {
             }
             for &u in &instants[..n] {
                 let (vx, vy) = (vel(cx, u), vel(cy, u));
-                p.speed = p.speed.max(vx.hypot(vy));
+                speed.add(vx, vy);
                 p.velocity_xy[0] = p.velocity_xy[0].max(vx.abs());
                 p.velocity_xy[1] = p.velocity_xy[1].max(vy.abs());
             }
             for u in [0.0, h] {
                 let (ax, ay) = (acc(cx, u), acc(cy, u));
-                p.acceleration = p.acceleration.max(ax.hypot(ay));
+                acceleration.add(ax, ay);
                 p.acceleration_xy[0] = p.acceleration_xy[0].max(ax.abs());
                 p.acceleration_xy[1] = p.acceleration_xy[1].max(ay.abs());
             }
             let (jx, jy) = (6.0 * cx[3], 6.0 * cy[3]);
-            p.jerk = p.jerk.max(jx.hypot(jy));
+            jerk.add(jx, jy);
             p.jerk_xy[0] = p.jerk_xy[0].max(jx.abs());
             p.jerk_xy[1] = p.jerk_xy[1].max(jy.abs());
         }
+        (p.speed, p.acceleration, p.jerk) = (speed.max(), acceleration.max(), jerk.max());
         p
     }
 
@@ -99,6 +102,45 @@ impl Peaks {
             .map(|k| k.p)
             .collect();
         Peaks::of_positions(&x, &y, plan.step * ratio as f64)
+    }
+}
+
+/// The largest `hypot(a, b)` of a sequence, calling `hypot` at the end only for the pairs whose
+/// `a^2 + b^2` comes within a relative `1e-9` of the largest: the others are smaller by far more
+/// than the roundoff of either, so the maximum is the one of every `hypot`, to the bit.
+#[derive(Debug, Default)]
+struct NormMax {
+    max2: f64,
+    /// The pairs that may hold the maximum, with their squares.
+    candidates: Vec<[f64; 3]>,
+}
+
+impl NormMax {
+    const CLOSE: f64 = 1.0 - 1e-9;
+
+    #[inline]
+    fn add(&mut self, a: f64, b: f64) {
+        let s = a * a + b * b;
+        // Squares below 1e-200 may have lost digits to underflow, and NaN compares false: those
+        // stay candidates.
+        if s >= self.max2 * Self::CLOSE || s < 1e-200 || s.is_nan() {
+            if s > self.max2 {
+                self.max2 = s;
+                if self.candidates.len() >= 64 {
+                    let floor = s * Self::CLOSE;
+                    self.candidates
+                        .retain(|c| c[2] >= floor || c[2] < 1e-200 || c[2].is_nan());
+                }
+            }
+            self.candidates.push([a, b, s]);
+        }
+    }
+
+    /// The largest `hypot` (zero for none, NaNs ignored as by `f64::max`).
+    fn max(&self) -> f64 {
+        self.candidates
+            .iter()
+            .fold(0.0, |m: f64, c| m.max(c[0].hypot(c[1])))
     }
 }
 
