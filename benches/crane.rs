@@ -8,7 +8,7 @@ use tiptrack::contract::{Budget, Endpoint, Format};
 use tiptrack::http::crane::wire::PlanRequest;
 use tiptrack::http::crane::PlanEndpoint;
 use tiptrack::model::Crane;
-use tiptrack::motion::{Law, Path, PlanarTrajectory, Timing};
+use tiptrack::motion::PlanarTrajectory;
 use tower::ServiceExt;
 
 fn example(name: &str) -> String {
@@ -22,22 +22,7 @@ fn request() -> String {
 fn bench(c: &mut Criterion) {
     let body = request();
     let crane = Crane::table10();
-    let path = Path::Circle {
-        center: [0.0, 0.0],
-        radius: 0.2,
-        start_angle: 0.0,
-        turns: 1.0,
-        clockwise: false,
-    };
-    let traj = PlanarTrajectory::new(
-        &path,
-        Timing {
-            law: Law::Poly7,
-            start: 2.0,
-            duration: 8.0,
-            hold: 4.0,
-        },
-    );
+    let traj = PlanarTrajectory::thesis_circle(2.0, 8.0, 4.0);
     c.bench_function(
         "crane/plan test1: planner only (Eq. 151, 14000 RK4 steps)",
         |b| {

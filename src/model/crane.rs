@@ -119,23 +119,34 @@ impl Crane {
         q_u: &Vector2<f64>,
         qd_u: &Vector2<f64>,
     ) -> (Matrix2<f64>, Matrix2<f64>, Vector2<f64>, Vector2<f64>) {
+        let (m, h) = (self.load_mass, self.cable_length);
+        let ((sx, cx), (sy, cy)) = (q_u[0].sin_cos(), q_u[1].sin_cos());
+        let M_AUt = Matrix2::new(m * h * cx * cy, 0.0, -m * h * sx * sy, m * h * cy);
+        let (M_UU, C_U, F_U) = self.swing_rows_sc([(sx, cx), (sy, cy)], qd_u);
+        (M_AUt, M_UU, C_U, F_U)
+    }
+
+    /// `(M_UU, C_U, F_U)` of Eq. 144 from `sc = [(sin, cos) of theta_x, (sin, cos) of theta_y]`.
+    fn swing_rows_sc(
+        &self,
+        sc: [(f64, f64); 2],
+        qd_u: &Vector2<f64>,
+    ) -> (Matrix2<f64>, Vector2<f64>, Vector2<f64>) {
         let (m, h, g, c) = (
             self.load_mass,
             self.cable_length,
             self.gravity,
             self.swing_damping,
         );
-        let (sx, cx) = q_u[0].sin_cos();
-        let (sy, cy) = q_u[1].sin_cos();
+        let [(sx, cx), (sy, cy)] = sc;
         let (wx, wy) = (qd_u[0], qd_u[1]);
-        let M_AUt = Matrix2::new(m * h * cx * cy, 0.0, -m * h * sx * sy, m * h * cy);
         let M_UU = Matrix2::new(m * h * h * cy * cy, 0.0, 0.0, m * h * h);
         let C_U = Vector2::new(
             -2.0 * m * h * h * wx * wy * sy * cy + c * wx,
             m * h * h * wx * wx * sy * cy + c * wy,
         );
         let F_U = Vector2::new(-m * h * g * sx * cy, -m * h * g * cx * sy);
-        (M_AUt, M_UU, C_U, F_U)
+        (M_UU, C_U, F_U)
     }
 
     /// Every term of the stabilised internal dynamics at once, with one sine and cosine per angle:
@@ -153,23 +164,13 @@ impl Crane {
         Matrix2<f64>,
         Vector2<f64>,
     ) {
-        let (m, h, g, c) = (
-            self.load_mass,
-            self.cable_length,
-            self.gravity,
-            self.swing_damping,
-        );
+        let (m, h) = (self.load_mass, self.cable_length);
         let (sx, cx) = q_u[0].sin_cos();
         let (sy, cy) = q_u[1].sin_cos();
         let (wx, wy) = (qd_u[0], qd_u[1]);
         let J = h * Matrix2::new(cx * cy, -sx * sy, 0.0, cy);
         let M_AUt = m * J.transpose();
-        let M_UU = Matrix2::new(m * h * h * cy * cy, 0.0, 0.0, m * h * h);
-        let C_U = Vector2::new(
-            -2.0 * m * h * h * wx * wy * sy * cy + c * wx,
-            m * h * h * wx * wx * sy * cy + c * wy,
-        );
-        let F_U = Vector2::new(-m * h * g * sx * cy, -m * h * g * cx * sy);
+        let (M_UU, C_U, F_U) = self.swing_rows_sc([(sx, cx), (sy, cy)], qd_u);
         let gamma = h * Vector2::new(
             -sx * cy * wx * wx - 2.0 * cx * sy * wx * wy - sx * cy * wy * wy,
             -sy * wy * wy,

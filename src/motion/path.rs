@@ -191,6 +191,27 @@ impl PlanarTrajectory {
         }
     }
 
+    /// The circle of the thesis's Chapter 7 tests 1 and 2 (Section 7.3.2): one counter-clockwise
+    /// turn of radius 0.2 m about the origin from angle 0, by the 7th-order law over `duration`
+    /// after `start` at rest, then `hold` at rest (test 1: 2, 8 and 4 s).
+    pub fn thesis_circle(start: f64, duration: f64, hold: f64) -> Self {
+        PlanarTrajectory::new(
+            &Path::Circle {
+                center: [0.0, 0.0],
+                radius: 0.2,
+                start_angle: 0.0,
+                turns: 1.0,
+                clockwise: false,
+            },
+            Timing {
+                law: super::Law::Poly7,
+                start,
+                duration,
+                hold,
+            },
+        )
+    }
+
     /// The timing.
     pub fn timing(&self) -> &Timing {
         &self.timing

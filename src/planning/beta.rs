@@ -31,7 +31,7 @@ const LIMIT_SCAN_STEP: f64 = 0.1;
 const LIMIT_BISECTIONS: usize = 5;
 /// Plans the limit search may compute at most (for the budget): the scan from beta = 1 - 1e-9
 /// down to 0.9, the bisections and the first plan.
-pub const MAX_LIMIT_PLANS: usize = 88;
+pub(crate) const MAX_LIMIT_PLANS: usize = 88;
 /// Highest beta ever chosen automatically (beyond it the redefined output is the load itself to
 /// within a micrometre per metre of cable and roundoff dominates).
 const BETA_CEILING: f64 = 1.0 - 1e-9;

@@ -7,7 +7,7 @@ use crate::cancel::Stopped;
 use crate::sim::SimError;
 
 /// Peak load acceleration (in g) above which a divergence is blamed on the motion, not the step.
-pub const AGGRESSIVE_ACCELERATION: f64 = 0.05;
+pub(crate) const AGGRESSIVE_ACCELERATION: f64 = 0.05;
 
 /// Why planning (or its verification) stopped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -24,9 +24,9 @@ mod kernel;
 mod peaks;
 mod verify;
 
+use beta::MAX_LIMIT_PLANS;
 pub use beta::{
     choose_beta, integrator_bound, rk4_ratio, BetaBounds, BetaChoice, BetaRule, DEFAULT_RK4_MARGIN,
-    MAX_LIMIT_PLANS,
 };
 pub use error::PlanningError;
 pub use peaks::{LimitViolation, Limits, Peaks};
@@ -307,7 +307,7 @@ mod tests {
 #[cfg(test)]
 mod golden {
     use super::*;
-    use crate::motion::{Law, Path, PlanarTrajectory, Timing};
+    use crate::motion::PlanarTrajectory;
     use crate::sim::{reference_path, verify_crane, PlatformSpline};
 
     /// Thesis Section 7.3.2.1 (test case 1, numerical): beta 0.9999, RK4 at 1 ms; the thesis reports
@@ -315,22 +315,7 @@ mod golden {
     #[test]
     fn chapter7_test1_circle_8s() {
         let crane = Crane::table10();
-        let path = Path::Circle {
-            center: [0.0, 0.0],
-            radius: 0.2,
-            start_angle: 0.0,
-            turns: 1.0,
-            clockwise: false,
-        };
-        let traj = PlanarTrajectory::new(
-            &path,
-            Timing {
-                law: Law::Poly7,
-                start: 2.0,
-                duration: 8.0,
-                hold: 4.0,
-            },
-        );
+        let traj = PlanarTrajectory::thesis_circle(2.0, 8.0, 4.0);
         let step = 1e-3;
         let n = 14_000;
         let cancel = Cancel::never();

@@ -120,27 +120,13 @@ pub fn shaped_plan(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::motion::{Law, Path, PlanarTrajectory, Timing};
+    use crate::motion::PlanarTrajectory;
     use crate::shaping::{Mode, Shaper, ShaperKind};
 
     #[test]
     fn zv_command_leaves_little_residual_swing_and_keeps_the_layout() {
         let crane = Crane::table10();
-        let traj = PlanarTrajectory::new(
-            &Path::Circle {
-                center: [0.0, 0.0],
-                radius: 0.2,
-                start_angle: 0.0,
-                turns: 1.0,
-                clockwise: false,
-            },
-            Timing {
-                law: Law::Poly7,
-                start: 1.0,
-                duration: 6.0,
-                hold: 3.0,
-            },
-        );
+        let traj = PlanarTrajectory::thesis_circle(1.0, 6.0, 3.0);
         let mode = Mode::new(crane.natural_frequency(), crane.damping_ratio());
         let zv = Shaper::design(ShaperKind::Zv, mode, 0.05).unwrap();
         let unshaped = Shaper::unshaped();
