@@ -113,6 +113,9 @@ struct NormMax {
     max2: f64,
     /// The pairs that may hold the maximum, with their squares.
     candidates: Vec<[f64; 3]>,
+    /// The largest `hypot` of the pairs whose squares underflow (below 1e-200) or are NaN, taken
+    /// directly (zeros are skipped: their `hypot` is zero).
+    direct: f64,
 }
 
 impl NormMax {
@@ -121,18 +124,19 @@ impl NormMax {
     #[inline]
     fn add(&mut self, a: f64, b: f64) {
         let s = a * a + b * b;
-        // Squares below 1e-200 may have lost digits to underflow, and NaN compares false: those
-        // stay candidates.
-        if s >= self.max2 * Self::CLOSE || s < 1e-200 || s.is_nan() {
-            if s > self.max2 {
-                self.max2 = s;
-                if self.candidates.len() >= 64 {
-                    let floor = s * Self::CLOSE;
-                    self.candidates
-                        .retain(|c| c[2] >= floor || c[2] < 1e-200 || c[2].is_nan());
+        if s >= 1e-200 {
+            if s >= self.max2 * Self::CLOSE {
+                if s > self.max2 {
+                    self.max2 = s;
+                    if self.candidates.len() >= 64 {
+                        let floor = s * Self::CLOSE;
+                        self.candidates.retain(|c| c[2] >= floor);
+                    }
                 }
+                self.candidates.push([a, b, s]);
             }
-            self.candidates.push([a, b, s]);
+        } else if s.is_nan() || a != 0.0 || b != 0.0 {
+            self.direct = self.direct.max(a.hypot(b));
         }
     }
 
@@ -140,7 +144,7 @@ impl NormMax {
     fn max(&self) -> f64 {
         self.candidates
             .iter()
-            .fold(0.0, |m: f64, c| m.max(c[0].hypot(c[1])))
+            .fold(self.direct, |m: f64, c| m.max(c[0].hypot(c[1])))
     }
 }
 
@@ -259,6 +263,31 @@ impl Limits {
 mod tests {
     use super::*;
     use crate::motion::Kinematics;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The largest norm is the largest `hypot` of all the pairs, to the bit: rising and
+        /// falling sequences, ties to 1e-12, zeros and tiny values among them.
+        #[test]
+        fn norm_max_equals_every_hypot(
+            pairs in proptest::collection::vec((-10.0f64..10.0, -10.0f64..10.0, 0usize..5), 0..400),
+        ) {
+            let mut m = NormMax::default();
+            let mut all = 0.0f64;
+            for (k, &(a, b, kind)) in pairs.iter().enumerate() {
+                let (a, b) = match kind {
+                    0 => (a, b),
+                    1 => (a * k as f64, b * k as f64),
+                    2 => (a * (1.0 + 1e-12 * b), b),
+                    3 => (a * 1e-160, b * 1e-170),
+                    _ => (0.0, 0.0),
+                };
+                m.add(a, b);
+                all = all.max(a.hypot(b));
+            }
+            prop_assert_eq!(m.max().to_bits(), all.to_bits());
+        }
+    }
 
     #[test]
     fn violations_name_each_exceeded_limit_with_its_value() {
