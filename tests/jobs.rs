@@ -461,9 +461,9 @@ fn the_cli_progress_bar_shows_on_a_terminal_only() {
     let dir = std::env::temp_dir().join(format!("tiptrack-bar-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let request = dir.join("plan.json");
-    // Seconds alone (the bar's delay is 1.2 s), and well inside the 20 s limit of `tiptrack run`
-    // on a loaded machine too (the 1500 s plan's 10 s of CPU passed it at a load average of 26).
-    std::fs::write(&request, long_plan(600.0)).unwrap();
+    // Seconds alone (the bar's delay is 1.2 s; the 1500 s plan takes about 1.7 s on an idle
+    // core), inside the 20 s limit of `tiptrack run` on the CI machine running the suite.
+    std::fs::write(&request, long_plan(1500.0)).unwrap();
     let out = dir.join("out.json");
     let bin = env!("CARGO_BIN_EXE_tiptrack");
     let t0 = Instant::now();
