@@ -37,7 +37,7 @@ pub struct Peaks {
 impl Peaks {
     /// Peaks of the clamped cubic splines through positions `x(i), y(i)` at `i * step` (the
     /// motion the verification simulates). Zero for fewer than two samples.
-    pub(crate) fn of_positions(x: &[f64], y: &[f64], step: f64) -> Peaks {
+    pub fn of_positions(x: &[f64], y: &[f64], step: f64) -> Peaks {
         if x.len() < 2 || x.len() != y.len() || step.is_nan() || step <= 0.0 {
             return Peaks::default();
         }
