@@ -141,7 +141,68 @@ pub(super) fn documented(mut doc: utoipa::openapi::OpenApi) -> utoipa::openapi::
         .url("http://127.0.0.1:8080")
         .description(Some("`tiptrack serve` on its default address"))
         .build()]);
+    if let Some(components) = doc.components.as_mut() {
+        inline_tagged_variants(&mut components.schemas);
+    }
     doc
+}
+
+/// A serde enum `#[serde(tag = "kind")]` whose variant wraps a struct with `deny_unknown_fields`
+/// comes out of utoipa as `allOf: [{$ref: Struct}, {properties: {kind}}]`, and `Struct`'s
+/// `additionalProperties: false` then forbids `kind`: no request satisfies the branch (a
+/// schema-driven client or fuzzer cannot build one). Such branches become the one object serde
+/// actually reads: the struct's properties and `kind`, unknown fields still refused.
+fn inline_tagged_variants(
+    schemas: &mut std::collections::BTreeMap<
+        String,
+        utoipa::openapi::RefOr<utoipa::openapi::schema::Schema>,
+    >,
+) {
+    use utoipa::openapi::schema::{AdditionalProperties, Schema};
+    use utoipa::openapi::RefOr;
+    let closed = |name: &str| -> Option<utoipa::openapi::schema::Object> {
+        match schemas.get(name)? {
+            RefOr::T(Schema::Object(o))
+                if matches!(
+                    o.additional_properties.as_deref(),
+                    Some(AdditionalProperties::FreeForm(false))
+                ) =>
+            {
+                Some(o.clone())
+            }
+            _ => None,
+        }
+    };
+    let mut replaced: Vec<(String, usize, utoipa::openapi::schema::Object)> = Vec::new();
+    for (name, schema) in schemas.iter() {
+        let RefOr::T(Schema::OneOf(one_of)) = schema else {
+            continue;
+        };
+        for (i, branch) in one_of.items.iter().enumerate() {
+            let RefOr::T(Schema::AllOf(all_of)) = branch else {
+                continue;
+            };
+            let [RefOr::Ref(base), RefOr::T(Schema::Object(tag))] = all_of.items.as_slice() else {
+                continue;
+            };
+            let Some(mut merged) = base.ref_location.rsplit('/').next().and_then(&closed) else {
+                continue;
+            };
+            for (key, value) in &tag.properties {
+                merged.properties.insert(key.clone(), value.clone());
+            }
+            merged.required.extend(tag.required.iter().cloned());
+            if all_of.description.is_some() {
+                merged.description = all_of.description.clone();
+            }
+            replaced.push((name.clone(), i, merged));
+        }
+    }
+    for (name, i, merged) in replaced {
+        if let Some(RefOr::T(Schema::OneOf(one_of))) = schemas.get_mut(&name) {
+            one_of.items[i] = RefOr::T(Schema::Object(merged));
+        }
+    }
 }
 
 /// The endpoints whose responses carry the verdict headers (their `Endpoint::verdict`), for
