@@ -76,10 +76,8 @@ pub enum CsprPathWire {
     /// Rest at `from`, jump to `to` at `timing.start`; the run lasts `timing.start + duration + hold`.
     Step {
         /// Start point (m).
-        #[schema(min_items = 3, max_items = 3)]
         from: [f64; 3],
         /// Target (m).
-        #[schema(min_items = 3, max_items = 3)]
         to: [f64; 3],
     },
     /// Rest-to-rest moves through the vertices, `dwell` seconds of rest at each inner vertex.
@@ -101,7 +99,6 @@ pub enum CsprPathWire {
     /// Planar Archimedean spiral (Eqs. 98-99), `z` moving between `z_start` and `z_end` with the law.
     Spiral {
         /// Centre in the plane (m).
-        #[schema(min_items = 2, max_items = 2)]
         center: [f64; 2],
         /// Radius at the start (m).
         #[schema(minimum = 0)]
