@@ -9,16 +9,6 @@ use crate::support::*;
 
 const URI: &str = "/v1/cspr/simulate";
 
-fn ok(r: &Reply) -> Value {
-    assert_eq!(
-        r.status,
-        StatusCode::OK,
-        "{}",
-        &r.body[..r.body.len().min(800)]
-    );
-    r.json()
-}
-
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }

@@ -561,15 +561,7 @@ pub(crate) fn solve_linear(
     e.view_mut((k, 0), (k, m)).copy_from(&id.e_p);
     e.view_mut((k, m), (k, m)).copy_from(&id.e_v);
     e.view_mut((k, 2 * m), (k, m)).copy_from(&id.e_a);
-    let zeros = eigenvalues(&a).ok_or(NoncausalError::SingularZeroDynamics)?;
-    let on_axis: Vec<_> = zeros
-        .iter()
-        .copied()
-        .filter(|z| z.re.abs() <= 1e-8 * (1.0 + z.norm()))
-        .collect();
-    if !on_axis.is_empty() {
-        return Err(NoncausalError::NotHyperbolic { zeros: on_axis });
-    }
+    let zeros = hyperbolic_zeros(&a)?;
     let unstable_zeros = zeros.iter().filter(|z| z.re > 0.0).count();
     let forward_bad: Vec<_> = zeros
         .iter()
@@ -1070,6 +1062,21 @@ fn predict(
         cancel.check()?;
     }
     Ok(worst)
+}
+
+/// The zeros (eigenvalues of the zero dynamics `a`), the unstable first: `SingularZeroDynamics`
+/// when they do not converge, `NotHyperbolic` with those on the imaginary axis.
+pub(crate) fn hyperbolic_zeros(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, NoncausalError> {
+    let zeros = eigenvalues(a).ok_or(NoncausalError::SingularZeroDynamics)?;
+    let on_axis: Vec<_> = zeros
+        .iter()
+        .copied()
+        .filter(|z| z.re.abs() <= 1e-8 * (1.0 + z.norm()))
+        .collect();
+    if !on_axis.is_empty() {
+        return Err(NoncausalError::NotHyperbolic { zeros: on_axis });
+    }
+    Ok(zeros)
 }
 
 /// Eigenvalues of `a` (real Schur form), the unstable first; `None` if they do not converge.

@@ -33,7 +33,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::noncausal::{self, eigenvalues, split, Noncausal, NoncausalError, NoncausalSettings};
+use super::noncausal::{
+    self, eigenvalues, hyperbolic_zeros, split, Noncausal, NoncausalError, NoncausalSettings,
+};
 use super::{InversionError, Partition, PartitionedPlant};
 use crate::cancel::Cancel;
 use crate::model::{linearize, LinearPlant, ModelError, Plant};
@@ -375,15 +377,7 @@ pub fn solve(
     let mut x_rest = vec![0.0; nx];
     zd.rest(&mut x_rest, &w_grid[..nw])?;
     let a = zd.jacobian(&x_rest, &w_grid[..nw], time(0))?;
-    let zeros = eigenvalues(&a).ok_or(NoncausalError::SingularZeroDynamics)?;
-    let on_axis: Vec<_> = zeros
-        .iter()
-        .copied()
-        .filter(|z| z.re.abs() <= 1e-8 * (1.0 + z.norm()))
-        .collect();
-    if !on_axis.is_empty() {
-        return Err(NoncausalError::NotHyperbolic { zeros: on_axis });
-    }
+    let zeros = hyperbolic_zeros(&a)?;
     let nu = zeros.iter().filter(|z| z.re > 0.0).count();
     let sp = split(&a, &DMatrix::identity(nx, nx), nu).ok_or(NoncausalError::SplitFailed {
         zeros: zeros.clone(),
