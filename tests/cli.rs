@@ -28,20 +28,10 @@ fn run_computes_the_same_plan_as_the_service_and_bad_input_exits_2() {
     let csv = String::from_utf8(out.stdout).unwrap();
     assert!(csv.starts_with("t_s,platform_x_m"));
     assert_eq!(csv.lines().count(), 1 + 876);
-    let mut child = Command::new(BIN)
-        .args(["run", "crane/plan", "-"])
-        .stdin(Stdio::piped())
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(br#"{"crane": {"cable_length": -1}}"#)
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
+    let out = run_with_stdin(
+        &["run", "crane/plan", "-"],
+        br#"{"crane": {"cable_length": -1}}"#,
+    );
     assert_eq!(out.status.code(), Some(2));
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("application/problem")
@@ -190,20 +180,7 @@ fn strict_refuses_a_feedforward_outside_its_limits() {
         if strict {
             args.push("--strict");
         }
-        let mut child = Command::new(BIN)
-            .args(&args)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        child
-            .stdin
-            .take()
-            .unwrap()
-            .write_all(body.to_string().as_bytes())
-            .unwrap();
-        child.wait_with_output().unwrap()
+        run_with_stdin(&args, body.to_string().as_bytes())
     };
     let out = run(true);
     assert_eq!(out.status.code(), Some(2));
@@ -222,4 +199,17 @@ fn strict_refuses_a_feedforward_outside_its_limits() {
         stderr.starts_with("warning: the result misses its limits: max tracking error"),
         "{stderr}"
     );
+}
+
+/// `tiptrack ARGS` with `stdin` written to its standard input; its status and both outputs.
+fn run_with_stdin(args: &[&str], stdin: &[u8]) -> std::process::Output {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(stdin).unwrap();
+    child.wait_with_output().unwrap()
 }

@@ -519,13 +519,7 @@ pub(crate) fn solve_linear(
 ) -> Result<Noncausal, NoncausalError> {
     let n = lin.mass().nrows();
     let m = lin.input().ncols();
-    if reference.dim() != m {
-        return Err(InversionError::OutputCount {
-            reference: reference.dim(),
-            inputs: m,
-        }
-        .into());
-    }
+    check_output_count(reference, m)?;
     let k = n - m;
     let nx = 2 * k;
     let partition = Partition::new(lin.input())?;
@@ -1062,6 +1056,21 @@ fn predict(
         cancel.check()?;
     }
     Ok(worst)
+}
+
+/// As many outputs in the reference as the plant has inputs (`OutputCount` otherwise).
+pub(crate) fn check_output_count(
+    reference: &dyn Reference,
+    inputs: usize,
+) -> Result<(), NoncausalError> {
+    if reference.dim() != inputs {
+        return Err(InversionError::OutputCount {
+            reference: reference.dim(),
+            inputs,
+        }
+        .into());
+    }
+    Ok(())
 }
 
 /// The zeros (eigenvalues of the zero dynamics `a`), the unstable first: `SingularZeroDynamics`

@@ -34,7 +34,8 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::noncausal::{
-    self, eigenvalues, hyperbolic_zeros, split, Noncausal, NoncausalError, NoncausalSettings,
+    self, check_output_count, eigenvalues, hyperbolic_zeros, split, Noncausal, NoncausalError,
+    NoncausalSettings,
 };
 use super::{InversionError, Partition, PartitionedPlant};
 use crate::cancel::Cancel;
@@ -324,13 +325,7 @@ pub fn solve(
     }
     let n = plant.dofs();
     let m = plant.inputs();
-    if reference.dim() != m {
-        return Err(InversionError::OutputCount {
-            reference: reference.dim(),
-            inputs: m,
-        }
-        .into());
-    }
+    check_output_count(reference, m)?;
     let k = n - m;
     let nx = 2 * k;
     // The linear solution of the plant linearised about z = 0: the spans, and the checks of the
