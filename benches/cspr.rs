@@ -1,6 +1,8 @@
-//! Cable-suspended robot (thesis Chapter 4): one control step (condensing `Theta_0 (I ⊗ V)` and
-//! the 9-variable QP) with the dense active-set solver and with Clarabel, and the whole flexible
-//! spiral of Test 3 (14 s, 7000 control steps, 56 000 RK4 steps).
+//! Cable-suspended robot (thesis Chapters 4 and 5): one control step (condensing
+//! `Theta_0 (I ⊗ V)` and the 9-variable QP) with the dense active-set solver and with Clarabel,
+//! and the whole spiral of Test 3 (14 s, 7000 control steps, 56 000 RK4 steps): flexible cables
+//! with MPC-EI (Chapter 4), and MPC-ERD (Chapter 5, its default `erd_hold`) with rigid and with
+//! flexible cables.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::Vector3;
@@ -12,16 +14,19 @@ use tiptrack::cspr::{
 };
 use tiptrack::numeric::qp::QpMethod;
 
-fn spiral() -> Scenario {
+fn spiral(model: CableModel, formulation: Formulation) -> Scenario {
     Scenario {
         robot: Robot::default(),
-        model: CableModel::Flexible,
+        model,
         unilateral: true,
         trajectory: {
             let (path, timing) = test3_spiral();
             Trajectory3::new(&path, timing)
         },
-        mpc: MpcSettings::default(),
+        mpc: MpcSettings {
+            formulation,
+            ..MpcSettings::default()
+        },
         sensors: Sensors::default(),
         substeps: 8,
     }
@@ -65,13 +70,28 @@ fn bench(c: &mut Criterion) {
             },
         );
     }
-    let _ = Formulation::Ei;
-    let s = spiral();
     let mut group = c.benchmark_group("cspr simulation");
     group.sample_size(10);
-    group.bench_function("flexible spiral, 14 s (Test 3)", |b| {
-        b.iter(|| simulate(&s, &Cancel::never()).unwrap())
-    });
+    for (name, model, formulation) in [
+        (
+            "flexible spiral, 14 s (Test 3)",
+            CableModel::Flexible,
+            Formulation::Ei,
+        ),
+        (
+            "rigid spiral, 14 s, MPC-ERD",
+            CableModel::Rigid,
+            Formulation::Erd,
+        ),
+        (
+            "flexible spiral, 14 s, MPC-ERD",
+            CableModel::Flexible,
+            Formulation::Erd,
+        ),
+    ] {
+        let s = spiral(model, formulation);
+        group.bench_function(name, |b| b.iter(|| simulate(&s, &Cancel::never()).unwrap()));
+    }
     group.finish();
 }
 

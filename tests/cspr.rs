@@ -260,20 +260,25 @@ fn chapter5_erd_cuts_the_contour_error_of_step_and_triangle() {
     }
 }
 
-/// Chapter 5 on the spiral (rigid cables): with the deviation from the reference's tensions held
-/// past `N_c` (`erd_hold: reference_deviation`, ERRATA item 22) MPC-ERD cuts MPC-EI's contour
-/// error in the maximum and the RMS (measured 3.40 / 1.50 mm against 6.4 / 2.6 mm). The tensions
-/// held as printed (`tension`) do not (9.8 / 4.2 mm), nor does either with flexible cables.
+/// Chapter 5 on the spiral (rigid cables, as Chapter 5 has them): with the deviation from the
+/// reference's tensions held past `N_c` (`erd_hold: reference_deviation`, the default, ERRATA
+/// item 22) MPC-ERD cuts MPC-EI's contour error in the maximum and the RMS (measured 3.40 /
+/// 1.50 mm against 6.4 / 2.6 mm). The tensions held as Chapter 2 prints it (`tension`) do not
+/// (9.8 / 4.2 mm): a constant-tension arc past `N_c = 3` cannot follow the turning spiral.
 #[test]
 fn chapter5_erd_cuts_the_contour_error_of_the_spiral() {
     let ei = run(spiral_path(), CableModel::Rigid, Formulation::Ei);
-    let mut s = scenario(spiral_path(), CableModel::Rigid, Formulation::Erd);
-    s.mpc.erd_hold = ErdHold::ReferenceDeviation;
-    let erd = simulate(&s, &Cancel::never()).unwrap();
+    let erd = run(spiral_path(), CableModel::Rigid, Formulation::Erd);
     show("spiral rigid erd (reference deviation)", &erd);
     assert_feasible("spiral erd", &erd);
     assert!(erd.metrics.max_contour_error < 0.8 * ei.metrics.max_contour_error);
     assert!(erd.metrics.rms_contour_error < 0.8 * ei.metrics.rms_contour_error);
+    let mut s = scenario(spiral_path(), CableModel::Rigid, Formulation::Erd);
+    s.mpc.erd_hold = ErdHold::Tension;
+    let held = simulate(&s, &Cancel::never()).unwrap();
+    show("spiral rigid erd (tension held)", &held);
+    assert_feasible("spiral erd, tension held", &held);
+    assert!(held.metrics.max_contour_error > ei.metrics.max_contour_error);
 }
 
 /// Chapter 5: with a motor envelope that binds on the spiral (peak 3 N m up to 20 rad/s, zero at
@@ -396,7 +401,7 @@ fn explore() {
                     erd_window: env("CSPR_WIN", 0.0) as usize,
                     erd_rank_tolerance: env("CSPR_TOL", 1e-6),
                     classic_rate_bound: env("CSPR_CLASSIC_RATE", 0.0) > 0.5,
-                    erd_hold: if env("CSPR_DEV", 0.0) > 0.5 {
+                    erd_hold: if env("CSPR_DEV", 1.0) > 0.5 {
                         ErdHold::ReferenceDeviation
                     } else {
                         ErdHold::Tension

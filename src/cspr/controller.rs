@@ -54,14 +54,17 @@ impl Formulation {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ErdHold {
     /// The tensions (the increments `Delta u` past `N_c` are zero, Eqs. 37 and 40 of Chapter 2, as
-    /// in `ei`): every predicted motion past `N_c` is an arc of constant tension.
-    #[default]
+    /// in `ei`): every predicted motion past `N_c` is an arc of constant tension. Chapter 2's
+    /// reading; on the spiral it loses to MPC-EI (ERRATA item 22).
     Tension,
     /// The deviation `u - u_ref` from the tensions that make the prediction model follow the
     /// reference, `u_ref(k+j) = m V(p)^-1 (g - a_ref(k+j))` with `a_ref` from the DMD model
     /// (`V(p)` frozen as in the prediction): the increments of that deviation are the decision
     /// variables and are zero past `N_c`, so a held input still follows the previewed curve.
-    /// The thesis does not print this (Chapter 5 is unpublished; ERRATA item 22).
+    /// The thesis does not print this (Chapter 5 is unpublished; ERRATA item 22); the default,
+    /// since it is the reading under which Chapter 5's claim holds (ERD cuts MPC-EI's contour
+    /// error on the spiral).
+    #[default]
     ReferenceDeviation,
 }
 
@@ -155,7 +158,7 @@ impl Default for MpcSettings {
             motor_envelope: None,
             erd_window: 0,
             erd_rank_tolerance: 1e-6,
-            erd_hold: ErdHold::Tension,
+            erd_hold: ErdHold::ReferenceDeviation,
             classic_rate_bound: false,
             qp_method: QpMethod::ActiveSet,
         }

@@ -218,7 +218,7 @@ pub struct CsprControllerWire {
     /// erd: relative singular-value cut-off of the truncated DMD; default 1e-6 (ERRATA item 22).
     #[schema(minimum = 0, exclusive_maximum = 1)]
     pub erd_rank_tolerance: Option<f64>,
-    /// erd: what is held past the control horizon; default `tension` (ERRATA item 22).
+    /// erd: what is held past the control horizon; default `reference_deviation` (ERRATA item 22).
     pub erd_hold: Option<CsprErdHoldWire>,
     /// classic: whether the tension-rate bound applies to the benchmark too; default false
     /// (ERRATA item 20).
