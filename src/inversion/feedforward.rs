@@ -521,7 +521,7 @@ fn internal_equilibrium(work: &mut Work, x: &mut DVector<f64>) -> Result<(), Inv
 }
 
 /// Eq. 112 for a plant of 4 coordinates and 2 inputs in its own coordinates (the crane), with
-/// stack arrays and [`Plant::mass_and_bias4`]: the generic path's operations on 2 x 2 blocks,
+/// stack arrays and [`Plant::unactuated_rows4`]: the generic path's operations on 2 x 2 blocks,
 /// without its dynamic matrices.
 #[derive(Debug, Clone, Copy)]
 struct Small {
@@ -554,20 +554,16 @@ impl Small {
     ) -> Option<[f64; 2]> {
         let (qu, qud) = ([x[0], x[1]], [x[2], x[3]]);
         let (qa, qad) = (self.combine(y, qu), self.combine(yd, qud));
-        let (mm, b) = plant.mass_and_bias4(
+        let (mm, b) = plant.unactuated_rows4(
             &[qa[0], qa[1], qu[0], qu[1]],
             &[qad[0], qad[1], qud[0], qud[1]],
         )?;
         let (g, ai) = (&self.g, &self.ga_inv);
         let a: [[f64; 2]; 2] = std::array::from_fn(|i| {
-            std::array::from_fn(|j| {
-                mm[(2 + i, 2 + j)] - (mm[(2 + i, 0)] * g[0][j] + mm[(2 + i, 1)] * g[1][j])
-            })
+            std::array::from_fn(|j| mm[i][2 + j] - (mm[i][0] * g[0][j] + mm[i][1] * g[1][j]))
         });
         let tmp: [f64; 2] = std::array::from_fn(|i| ai[i][0] * ydd[0] + ai[i][1] * ydd[1]);
-        let r: [f64; 2] = std::array::from_fn(|i| {
-            -b[2 + i] - (mm[(2 + i, 0)] * tmp[0] + mm[(2 + i, 1)] * tmp[1])
-        });
+        let r: [f64; 2] = std::array::from_fn(|i| -b[i] - (mm[i][0] * tmp[0] + mm[i][1] * tmp[1]));
         solve2(a, r)
     }
 }
@@ -742,7 +738,7 @@ impl<'a> Work<'a> {
             && m == 2
             && partition.identity
             && plant.as_linear().is_none()
-            && plant.mass_and_bias4(&[0.0; 4], &[0.0; 4]).is_some())
+            && plant.unactuated_rows4(&[0.0; 4], &[0.0; 4]).is_some())
         .then(|| Small {
             ga_inv: [
                 [ga_inv[(0, 0)], ga_inv[(0, 1)]],

@@ -142,14 +142,29 @@ impl Plant for CranePlant {
         mass.copy_from(&self.crane.mass_matrix_sc(sc, &self.platform));
         self.bias_sc(sc, zd, bias);
     }
-    fn mass_and_bias4(&self, z: &[f64; 4], zd: &[f64; 4]) -> Option<(Matrix4<f64>, Vector4<f64>)> {
-        let (crane, platform) = (&self.crane, &self.platform);
-        let sc = [small_sin_cos(z[2]), small_sin_cos(z[3])];
-        let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
-        Some((
-            crane.mass_matrix_sc(sc, platform),
-            crane.bias_sc(sc, &qd, platform) - crane.gravity_forces_sc(sc),
-        ))
+    /// The swing rows of [`Crane::mass_matrix_sc`], [`Crane::bias_sc`] and
+    /// [`Crane::gravity_forces_sc`] (Eq. 126), written out with the same operations in the same
+    /// order (so the same bits; a test compares them), without the platform rows that Eq. 112
+    /// does not read.
+    fn unactuated_rows4(&self, z: &[f64; 4], zd: &[f64; 4]) -> Option<([[f64; 4]; 2], [f64; 2])> {
+        let crane = &self.crane;
+        let (m, h, c, g) = (
+            crane.load_mass,
+            crane.cable_length,
+            crane.swing_damping,
+            crane.gravity,
+        );
+        let [(sx, cx), (sy, cy)] = [small_sin_cos(z[2]), small_sin_cos(z[3])];
+        let (wx, wy) = (zd[2], zd[3]);
+        let rows = [
+            [m * h * cx * cy, 0.0, m * h * h * cy * cy, 0.0],
+            [-m * h * sx * sy, m * h * cy, 0.0, m * h * h],
+        ];
+        let bias = [
+            (-2.0 * m * h * h * wx * wy * sy * cy + c * wx) - (-m * h * g * sx * cy),
+            (m * h * h * wx * wx * sy * cy + c * wy) - (-m * h * g * cx * sy),
+        ];
+        Some((rows, bias))
     }
     /// Eqs. 113-116 for the crane, whose output is `y = q_A + g(q_U)` (Eq. 145) and `B_A = I`:
     /// `q_A = y - g(q_U)`, `q_A' = y' - J_g q_U'`, `q_A'' = y'' - J_g q_U'' - gamma_g` (Eq. 147),
@@ -304,6 +319,36 @@ mod tests {
             (got - &expected).norm() < 1e-12 * expected.norm(),
             "{expected}"
         );
+    }
+
+    /// The swing rows written out are the full model's rows, to the bit, over a grid of states
+    /// (the feedforward's results must not move when the inner loop reads only these rows).
+    #[test]
+    fn unactuated_rows_are_the_full_models_rows_to_the_bit() {
+        let plant = CranePlant::default();
+        let (crane, platform) = (plant.crane(), &plant.platform);
+        for (k, &(tx, ty)) in [(0.0, 0.0), (0.3, -0.2), (-0.71, 0.74), (1e-9, -3e-5)]
+            .iter()
+            .enumerate()
+        {
+            let z = [0.4, -0.1, tx, ty];
+            let zd = [0.5, -0.7, 1.2 - k as f64, 0.8 * k as f64];
+            let sc = [small_sin_cos(z[2]), small_sin_cos(z[3])];
+            let qd = Vector4::new(zd[0], zd[1], zd[2], zd[3]);
+            let mm = crane.mass_matrix_sc(sc, platform);
+            let b = crane.bias_sc(sc, &qd, platform) - crane.gravity_forces_sc(sc);
+            let (rows, bias) = plant.unactuated_rows4(&z, &zd).unwrap();
+            for i in 0..2 {
+                for j in 0..4 {
+                    assert_eq!(
+                        rows[i][j].to_bits(),
+                        mm[(2 + i, j)].to_bits(),
+                        "M[{i}][{j}]"
+                    );
+                }
+                assert_eq!(bias[i].to_bits(), b[2 + i].to_bits(), "b[{i}]");
+            }
+        }
     }
 
     #[test]

@@ -128,13 +128,12 @@ pub trait Plant: Send + Sync {
         self.mass(z, mass);
         self.bias(z, zd, bias);
     }
-    /// [`Plant::mass_and_bias`] in fixed-size form for a plant of 4 coordinates (the crane),
-    /// for the internal dynamics' inner loop; `None` (the default) where the plant has no such form.
-    fn mass_and_bias4(
-        &self,
-        _z: &[f64; 4],
-        _zd: &[f64; 4],
-    ) -> Option<(nalgebra::Matrix4<f64>, nalgebra::Vector4<f64>)> {
+    /// The unactuated rows (2 and 3) of [`Plant::mass_and_bias`] in fixed-size form for a plant of
+    /// 4 coordinates partitioned as `z = [q_A; q_U]` (the crane): `[M_UA M_UU]` and `b_U`, all
+    /// that Eq. 112 needs, for the internal dynamics' inner loop; `None` (the default) where the
+    /// plant has no such form.
+    #[allow(clippy::type_complexity)]
+    fn unactuated_rows4(&self, _z: &[f64; 4], _zd: &[f64; 4]) -> Option<([[f64; 4]; 2], [f64; 2])> {
         None
     }
     /// The algebraic part of the inversion (thesis Eqs. 113-116) in closed, fixed-size form for a
