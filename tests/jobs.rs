@@ -59,9 +59,9 @@ async fn submit(app: &axum::Router, path: &str, body: &str) -> String {
     );
     let endpoint = path.trim_start_matches("/v1/").split('?').next().unwrap();
     assert_eq!(job["endpoint"], endpoint);
-    // A malformed body can fail before the 202 is written.
+    // A malformed body can fail, and a quick computation end, before the 202 is written.
     assert!(
-        ["queued", "running", "failed"].contains(&job["state"].as_str().unwrap()),
+        ["queued", "running", "failed", "succeeded"].contains(&job["state"].as_str().unwrap()),
         "{job}"
     );
     location
