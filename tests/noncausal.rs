@@ -545,7 +545,7 @@ proptest! {
             s.tail_tolerance = tol;
             let nc = match noncausal::solve(&plant, &reference, &s, &Cancel::never()) {
                 Ok(nc) => nc,
-                Err(NoncausalError::Inversion(_) | NoncausalError::SpanTooLong { .. } | NoncausalError::StepTooLarge { .. } | NoncausalError::SingularZeroDynamics) => return Ok(()),
+                Err(NoncausalError::Inversion(_) | NoncausalError::SpanTooLong { .. } | NoncausalError::StepTooLarge { .. } | NoncausalError::SingularZeroDynamics { .. }) => return Ok(()),
                 Err(e) => return Err(TestCaseError::fail(e.to_string())),
             };
             prop_assume!(nc.unstable_zeros > 0);
@@ -675,16 +675,27 @@ fn random_plant_3705_tracks() {
     );
 }
 
-/// The vibratory feeder of Section 6.3 (its wave of 6 cycles): at alpha = 1 the mass matrix of its
-/// internal dynamics, `M_ID = M_UU - M_UA Gamma_A^{-1} Gamma_U`, is singular (the redefined
-/// internal dynamics' poles leave through infinity and the origin as alpha reaches 1), so the
-/// zero dynamics of the true output has fewer states than the method integrates, and the request
-/// is refused with that reason.
+/// The vibratory feeder of Section 6.3 (its wave of 6 cycles): its zero dynamics at alpha = 1 is
+/// regular (`M_ID` of full rank), but three of its zeros sit at the origin, one per actuator: each
+/// actuator is a force pair between the beam and its reaction mass, which hangs on the beam only
+/// through the actuator's spring, so a constant force is carried back by that spring and moves no
+/// output at rest. The refusal names them. Independently of the solver: the static gain
+/// `H K^-1 B` from the forces to the outputs vanishes (a zero at the origin for each of its three
+/// singular values that do).
 #[test]
-fn feeder_zero_dynamics_is_singular_at_alpha_one() {
+fn feeder_has_three_zeros_at_the_origin() {
     let plant = tiptrack::model::VibratoryFeeder::default()
         .assemble()
         .unwrap();
+    let k_inv = plant.stiffness().clone().try_inverse().unwrap();
+    let dc = plant.output_matrix() * &k_inv * plant.input();
+    let scale = plant.output_matrix().norm() * k_inv.norm() * plant.input().norm();
+    let gains = dc.svd(false, false).singular_values;
+    assert!(
+        gains.iter().all(|g| *g <= 1e-12 * scale),
+        "{gains} of {scale:e}"
+    );
+
     let wave = tiptrack::model::VibratoryFeeder::thesis_wave(6).unwrap();
     let err = noncausal::solve(
         &plant,
@@ -693,5 +704,116 @@ fn feeder_zero_dynamics_is_singular_at_alpha_one() {
         &Cancel::never(),
     )
     .unwrap_err();
-    assert_eq!(err, NoncausalError::SingularZeroDynamics, "{err}");
+    match &err {
+        NoncausalError::NotHyperbolic { zeros } => {
+            assert_eq!(zeros.len(), 3, "{err}");
+            assert!(zeros.iter().all(|z| z.norm() < 1e-8), "{err}");
+        }
+        e => panic!("{e}"),
+    }
+}
+
+/// The crane's load position (Eq. 127): `M_ID = m h^2 (1 - alpha)` per axis (Eq. 130) vanishes at
+/// alpha = 1, so the zero dynamics of the load position has fewer than four states (with the swing
+/// damping `c_theta` it is of first order, `c_theta theta' + m g h theta = ...`; undamped it has
+/// none: a flat output). The structural check refuses it before any eigenvalue, for cranes whose
+/// `M_UU - M_UA G` cancels exactly and for those where it leaves round-off, and names the rank;
+/// the scale it measures against is Eq. 130's `m h^2`.
+#[test]
+fn crane_zero_dynamics_is_rank_deficient_at_alpha_one() {
+    use tiptrack::model::{Crane, CranePlant, Platform};
+    let reference = Moves::new(
+        vec![0.0, 0.0],
+        &[
+            Segment::Move {
+                to: vec![0.1, 0.05],
+                duration: 4.0,
+                law: Law::Poly7,
+            },
+            Segment::Dwell(2.0),
+        ],
+    )
+    .unwrap();
+    for (h, mass) in [
+        (1.0, 0.7),
+        (0.9624, 0.2011),
+        (0.37, 3.3),
+        (2.9, 1.7),
+        (0.1, 13.0),
+    ] {
+        let crane = Crane {
+            cable_length: h,
+            load_mass: mass,
+            ..Crane::table8()
+        };
+        let plant = CranePlant::new(
+            crane,
+            Platform {
+                mass: [30.0, 30.0],
+                damping: [0.5, 0.5],
+            },
+        )
+        .unwrap();
+        let err = noncausal::solve(
+            &plant,
+            &reference,
+            &NoncausalSettings::new(1e-3, 1e-2),
+            &Cancel::never(),
+        )
+        .unwrap_err();
+        match &err {
+            NoncausalError::SingularZeroDynamics {
+                rank,
+                dofs,
+                smallest,
+                scale,
+            } => {
+                assert_eq!((*rank, *dofs), (0, 2), "{err}");
+                let expected = mass * h * h;
+                assert!((scale - expected).abs() <= 1e-12 * expected, "{err}");
+                assert!(*smallest <= 1e-12 * expected, "{err}");
+            }
+            e => panic!("h {h}, m {mass}: {e}"),
+        }
+        assert!(err.to_string().contains("rank 0 of 2"), "{err}");
+    }
+}
+
+/// A plant whose `M_ID` at alpha = 1 loses one rank of two: masses coupled by `M_12 = 49`
+/// (`M_11 = 2500`), force on the first, output `49 z_1 + z_2`. With
+/// `G = Gamma_A^-1 Gamma_U = [1/49, 0]`, `M_ID = M_UU - M_UA G = diag(1 - 49 / 49, 0.44)`: rank 1,
+/// though in floating point `1 - 49 (1/49)` leaves 1.1e-16 that an LU factorisation accepts as a
+/// pivot.
+#[test]
+fn a_partly_fixed_output_names_the_rank_of_m_id() {
+    let m = DMatrix::from_row_slice(3, 3, &[2500.0, 49.0, 0.0, 49.0, 1.0, 0.0, 0.0, 0.0, 0.44]);
+    let c = chain(true);
+    let plant = LinearPlant::new(
+        m,
+        c.damping().clone(),
+        c.stiffness().clone(),
+        c.input().clone(),
+        DMatrix::from_row_slice(1, 3, &[49.0, 1.0, 0.0]),
+    )
+    .unwrap();
+    let err = noncausal::solve(
+        &plant,
+        &move_20mm(),
+        &NoncausalSettings::new(1e-3, 1e-2),
+        &Cancel::never(),
+    )
+    .unwrap_err();
+    match &err {
+        NoncausalError::SingularZeroDynamics {
+            rank,
+            dofs,
+            smallest,
+            scale,
+        } => {
+            assert_eq!((*rank, *dofs), (1, 2), "{err}");
+            assert!(*smallest <= 1e-12 && (*scale - 1.0).abs() < 1e-12, "{err}");
+        }
+        e => panic!("{e}"),
+    }
+    assert!(err.to_string().contains("rank 1 of 2"), "{err}");
 }

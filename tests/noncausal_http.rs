@@ -2,7 +2,7 @@
 //! (tracking, pre- and post-actuation, bounded input, rest at the end) checked by an independent
 //! simulation of the returned forces, the 5 s preview against the causal method and its predicted
 //! error, `compare: true`, a minimum-phase plant (noncausal equals the exact causal inversion), the
-//! refusals (imaginary-axis zeros, the feeder's singular zero dynamics, the iteration's budget
+//! refusals (imaginary-axis zeros, the feeder's zeros at the origin, the crane's rank-deficient `M_ID`, the iteration's budget
 //! and a preview on a nonlinear plant, bad settings, spans over the step cap), CSV and SVG from `t = -pre_actuation`.
 
 use axum::http::StatusCode;
@@ -240,14 +240,47 @@ async fn refusals_name_the_reason_and_point_at_the_field() {
         r.body
     );
 
-    // The vibratory feeder of Section 6.3: its zero dynamics at alpha = 1 is singular.
+    // The vibratory feeder of Section 6.3: three zeros at the origin (one per reaction mass),
+    // named as zeros on the imaginary axis.
     let mut feeder = example("feedforward-feeder.json");
     feeder["method"] = json!("noncausal");
     feeder.as_object_mut().unwrap().remove("alpha");
     let r = post(FF, &feeder).await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
-    assert_eq!(r.pointers(), ["/plant/output"]);
-    assert!(r.body.contains("singular"), "{}", r.body);
+    assert_eq!(r.pointers(), ["/plant"]);
+    let detail = r.json()["errors"][0]["detail"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let (_, listed) = detail.split_once("imaginary axis ").expect(&detail);
+    let zeros: Vec<&str> = listed.split(", ").collect();
+    assert_eq!(zeros.len(), 3, "{detail}");
+    // Each `re+imi` to six decimals is zero.
+    assert!(
+        zeros.iter().all(|z| z.chars().all(|c| "0.+-i".contains(c))),
+        "{detail}"
+    );
+
+    // The crane's load position: M_ID vanishes at alpha = 1 (Eq. 130), refused at the output
+    // before any eigenvalue, with the rank; so is a linear plant whose output fixes one of its
+    // two unactuated accelerations (M_11 = 2500, M_12 = 49, output 49 z_1 + z_2:
+    // M_ID = diag(1 - 49 / 49, 0.44), with a round-off pivot of 1.1e-16 in floating point).
+    let mut crane = example("feedforward-crane-circle.json");
+    crane["method"] = json!("noncausal");
+    crane.as_object_mut().unwrap().remove("alpha");
+    let mut coupled = good.clone();
+    coupled["plant"]["mass"] = json!([[2500.0, 49.0, 0.0], [49.0, 1.0, 0.0], [0.0, 0.0, 0.44]]);
+    coupled["plant"]["output"] = json!([[49.0, 1.0, 0.0]]);
+    for (body, rank) in [(crane, "rank 0 of 2"), (coupled, "rank 1 of 2")] {
+        let r = post(FF, &body).await;
+        assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+        assert_eq!(r.pointers(), ["/plant/output"]);
+        assert!(
+            r.body.contains(rank) && r.body.contains("use method causal"),
+            "{}",
+            r.body
+        );
+    }
 
     // The built-in nonlinear plants: a preview is the linear plants' truncation, and an iteration
     // budget that the iteration cannot meet names itself.

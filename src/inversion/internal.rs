@@ -51,6 +51,23 @@ pub(crate) struct IdMatrices {
     pub(crate) e_a: DMatrix<f64>,
 }
 
+/// Singular values of `M_ID` at most this fraction of the scale of its terms count as zero
+/// ([`InternalDynamics::mass_rank`]; the same bound as the reciprocal condition of `Gamma_A`).
+pub(crate) const MASS_RANK_TOLERANCE: f64 = 1e-10;
+
+/// The numerical rank of `M_ID` ([`InternalDynamics::mass_rank`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct MassRank {
+    /// Singular values above the tolerance.
+    pub(crate) rank: usize,
+    /// `n - m`, the size of `M_ID`.
+    pub(crate) dofs: usize,
+    /// The smallest singular value.
+    pub(crate) smallest: f64,
+    /// The larger spectral norm of `M_UU` and `M_UA G`.
+    pub(crate) scale: f64,
+}
+
 /// How `alpha` was chosen, and the limits found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AlphaChoice {
@@ -108,20 +125,54 @@ impl InternalDynamics {
         &self.gamma_a_inv * &self.gamma_u * alpha
     }
 
+    /// `X_UU - X_UA G` and `X_UA` of one of the plant's matrices `x` (Eq. 124).
+    fn block(&self, x: &DMatrix<f64>, g: &DMatrix<f64>) -> (DMatrix<f64>, DMatrix<f64>) {
+        let m = self.m;
+        let k = x.nrows() - m;
+        let ua = x.view((m, 0), (k, m)).clone_owned();
+        let uu = x.view((m, m), (k, k)).clone_owned();
+        (uu - &ua * g, ua)
+    }
+
+    /// The numerical rank of `M_ID = M_UU - M_UA G` at `alpha` (Eq. 124): its singular values
+    /// above [`MASS_RANK_TOLERANCE`] times the larger of its two terms' spectral norms, so that a
+    /// difference that cancels to round-off counts as zero (the crane's `m h^2 (1 - alpha)` at
+    /// `alpha = 1`, Eq. 130, is exactly zero or a few ulps depending on `h`).
+    pub(crate) fn mass_rank(&self, alpha: f64) -> MassRank {
+        let g = self.g(alpha);
+        let (m_id, m_ua) = self.block(&self.mass, &g);
+        let dofs = m_id.nrows();
+        if dofs == 0 {
+            return MassRank {
+                rank: 0,
+                dofs,
+                smallest: 0.0,
+                scale: 0.0,
+            };
+        }
+        let norm = |a: DMatrix<f64>| a.svd(false, false).singular_values.max();
+        let uu = self.mass.view((self.m, self.m), (dofs, dofs)).clone_owned();
+        let scale = norm(uu).max(norm(&m_ua * &g));
+        let singular = m_id.svd(false, false).singular_values;
+        let smallest = singular.min();
+        let rank = singular
+            .iter()
+            .filter(|s| **s > MASS_RANK_TOLERANCE * scale)
+            .count();
+        MassRank {
+            rank,
+            dofs,
+            smallest,
+            scale,
+        }
+    }
+
     /// The linear internal dynamics at `alpha`; `None` if `M_ID` is singular.
     pub(crate) fn matrices(&self, alpha: f64) -> Option<IdMatrices> {
-        let m = self.m;
-        let n = self.mass.nrows();
-        let k = n - m;
         let g = self.g(alpha);
-        let block = |a: &DMatrix<f64>| {
-            let ua = a.view((m, 0), (k, m)).clone_owned();
-            let uu = a.view((m, m), (k, k)).clone_owned();
-            (uu - &ua * &g, ua)
-        };
-        let (m_id, m_ua) = block(&self.mass);
-        let (c_id, c_ua) = block(&self.damping);
-        let (k_id, k_ua) = block(&self.stiffness);
+        let (m_id, m_ua) = self.block(&self.mass, &g);
+        let (c_id, c_ua) = self.block(&self.damping, &g);
+        let (k_id, k_ua) = self.block(&self.stiffness, &g);
         let lu = m_id.lu();
         if !lu.is_invertible() {
             return None;
@@ -351,6 +402,38 @@ mod tests {
         let re = -c / (2.0 * mid);
         let im = (m * h * g / mid - re * re).sqrt();
         assert!((poles[0].re - re).abs() < 1e-6 && (poles[0].im.abs() - im).abs() < 1e-5);
+    }
+
+    #[test]
+    fn crane_m_id_loses_its_rank_at_alpha_one() {
+        // Eq. 130: M_ID = m h^2 (1 - alpha) I, against the scale m h^2 of its terms.
+        let id = crane();
+        let mh2 = 0.7;
+        let r = id.mass_rank(0.99);
+        assert_eq!((r.rank, r.dofs), (2, 2));
+        assert!((r.scale - mh2).abs() < 1e-12 && (r.smallest - 0.01 * mh2).abs() < 1e-12);
+        let r = id.mass_rank(1.0);
+        assert_eq!((r.rank, r.dofs), (0, 2), "{r:?}");
+        assert!(r.smallest <= 1e-15);
+    }
+
+    #[test]
+    fn the_rank_test_sees_a_cancellation_that_the_lu_accepts() {
+        // M_ID = M_UU - M_UA G = diag(1 - 49 (1/49), 0.44): 1.1e-16 where the exact value is 0.
+        let mass =
+            DMatrix::from_row_slice(3, 3, &[2500.0, 49.0, 0.0, 49.0, 1.0, 0.0, 0.0, 0.0, 0.44]);
+        let stiffness =
+            DMatrix::from_row_slice(3, 3, &[16.6, -13.6, 0.0, -13.6, 19.6, -6.0, 0.0, -6.0, 6.0]);
+        let h = DMatrix::from_row_slice(1, 3, &[49.0, 1.0, 0.0]);
+        let id = InternalDynamics::new(mass, DMatrix::zeros(3, 3), stiffness, &h).unwrap();
+        assert!(
+            id.matrices(1.0).is_some(),
+            "the LU takes the round-off as a pivot"
+        );
+        let r = id.mass_rank(1.0);
+        assert_eq!((r.rank, r.dofs), (1, 2), "{r:?}");
+        assert!(r.smallest > 0.0 && r.smallest < 1e-15 && (r.scale - 1.0).abs() < 1e-15);
+        assert_eq!(id.mass_rank(0.5).rank, 2);
     }
 
     #[test]

@@ -48,7 +48,7 @@ mod golden;
 
 pub use feedforward::{solve, Feedforward, InversionMode, Settings};
 pub use internal::AlphaChoice;
-pub(crate) use internal::InternalDynamics;
+pub(crate) use internal::{InternalDynamics, MassRank};
 pub(crate) use partition::{Partition, PartitionedPlant};
 
 use nalgebra::Complex;

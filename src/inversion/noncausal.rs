@@ -40,13 +40,13 @@ use nalgebra::{Complex, DMatrix, DVector};
 
 use super::linear::LinearInversion;
 pub use super::noncausal_nonlinear::IterationReport;
-use super::{AlphaChoice, Feedforward, InternalDynamics, InversionError, InversionMode, Partition};
+use super::{
+    AlphaChoice, Feedforward, InternalDynamics, InversionError, InversionMode, MassRank, Partition,
+};
 use crate::cancel::{Cancel, Stopped};
 use crate::model::{LinearPlant, ModelError, Plant};
 use crate::motion::{Kinematics, Reference};
-use crate::numeric::matvec;
-use crate::numeric::rk4_amplification;
-use crate::numeric::LtiRk4;
+use crate::numeric::{eigenvalues, matvec, rk4_amplification, LtiRk4};
 
 /// Settings of one noncausal inversion.
 #[derive(Debug, Clone)]
@@ -129,9 +129,25 @@ pub enum NoncausalError {
         /// Unstable zeros at the reference's start.
         unstable: usize,
     },
-    /// `M_ID` at `alpha = 1` is singular: the zero dynamics has fewer states than `2 (n - m)`.
-    #[error("the internal dynamics of the true output is singular (M_ID at alpha = 1 is not invertible)")]
-    SingularZeroDynamics,
+    /// `M_ID = M_UU - M_UA Gamma_A^{-1} Gamma_U` at `alpha = 1` (Eq. 124) is rank deficient: the
+    /// output and its derivatives fix `dofs - rank` combinations of the unactuated accelerations,
+    /// so the zero dynamics has fewer states than the `2 (n - m)` the method integrates (the
+    /// crane's load position: `M_ID = m h^2 (1 - alpha)` vanishes at `alpha = 1`, Eq. 130).
+    /// Found before any eigenvalue is computed.
+    #[error("the zero dynamics of this output has fewer than 2 (n - m) = {} states: M_ID = M_UU - M_UA Gamma_A^-1 Gamma_U at alpha = 1 (Eq. 124) has rank {rank} of {dofs} (smallest singular value {smallest:.3e} against {scale:.3e}, the size of its terms), so the output fixes {} combinations of the unactuated accelerations; the noncausal inversion does not apply to this output: use method causal", twice(.dofs), fixed(.dofs, .rank))]
+    SingularZeroDynamics {
+        /// The numerical rank of `M_ID`.
+        rank: usize,
+        /// `n - m`, its size.
+        dofs: usize,
+        /// Its smallest singular value.
+        smallest: f64,
+        /// The larger spectral norm of `M_UU` and `M_UA Gamma_A^{-1} Gamma_U`.
+        scale: f64,
+    },
+    /// The eigenvalue iteration on the zero dynamics did not converge.
+    #[error("the zeros of the plant (the eigenvalues of its zero dynamics) could not be computed: the eigenvalue iteration did not converge")]
+    ZerosNotComputed,
     /// Zeros on (or numerically at) the imaginary axis: the inverse is not bounded.
     #[error("the zero dynamics is not hyperbolic: zeros on the imaginary axis {}", list(.zeros))]
     NotHyperbolic {
@@ -168,6 +184,14 @@ pub enum NoncausalError {
     /// The computation was stopped.
     #[error(transparent)]
     Stopped(#[from] Stopped),
+}
+
+fn twice(dofs: &usize) -> usize {
+    2 * dofs
+}
+
+fn fixed(dofs: &usize, rank: &usize) -> usize {
+    dofs.saturating_sub(*rank)
 }
 
 fn list(z: &[Complex<f64>]) -> String {
@@ -540,11 +564,15 @@ pub(crate) fn solve_linear(
         work.output_matrix(),
     )?;
     let step = settings.step;
-    let id = internal
-        .matrices(1.0)
-        .ok_or(NoncausalError::SingularZeroDynamics)?;
+    // The structural check before any eigenvalue: M_ID of full rank (Eq. 124 at alpha = 1).
+    let rank = internal.mass_rank(1.0);
+    let singular = || singular_zero_dynamics(rank);
+    if rank.rank < rank.dofs {
+        return Err(singular());
+    }
+    let id = internal.matrices(1.0).ok_or_else(singular)?;
     let mut inversion = LinearInversion::new(&work, &internal, 1.0, InversionMode::Exact, step)
-        .ok_or(NoncausalError::SingularZeroDynamics)?;
+        .ok_or_else(singular)?;
 
     // The zero dynamics x' = A x + E w (Eq. 112 at alpha = 1).
     let mut a = DMatrix::zeros(nx, nx);
@@ -822,9 +850,12 @@ pub(crate) fn solve_linear(
             e >>= 1;
         }
         // b = -A_u^{-1} E_u w as one map.
+        // A_u is regular: its eigenvalues are the unstable zeros, off the imaginary axis.
         let rest_map = au_lu
             .solve(&(-&sp.e_u))
-            .ok_or(NoncausalError::SingularZeroDynamics)?;
+            .ok_or_else(|| NoncausalError::SplitFailed {
+                zeros: zeros.clone(),
+            })?;
         Some((np, pn, rest_map))
     } else {
         None
@@ -1073,31 +1104,37 @@ pub(crate) fn check_output_count(
     Ok(())
 }
 
-/// The zeros (eigenvalues of the zero dynamics `a`), the unstable first: `SingularZeroDynamics`
-/// when they do not converge, `NotHyperbolic` with those on the imaginary axis.
+/// [`NoncausalError::SingularZeroDynamics`] of a rank-deficient `M_ID`.
+fn singular_zero_dynamics(rank: MassRank) -> NoncausalError {
+    NoncausalError::SingularZeroDynamics {
+        rank: rank.rank,
+        dofs: rank.dofs,
+        smallest: rank.smallest,
+        scale: rank.scale,
+    }
+}
+
+/// A zero on the imaginary axis to round-off (the test of [`hyperbolic_zeros`]).
+pub(crate) fn on_axis(z: Complex<f64>) -> bool {
+    z.re.abs() <= 1e-8 * (1.0 + z.norm())
+}
+
+/// The zeros (eigenvalues of the zero dynamics `a`, [`crate::numeric::eigenvalues`]), the
+/// unstable first: `NotHyperbolic` with those on the imaginary axis, `ZerosNotComputed` if the
+/// eigenvalue iteration does not converge.
 pub(crate) fn hyperbolic_zeros(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, NoncausalError> {
-    let zeros = eigenvalues(a).ok_or(NoncausalError::SingularZeroDynamics)?;
-    let on_axis: Vec<_> = zeros
-        .iter()
-        .copied()
-        .filter(|z| z.re.abs() <= 1e-8 * (1.0 + z.norm()))
-        .collect();
+    let zeros = zeros_of(a)?;
+    let on_axis: Vec<_> = zeros.iter().copied().filter(|z| on_axis(*z)).collect();
     if !on_axis.is_empty() {
         return Err(NoncausalError::NotHyperbolic { zeros: on_axis });
     }
     Ok(zeros)
 }
 
-/// Eigenvalues of `a` (real Schur form), the unstable first; `None` if they do not converge.
-pub(crate) fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
-    if a.nrows() == 0 {
-        return Some(Vec::new());
-    }
-    let schur = nalgebra::linalg::Schur::try_new(a.clone(), 1e-14, 20_000)?;
-    let mut z: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
-    if z.iter().any(|p| !p.re.is_finite() || !p.im.is_finite()) {
-        return None;
-    }
+/// Eigenvalues of `a` ([`crate::numeric::eigenvalues`]: balanced, always terminates), the
+/// unstable first; `ZerosNotComputed` if they do not converge.
+pub(crate) fn zeros_of(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, NoncausalError> {
+    let mut z = eigenvalues(a.clone()).ok_or(NoncausalError::ZerosNotComputed)?;
     z.sort_by(|a, b| b.re.total_cmp(&a.re).then(b.im.total_cmp(&a.im)));
-    Some(z)
+    Ok(z)
 }

@@ -34,8 +34,8 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::noncausal::{
-    self, check_output_count, eigenvalues, hyperbolic_zeros, split, Noncausal, NoncausalError,
-    NoncausalSettings,
+    self, check_output_count, hyperbolic_zeros, on_axis, split, zeros_of, Noncausal,
+    NoncausalError, NoncausalSettings,
 };
 use super::{InversionError, Partition, PartitionedPlant};
 use crate::cancel::Cancel;
@@ -517,10 +517,9 @@ pub fn solve(
         let g = pre_steps + (total - pre_steps) * j / 10;
         let x = &x_cur[g * nx..(g + 1) * nx];
         let jac = zd.jacobian(x, &w_grid[g * nw..(g + 1) * nw], time(g))?;
-        let z = eigenvalues(&jac).ok_or(NoncausalError::SingularZeroDynamics)?;
+        let z = zeros_of(&jac)?;
         let unstable = z.iter().filter(|p| p.re > 0.0).count();
-        let on_axis = z.iter().any(|p| p.re.abs() <= 1e-8 * (1.0 + p.norm()));
-        if on_axis || unstable != nu {
+        if z.iter().any(|p| on_axis(*p)) || unstable != nu {
             return Err(NoncausalError::NotHyperbolicAlongPath {
                 time: time(g),
                 zeros: z,

@@ -476,8 +476,10 @@ pub(super) fn noncausal_error(e: NoncausalError) -> ApiError {
         NoncausalError::IterationDiverged { .. }
         | NoncausalError::NotHyperbolicAlongPath { .. } => "/reference",
         NoncausalError::IterationBudget { .. } => "/max_iterations",
-        NoncausalError::SingularZeroDynamics => "/plant/output",
-        NoncausalError::NotHyperbolic { .. } | NoncausalError::SplitFailed { .. } => "/plant",
+        NoncausalError::SingularZeroDynamics { .. } => "/plant/output",
+        NoncausalError::NotHyperbolic { .. }
+        | NoncausalError::SplitFailed { .. }
+        | NoncausalError::ZerosNotComputed => "/plant",
         NoncausalError::StepTooLarge { .. } => "/step",
         NoncausalError::SpanTooLong { .. } => "/tail_tolerance",
     };
