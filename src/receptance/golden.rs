@@ -543,7 +543,7 @@ proptest! {
         }
         // And the closed-loop eigenvalues are the requested poles.
         let a_cl = &ss.a + &ss.b * gains.stacked_state().transpose();
-        let mut eig: Vec<C64> = a_cl.complex_eigenvalues().iter().copied().collect();
+        let mut eig = crate::numeric::eigenvalues(a_cl).unwrap();
         eig.retain(|e| e.im > 0.0);
         for p in poles {
             prop_assert!(eig.iter().any(|e| (e - p).norm() < 1e-6 * p.norm()));

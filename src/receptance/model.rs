@@ -526,7 +526,7 @@ pub(crate) mod tests {
             assert!((a - b).norm() < 1e-12);
         }
         let ss = plant.state_space();
-        let mut eig: Vec<C64> = ss.a.complex_eigenvalues().iter().copied().collect();
+        let mut eig = crate::numeric::eigenvalues(ss.a.clone()).unwrap();
         sort_rightmost_first(&mut eig);
         for (a, b) in direct.open_loop_poles().iter().zip(&eig) {
             assert!((a - b).norm() < 1e-9);
