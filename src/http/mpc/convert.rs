@@ -171,9 +171,10 @@ fn bounds(
     b
 }
 
-fn echo_bounds(b: &Bounds) -> (Vec<Option<f64>>, Vec<Option<f64>>) {
+/// The wire form of `b` (`null` for an infinite side), without the output's options.
+fn echo_bounds<const OUTPUT: bool>(b: &Bounds) -> MpcBounds<OUTPUT> {
     let f = |v: &[f64]| v.iter().map(|x| x.is_finite().then_some(*x)).collect();
-    (f(&b.min), f(&b.max))
+    MpcBounds::new(f(&b.min), f(&b.max))
 }
 
 /// Reference from the wire.
@@ -366,22 +367,12 @@ pub fn problem_from_wire(
         output_weight: Some(MpcWeight::Diagonal(q)),
         terminal_weight: Some(MpcWeight::Diagonal(s)),
         move_weight: Some(MpcWeight::Diagonal(r)),
-        input_bounds: settings.input_bounds.as_ref().map(|b| {
-            let (min, max) = echo_bounds(b);
-            MpcBounds { min, max }
-        }),
-        move_bounds: settings.move_bounds.as_ref().map(|b| {
-            let (min, max) = echo_bounds(b);
-            MpcBounds { min, max }
-        }),
-        output_bounds: settings.output_bounds.as_ref().map(|o| {
-            let (min, max) = echo_bounds(&o.bounds);
-            MpcOutputBounds {
-                min,
-                max,
-                relative_to_reference: Some(o.relative_to_reference),
-                soft: o.soft.map(|s| MpcSoft { l1: s.l1, l2: s.l2 }),
-            }
+        input_bounds: settings.input_bounds.as_ref().map(echo_bounds),
+        move_bounds: settings.move_bounds.as_ref().map(echo_bounds),
+        output_bounds: settings.output_bounds.as_ref().map(|o| MpcOutputBounds {
+            relative_to_reference: Some(o.relative_to_reference),
+            soft: o.soft.map(|s| MpcSoft { l1: s.l1, l2: s.l2 }),
+            ..echo_bounds(&o.bounds)
         }),
         qp_solver: Some(qp),
     };

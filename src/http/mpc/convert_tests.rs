@@ -55,10 +55,7 @@ fn every_violation_is_reported() {
     let mut c = arm_controller();
     c.control_horizon = Some(200);
     c.move_weight = Some(MpcWeight::Diagonal(vec![1.0, 2.0]));
-    c.input_bounds = Some(MpcBounds {
-        min: vec![Some(1.0)],
-        max: vec![Some(-1.0)],
-    });
+    c.input_bounds = Some(MpcBounds::new(vec![Some(1.0)], vec![Some(-1.0)]));
     let err = problem_from_wire(
         &MpcPlant::TwoLinkArm(MpcArm {
             link2_length: Some(-1.0),

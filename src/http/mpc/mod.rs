@@ -2,6 +2,7 @@
 //! reference dynamics (thesis Chapter 2). The solver is [`crate::mpc`]; this module converts the
 //! wire types, admits the work, runs the solver and builds the responses.
 
+mod bounds;
 mod convert;
 mod render;
 mod wire;

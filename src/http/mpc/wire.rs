@@ -6,6 +6,8 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+pub use super::bounds::{MpcBounds, MpcOutputBounds, MpcSoft};
+
 use crate::http::common::LinearPlantWire;
 
 // ---------------------------------------------------------------- request
@@ -99,44 +101,6 @@ pub enum MpcWeight {
     Scalar(f64),
     /// One weight per channel.
     Diagonal(Vec<f64>),
-}
-
-/// Bounds per channel; `null` entries are unbounded.
-#[derive(Debug, Clone, Deserialize, Serialize, ToSchema, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MpcBounds {
-    /// Lower bound per channel.
-    pub min: Vec<Option<f64>>,
-    /// Upper bound per channel.
-    pub max: Vec<Option<f64>>,
-}
-
-/// Slack penalties of soft output bounds: `l1 Σ ε + l2 Σ ε²`, one slack per output.
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MpcSoft {
-    /// Linear weight (>= 0).
-    #[schema(minimum = 0)]
-    pub l1: f64,
-    /// Quadratic weight (> 0).
-    #[schema(exclusive_minimum = 0)]
-    pub l2: f64,
-}
-
-/// Bounds on the predicted output over the whole prediction horizon.
-#[derive(Debug, Clone, Deserialize, Serialize, ToSchema, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MpcOutputBounds {
-    /// Lower bound per output.
-    pub min: Vec<Option<f64>>,
-    /// Upper bound per output.
-    pub max: Vec<Option<f64>>,
-    /// Bound `y − r` (the error against the predicted reference) instead of `y`; default false.
-    #[serde(default)]
-    pub relative_to_reference: Option<bool>,
-    /// Soft bounds with these slack penalties; absent: hard bounds.
-    #[serde(default)]
-    pub soft: Option<MpcSoft>,
 }
 
 /// How the reference enters the prediction.
