@@ -6,6 +6,7 @@ use nalgebra::{Complex, DMatrix, DVector};
 
 use super::internal::IdMatrices;
 use super::linear::LinearInversion;
+use super::scratch::{solve_ha, Scratch};
 use super::{AlphaChoice, InternalDynamics, InversionError, Partition, PartitionedPlant};
 use crate::cancel::Cancel;
 use crate::model::{linearize, LinearPlant, Plant};
@@ -235,7 +236,7 @@ pub(crate) fn solve_with(
     let mut y0 = vec![Kinematics::default(); m];
     reference.eval(0.0, &mut y0);
     let y0 = DVector::from_iterator(m, y0.iter().map(|x| x.p));
-    let q0 = equilibrium(&mut work.pp, &y0)?;
+    let q0 = equilibrium(&mut work.s.pp, &y0)?;
     cancel.check_now()?;
 
     let step = settings.step;
@@ -251,10 +252,10 @@ pub(crate) fn solve_with(
     x.rows_mut(0, k).copy_from(&q0.rows(m, k));
     internal_equilibrium(&mut work, &mut x)?;
     cancel.check_now()?;
-    work.q.rows_mut(0, m).copy_from(&q0.rows(0, m));
+    work.s.q.rows_mut(0, m).copy_from(&q0.rows(0, m));
     let to_original = |work: &Work, z: &mut DVector<f64>| match &transformed {
-        Some(_) => z.gemv(1.0, &partition.q, &work.q, 0.0),
-        None => work.pp.to_original(&work.q, z),
+        Some(_) => z.gemv(1.0, &partition.q, &work.s.q, 0.0),
+        None => work.s.pp.to_original(&work.s.q, z),
     };
     let fast = match path {
         Path::Auto => transformed
@@ -288,9 +289,9 @@ pub(crate) fn solve_with(
             }
             samples.extend(work.u.iter().copied());
             if i % ratio == 0 {
-                fast.coordinates(&x, &w[..m], &mut work.q);
+                fast.coordinates(&x, &w[..m], &mut work.s.q);
                 to_original(&work, &mut z);
-                out.push(t, work.u.as_slice(), work.q.as_slice(), m, z.as_slice());
+                out.push(t, work.u.as_slice(), work.s.q.as_slice(), m, z.as_slice());
             }
             if i < steps {
                 let (_, wh, w1) = fast.lti.inputs_mut();
@@ -334,7 +335,7 @@ pub(crate) fn solve_with(
             samples.extend(work.u.iter().copied());
             if i % ratio == 0 {
                 to_original(&work, &mut z);
-                out.push(t, work.u.as_slice(), work.q.as_slice(), m, z.as_slice());
+                out.push(t, work.u.as_slice(), work.s.q.as_slice(), m, z.as_slice());
             }
             if i < steps {
                 if !rk.step_with_k1(&mut |t, x, o| work.rhs(t, x, o), t, &mut x, step) {
@@ -350,7 +351,7 @@ pub(crate) fn solve_with(
     let mut initial_state = DVector::zeros(n);
     match &transformed {
         Some(_) => initial_state.gemv(1.0, &partition.q, &q0, 0.0),
-        None => work.pp.to_original(&q0, &mut initial_state),
+        None => work.s.pp.to_original(&q0, &mut initial_state),
     }
     Ok(Feedforward {
         t: out.t,
@@ -471,7 +472,7 @@ pub(crate) fn equilibrium(
 /// `q_U'' = 0` (Newton with a finite-difference Jacobian from the guess in `x`; one step for a
 /// linear plant).
 fn internal_equilibrium(work: &mut Work, x: &mut DVector<f64>) -> Result<(), InversionError> {
-    let k = work.k;
+    let k = work.s.k;
     if k == 0 {
         return Ok(());
     }
@@ -690,11 +691,10 @@ fn solve2(a: [[f64; 2]; 2], r: [f64; 2]) -> Option<[f64; 2]> {
 /// Buffers and the two halves of the method: the internal-dynamics right-hand side and the
 /// algebraic inversion.
 struct Work<'a> {
-    pp: PartitionedPlant<'a>,
+    /// The partitioned plant and the buffers shared with the noncausal iteration.
+    s: Scratch<'a>,
     reference: &'a dyn Reference,
     mode: InversionMode,
-    m: usize,
-    k: usize,
     linear: Option<IdMatrices>,
     small: Option<Small>,
     ga_inv: DMatrix<f64>,
@@ -708,18 +708,6 @@ struct Work<'a> {
     ydd: DVector<f64>,
     qu: DVector<f64>,
     qud: DVector<f64>,
-    q: DVector<f64>,
-    qd: DVector<f64>,
-    qdd: DVector<f64>,
-    mass: DMatrix<f64>,
-    bias: DVector<f64>,
-    bmat: DMatrix<f64>,
-    hmat: DMatrix<f64>,
-    a_kk: DMatrix<f64>,
-    r_k: DVector<f64>,
-    a_mm: DMatrix<f64>,
-    r_m: DVector<f64>,
-    tmp_m: DVector<f64>,
     u: DVector<f64>,
     started: bool,
 }
@@ -752,11 +740,9 @@ impl<'a> Work<'a> {
         });
         Work {
             small,
-            pp: PartitionedPlant::new(plant, partition),
+            s: Scratch::new(plant, partition),
             reference,
             mode,
-            m,
-            k,
             linear: plant.as_linear().and_then(|_| internal.matrices(alpha)),
             ga_inv,
             gamma_u: internal.gamma_u.clone(),
@@ -768,18 +754,6 @@ impl<'a> Work<'a> {
             ydd: DVector::zeros(m),
             qu: DVector::zeros(k),
             qud: DVector::zeros(k),
-            q: DVector::zeros(n),
-            qd: DVector::zeros(n),
-            qdd: DVector::zeros(n),
-            mass: DMatrix::zeros(n, n),
-            bias: DVector::zeros(n),
-            bmat: DMatrix::zeros(n, m),
-            hmat: DMatrix::zeros(m, n),
-            a_kk: DMatrix::zeros(k, k),
-            r_k: DVector::zeros(k),
-            a_mm: DMatrix::zeros(m, m),
-            r_m: DVector::zeros(m),
-            tmp_m: DVector::zeros(m),
             u: DVector::zeros(m),
             started: false,
         }
@@ -816,7 +790,7 @@ impl<'a> Work<'a> {
 
     /// Right-hand side of the stabilised internal dynamics (Eq. 112), state `x = [q_U; q_U']`.
     fn rhs(&mut self, t: f64, x: &DVector<f64>, out: &mut DVector<f64>) -> bool {
-        let (m, k) = (self.m, self.k);
+        let (m, k) = (self.s.m, self.s.k);
         self.set_reference(t);
         self.qu.copy_from(&x.rows(0, k));
         self.qud.copy_from(&x.rows(k, k));
@@ -832,7 +806,7 @@ impl<'a> Work<'a> {
         } else if let Some(small) = &self.small {
             let (y, yd, ydd) = (&self.y, &self.yd, &self.ydd);
             let Some(acc) = small.acceleration(
-                self.pp.plant(),
+                self.s.pp.plant(),
                 [y[0], y[1]],
                 [yd[0], yd[1]],
                 [ydd[0], ydd[1]],
@@ -843,134 +817,97 @@ impl<'a> Work<'a> {
             out[2] = acc[0];
             out[3] = acc[1];
         } else {
-            Self::combine(&self.ga_inv, &self.g, &self.y, qu, m, &mut self.q);
-            self.q.rows_mut(m, k).copy_from(qu);
-            Self::combine(&self.ga_inv, &self.g, &self.yd, qud, m, &mut self.qd);
-            self.qd.rows_mut(m, k).copy_from(qud);
-            self.pp
-                .mass_and_bias(&self.q, &self.qd, &mut self.mass, &mut self.bias);
+            Self::combine(&self.ga_inv, &self.g, &self.y, qu, m, &mut self.s.q);
+            self.s.q.rows_mut(m, k).copy_from(qu);
+            Self::combine(&self.ga_inv, &self.g, &self.yd, qud, m, &mut self.s.qd);
+            self.s.qd.rows_mut(m, k).copy_from(qud);
+            self.s
+                .pp
+                .mass_and_bias(&self.s.q, &self.s.qd, &mut self.s.mass, &mut self.s.bias);
             // M_ID = M_UU - M_UA G; rhs = -b_U - M_UA Gamma_A^{-1} y''.
-            self.a_kk.copy_from(&self.mass.view((m, m), (k, k)));
-            self.a_kk
-                .gemm(-1.0, &self.mass.view((m, 0), (k, m)), &self.g, 1.0);
-            self.tmp_m.gemv(1.0, &self.ga_inv, &self.ydd, 0.0);
-            self.r_k.copy_from(&self.bias.rows(m, k));
-            self.r_k.neg_mut();
-            self.r_k
-                .gemv(-1.0, &self.mass.view((m, 0), (k, m)), &self.tmp_m, 1.0);
-            if !solve_in_place(&mut self.a_kk, &mut self.r_k) {
+            self.s.a_kk.copy_from(&self.s.mass.view((m, m), (k, k)));
+            self.s
+                .a_kk
+                .gemm(-1.0, &self.s.mass.view((m, 0), (k, m)), &self.g, 1.0);
+            self.s.tmp_m.gemv(1.0, &self.ga_inv, &self.ydd, 0.0);
+            self.s.r_k.copy_from(&self.s.bias.rows(m, k));
+            self.s.r_k.neg_mut();
+            self.s
+                .r_k
+                .gemv(-1.0, &self.s.mass.view((m, 0), (k, m)), &self.s.tmp_m, 1.0);
+            if !solve_in_place(&mut self.s.a_kk, &mut self.s.r_k) {
                 return false;
             }
-            out.rows_mut(k, k).copy_from(&self.r_k);
+            out.rows_mut(k, k).copy_from(&self.s.r_k);
         }
         out.iter().all(|v| v.is_finite())
     }
 
     /// Eqs. 113-116 at `t` for the internal state `x` and `q_U'' = acc`; the result is in `self.u`
-    /// and `self.q` holds `q_des`.
+    /// and `self.s.q` holds `q_des`.
     fn algebraic(
         &mut self,
         t: f64,
         x: &DVector<f64>,
         acc: &DVector<f64>,
     ) -> Result<(), InversionError> {
-        let (m, k) = (self.m, self.k);
+        let (m, k) = (self.s.m, self.s.k);
         self.set_reference(t);
         self.qu.copy_from(&x.rows(0, k));
         self.qud.copy_from(&x.rows(k, k));
         let (qu, qud) = (&self.qu, &self.qud);
-        self.q.rows_mut(m, k).copy_from(qu);
-        self.qd.rows_mut(m, k).copy_from(qud);
-        self.qdd.rows_mut(m, k).copy_from(acc);
+        self.s.q.rows_mut(m, k).copy_from(qu);
+        self.s.qd.rows_mut(m, k).copy_from(qud);
+        self.s.qdd.rows_mut(m, k).copy_from(acc);
         match self.mode {
             InversionMode::Benchmark => {
-                Self::combine(&self.ga_inv, &self.g, &self.y, qu, m, &mut self.q);
-                Self::combine(&self.ga_inv, &self.g, &self.yd, qud, m, &mut self.qd);
-                Self::combine(&self.ga_inv, &self.g, &self.ydd, acc, m, &mut self.qdd);
+                Self::combine(&self.ga_inv, &self.g, &self.y, qu, m, &mut self.s.q);
+                Self::combine(&self.ga_inv, &self.g, &self.yd, qud, m, &mut self.s.qd);
+                Self::combine(&self.ga_inv, &self.g, &self.ydd, acc, m, &mut self.s.qdd);
             }
             InversionMode::Exact => {
                 if !self.started {
                     // Initial guess: the exact linear combination (Eq. 108, alpha = 1).
-                    self.tmp_m.copy_from(&self.y);
-                    self.tmp_m.gemv(-1.0, &self.gamma_u, qu, 1.0);
-                    let mut head = self.q.rows_mut(0, m);
-                    head.gemv(1.0, &self.ga_inv, &self.tmp_m, 0.0);
+                    self.s.tmp_m.copy_from(&self.y);
+                    self.s.tmp_m.gemv(-1.0, &self.gamma_u, qu, 1.0);
+                    let mut head = self.s.q.rows_mut(0, m);
+                    head.gemv(1.0, &self.ga_inv, &self.s.tmp_m, 0.0);
                     self.started = true;
                 }
-                if !self.pp.inverse_output(&self.y, &mut self.q) {
-                    self.newton(t)?;
-                }
+                self.s.inverse_output(&self.y, t)?;
                 // Eq. 114: H_A q_A' = y' - H_U q_U'.
-                self.pp.output_jacobian(&self.q, &mut self.hmat);
-                self.r_m.copy_from(&self.yd);
-                self.r_m
-                    .gemv(-1.0, &self.hmat.view((0, m), (m, k)), &self.qud, 1.0);
-                self.a_mm.copy_from(&self.hmat.view((0, 0), (m, m)));
-                if !solve_in_place(&mut self.a_mm, &mut self.r_m) {
+                self.s.pp.output_jacobian(&self.s.q, &mut self.s.hmat);
+                self.s.r_m.copy_from(&self.yd);
+                self.s
+                    .r_m
+                    .gemv(-1.0, &self.s.hmat.view((0, m), (m, k)), &self.qud, 1.0);
+                if !solve_ha(&self.s.hmat, &mut self.s.a_mm, &mut self.s.r_m) {
                     return Err(InversionError::InverseOutput { time: t });
                 }
-                self.qd.rows_mut(0, m).copy_from(&self.r_m);
+                self.s.qd.rows_mut(0, m).copy_from(&self.s.r_m);
                 // Eq. 115: H_A q_A'' = y'' - H_U q_U'' - H' q'.
-                self.pp
-                    .output_jacobian_rate(&self.q, &self.qd, &mut self.tmp_m);
-                self.r_m.copy_from(&self.ydd);
-                self.r_m -= &self.tmp_m;
-                self.r_m
-                    .gemv(-1.0, &self.hmat.view((0, m), (m, k)), acc, 1.0);
-                self.a_mm.copy_from(&self.hmat.view((0, 0), (m, m)));
-                if !solve_in_place(&mut self.a_mm, &mut self.r_m) {
+                self.s
+                    .pp
+                    .output_jacobian_rate(&self.s.q, &self.s.qd, &mut self.s.tmp_m);
+                self.s.r_m.copy_from(&self.ydd);
+                self.s.r_m -= &self.s.tmp_m;
+                self.s
+                    .r_m
+                    .gemv(-1.0, &self.s.hmat.view((0, m), (m, k)), acc, 1.0);
+                if !solve_ha(&self.s.hmat, &mut self.s.a_mm, &mut self.s.r_m) {
                     return Err(InversionError::InverseOutput { time: t });
                 }
-                self.qdd.rows_mut(0, m).copy_from(&self.r_m);
+                self.s.qdd.rows_mut(0, m).copy_from(&self.s.r_m);
             }
         }
         // Eq. 116: u = B_A^{-1} (M_AA q_A'' + M_AU q_U'' + b_A).
-        self.pp
-            .mass_and_bias(&self.q, &self.qd, &mut self.mass, &mut self.bias);
-        self.pp.input_matrix(&self.q, &mut self.bmat);
-        self.r_m.copy_from(&self.bias.rows(0, m));
-        self.r_m.gemv(
-            1.0,
-            &self.mass.view((0, 0), (m, self.m + k)),
-            &self.qdd,
-            1.0,
-        );
-        self.a_mm.copy_from(&self.bmat.view((0, 0), (m, m)));
-        if !solve_in_place(&mut self.a_mm, &mut self.r_m) {
-            return Err(InversionError::RankDeficientInput);
-        }
-        self.u.copy_from(&self.r_m);
-        if !self.u.iter().chain(self.q.iter()).all(|v| v.is_finite()) {
+        self.s
+            .pp
+            .mass_and_bias(&self.s.q, &self.s.qd, &mut self.s.mass, &mut self.s.bias);
+        self.s.force(&mut self.u, t)?;
+        if !self.s.q.iter().all(|v| v.is_finite()) {
             return Err(InversionError::Diverged { time: t });
         }
         Ok(())
-    }
-
-    /// Newton on `h(q_A, q_U) = y` from the current `q_A` (Eq. 113 without a closed form).
-    fn newton(&mut self, t: f64) -> Result<(), InversionError> {
-        let m = self.m;
-        let scale = 1.0 + self.y.amax();
-        for _ in 0..50 {
-            self.pp.output(&self.q, &mut self.tmp_m);
-            self.r_m.copy_from(&self.tmp_m);
-            self.r_m -= &self.y;
-            if self.r_m.amax() <= 1e-13 * scale {
-                return Ok(());
-            }
-            self.pp.output_jacobian(&self.q, &mut self.hmat);
-            self.a_mm.copy_from(&self.hmat.view((0, 0), (m, m)));
-            if !solve_in_place(&mut self.a_mm, &mut self.r_m) {
-                break;
-            }
-            let mut head = self.q.rows_mut(0, m);
-            head -= &self.r_m;
-        }
-        self.pp.output(&self.q, &mut self.tmp_m);
-        self.tmp_m -= &self.y;
-        if self.tmp_m.amax() <= 1e-9 * scale {
-            Ok(())
-        } else {
-            Err(InversionError::InverseOutput { time: t })
-        }
     }
 }

@@ -41,6 +41,7 @@ pub mod noncausal;
 mod noncausal_nonlinear;
 mod partition;
 pub mod robustness;
+mod scratch;
 pub mod verify;
 
 #[cfg(test)]

@@ -37,7 +37,8 @@ use super::noncausal::{
     self, check_output_count, hyperbolic_zeros, on_axis, split, zeros_of, Noncausal,
     NoncausalError, NoncausalSettings,
 };
-use super::{InversionError, Partition, PartitionedPlant};
+use super::scratch::Scratch;
+use super::{InversionError, Partition};
 use crate::cancel::Cancel;
 use crate::model::{linearize, LinearPlant, ModelError, Plant};
 use crate::motion::{Kinematics, Reference};
@@ -57,86 +58,20 @@ pub struct IterationReport {
 
 /// The exact zero dynamics `x' = f(x, w)` of the true output and Eq. 116, with their buffers.
 struct ZeroDynamics<'a> {
-    pp: PartitionedPlant<'a>,
-    m: usize,
-    k: usize,
-    q: DVector<f64>,
-    qd: DVector<f64>,
-    qdd: DVector<f64>,
-    mass: DMatrix<f64>,
-    bias: DVector<f64>,
-    bmat: DMatrix<f64>,
-    hmat: DMatrix<f64>,
+    s: Scratch<'a>,
     y: DVector<f64>,
-    r_m: DVector<f64>,
-    tmp_m: DVector<f64>,
-    a_mm: DMatrix<f64>,
     /// `H_A^{-1} H_U` (`m x k`).
     g: DMatrix<f64>,
-    a_kk: DMatrix<f64>,
-    r_k: DVector<f64>,
 }
 
 impl<'a> ZeroDynamics<'a> {
     fn new(plant: &'a dyn Plant, partition: &'a Partition) -> Self {
-        let n = plant.dofs();
-        let m = plant.inputs();
-        let k = n - m;
+        let s = Scratch::new(plant, partition);
+        let (m, k) = (s.m, s.k);
         ZeroDynamics {
-            pp: PartitionedPlant::new(plant, partition),
-            m,
-            k,
-            q: DVector::zeros(n),
-            qd: DVector::zeros(n),
-            qdd: DVector::zeros(n),
-            mass: DMatrix::zeros(n, n),
-            bias: DVector::zeros(n),
-            bmat: DMatrix::zeros(n, m),
-            hmat: DMatrix::zeros(m, n),
+            s,
             y: DVector::zeros(m),
-            r_m: DVector::zeros(m),
-            tmp_m: DVector::zeros(m),
-            a_mm: DMatrix::zeros(m, m),
             g: DMatrix::zeros(m, k),
-            a_kk: DMatrix::zeros(k, k),
-            r_k: DVector::zeros(k),
-        }
-    }
-
-    /// `H_A^{-1} b` in place (`b` of length `m`), from the Jacobian in `hmat`.
-    fn solve_ha(&mut self, b: &mut DVector<f64>) -> bool {
-        self.a_mm
-            .copy_from(&self.hmat.view((0, 0), (self.m, self.m)));
-        solve_in_place(&mut self.a_mm, b)
-    }
-
-    /// `q_A` with `h(q_A, q_U) = y` (Eq. 113: the closed form, else Newton from the current `q_A`).
-    fn inverse_output(&mut self, time: f64) -> Result<(), InversionError> {
-        if self.pp.inverse_output(&self.y, &mut self.q) {
-            return Ok(());
-        }
-        let m = self.m;
-        let scale = 1.0 + self.y.amax();
-        for _ in 0..50 {
-            self.pp.output(&self.q, &mut self.tmp_m);
-            let mut r = self.tmp_m.clone_owned();
-            r -= &self.y;
-            if r.amax() <= 1e-13 * scale {
-                return Ok(());
-            }
-            self.pp.output_jacobian(&self.q, &mut self.hmat);
-            if !self.solve_ha(&mut r) {
-                break;
-            }
-            let mut head = self.q.rows_mut(0, m);
-            head -= &r;
-        }
-        self.pp.output(&self.q, &mut self.tmp_m);
-        self.tmp_m -= &self.y;
-        if self.tmp_m.amax() <= 1e-9 * scale {
-            Ok(())
-        } else {
-            Err(InversionError::InverseOutput { time })
         }
     }
 
@@ -148,52 +83,54 @@ impl<'a> ZeroDynamics<'a> {
         time: f64,
         xdot: &mut [f64],
     ) -> Result<(), InversionError> {
-        let (m, k) = (self.m, self.k);
+        let (m, k) = (self.s.m, self.s.k);
         self.y.copy_from_slice(&w[..m]);
-        self.q.as_mut_slice()[m..].copy_from_slice(&x[..k]);
-        self.qd.as_mut_slice()[m..].copy_from_slice(&x[k..]);
-        self.inverse_output(time)?;
-        self.pp.output_jacobian(&self.q, &mut self.hmat);
+        self.s.q.as_mut_slice()[m..].copy_from_slice(&x[..k]);
+        self.s.qd.as_mut_slice()[m..].copy_from_slice(&x[k..]);
+        self.s.inverse_output(&self.y, time)?;
+        self.s.pp.output_jacobian(&self.s.q, &mut self.s.hmat);
         // G = H_A^{-1} H_U, column by column.
         for j in 0..k {
-            let mut col = self.hmat.column(m + j).clone_owned();
-            if !self.solve_ha(&mut col) {
+            let mut col = self.s.hmat.column(m + j).clone_owned();
+            if !self.s.solve_ha(&mut col) {
                 return Err(InversionError::InverseOutput { time });
             }
             self.g.set_column(j, &col);
         }
         // Eq. 114: q_A' = H_A^{-1} y' - G q_U'.
         let mut qad = DVector::from_column_slice(&w[m..2 * m]);
-        if !self.solve_ha(&mut qad) {
+        if !self.s.solve_ha(&mut qad) {
             return Err(InversionError::InverseOutput { time });
         }
-        qad.gemv(-1.0, &self.g, &self.qd.rows(m, k), 1.0);
-        self.qd.rows_mut(0, m).copy_from(&qad);
+        qad.gemv(-1.0, &self.g, &self.s.qd.rows(m, k), 1.0);
+        self.s.qd.rows_mut(0, m).copy_from(&qad);
         // s = H_A^{-1} (y'' - H' q'), then q_A'' = s - G q_U'' (Eq. 115).
-        self.pp
-            .output_jacobian_rate(&self.q, &self.qd, &mut self.tmp_m);
+        self.s
+            .pp
+            .output_jacobian_rate(&self.s.q, &self.s.qd, &mut self.s.tmp_m);
         let mut s = DVector::from_column_slice(&w[2 * m..3 * m]);
-        s -= &self.tmp_m;
-        if !self.solve_ha(&mut s) {
+        s -= &self.s.tmp_m;
+        if !self.s.solve_ha(&mut s) {
             return Err(InversionError::InverseOutput { time });
         }
-        self.pp
-            .mass_and_bias(&self.q, &self.qd, &mut self.mass, &mut self.bias);
+        self.s
+            .pp
+            .mass_and_bias(&self.s.q, &self.s.qd, &mut self.s.mass, &mut self.s.bias);
         // (M_UU - M_UA G) q_U'' = -b_U - M_UA s.
-        let m_ua = self.mass.view((m, 0), (k, m));
-        self.a_kk.copy_from(&self.mass.view((m, m), (k, k)));
-        self.a_kk.gemm(-1.0, &m_ua, &self.g, 1.0);
-        self.r_k.copy_from(&self.bias.rows(m, k));
-        self.r_k.neg_mut();
-        self.r_k.gemv(-1.0, &m_ua, &s, 1.0);
-        if !solve_in_place(&mut self.a_kk, &mut self.r_k) {
+        let m_ua = self.s.mass.view((m, 0), (k, m));
+        self.s.a_kk.copy_from(&self.s.mass.view((m, m), (k, k)));
+        self.s.a_kk.gemm(-1.0, &m_ua, &self.g, 1.0);
+        self.s.r_k.copy_from(&self.s.bias.rows(m, k));
+        self.s.r_k.neg_mut();
+        self.s.r_k.gemv(-1.0, &m_ua, &s, 1.0);
+        if !solve_in_place(&mut self.s.a_kk, &mut self.s.r_k) {
             return Err(InversionError::Diverged { time });
         }
-        self.qdd.rows_mut(m, k).copy_from(&self.r_k);
-        s.gemv(-1.0, &self.g, &self.r_k, 1.0);
-        self.qdd.rows_mut(0, m).copy_from(&s);
+        self.s.qdd.rows_mut(m, k).copy_from(&self.s.r_k);
+        s.gemv(-1.0, &self.g, &self.s.r_k, 1.0);
+        self.s.qdd.rows_mut(0, m).copy_from(&s);
         xdot[..k].copy_from_slice(&x[k..]);
-        xdot[k..].copy_from_slice(self.r_k.as_slice());
+        xdot[k..].copy_from_slice(self.s.r_k.as_slice());
         if xdot.iter().all(|v| v.is_finite()) {
             Ok(())
         } else {
@@ -201,23 +138,9 @@ impl<'a> ZeroDynamics<'a> {
         }
     }
 
-    /// Eq. 116 at the coordinates of the last [`ZeroDynamics::eval`]:
-    /// `u = B_A^{-1} (M_A q'' + b_A)`.
+    /// Eq. 116 at the coordinates of the last [`ZeroDynamics::eval`].
     fn force(&mut self, u: &mut DVector<f64>, time: f64) -> Result<(), InversionError> {
-        let m = self.m;
-        self.pp.input_matrix(&self.q, &mut self.bmat);
-        self.r_m.copy_from(&self.bias.rows(0, m));
-        self.r_m.gemv(1.0, &self.mass.rows(0, m), &self.qdd, 1.0);
-        self.a_mm.copy_from(&self.bmat.view((0, 0), (m, m)));
-        if !solve_in_place(&mut self.a_mm, &mut self.r_m) {
-            return Err(InversionError::RankDeficientInput);
-        }
-        u.copy_from(&self.r_m);
-        if u.iter().all(|v| v.is_finite()) {
-            Ok(())
-        } else {
-            Err(InversionError::Diverged { time })
-        }
+        self.s.force(u, time)
     }
 
     /// `df/dx` at `(x, w)` by central differences.
@@ -246,7 +169,7 @@ impl<'a> ZeroDynamics<'a> {
 
     /// The rest state `[q_U; 0]` with `f = 0` for the output `w` (Newton from `x`).
     fn rest(&mut self, x: &mut [f64], w: &[f64]) -> Result<(), InversionError> {
-        let k = self.k;
+        let k = self.s.k;
         let nx = 2 * k;
         x[k..].fill(0.0);
         let mut f = vec![0.0; nx];
@@ -557,19 +480,19 @@ pub fn solve(
         zd.force(&mut u, time(g))?;
         samples.extend(u.iter().copied());
         if g == 0 {
-            zd.pp.to_original(&zd.q, &mut initial_state);
+            zd.s.pp.to_original(&zd.s.q, &mut initial_state);
         }
         if g % ratio == 0 {
-            zd.pp.to_original(&zd.q, &mut z);
+            zd.s.pp.to_original(&zd.s.q, &mut z);
             t_out.push(g as f64 * step);
             for (s, v) in forces.iter_mut().zip(u.iter()) {
                 s.push(*v);
             }
             for (i, s) in actuated.iter_mut().enumerate() {
-                s.push(zd.q[i]);
+                s.push(zd.s.q[i]);
             }
             for (i, s) in unactuated.iter_mut().enumerate() {
-                s.push(zd.q[m + i]);
+                s.push(zd.s.q[m + i]);
             }
             for (i, s) in original.iter_mut().enumerate() {
                 s.push(z[i]);
