@@ -22,6 +22,26 @@ fn series(v: &Value) -> Vec<f64> {
     v.as_array().unwrap().iter().map(f).collect()
 }
 
+/// The largest `|p|` of the response's `internal_dynamics_poles`.
+fn fastest_pole(d: &Value) -> f64 {
+    d["internal_dynamics_poles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| f(&p["re"]).hypot(f(&p["im"])))
+        .fold(0.0, f64::max)
+}
+
+/// Every pointer of `want` is among the reported `pointers`.
+fn assert_reported(pointers: &[String], want: &[&str]) {
+    for w in want {
+        assert!(
+            pointers.iter().any(|q| q == w),
+            "{w} missing from {pointers:?}"
+        );
+    }
+}
+
 /// Knot second derivatives of the clamped cubic spline (zero end slopes) through `y` at step `h`,
 /// from the pieces of [`CubicSpline`] (itself checked against cubic data in `numeric::spline`).
 fn clamped_second_derivatives(y: &[f64], h: f64) -> Vec<f64> {
@@ -50,14 +70,15 @@ async fn value_errors_are_reported_beside_the_missing_fields() {
     let r = post(PLAN, &json!({"crane": {"cable_length": -1}})).await;
     assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
     let p = r.pointers();
-    for want in [
-        "/crane/load_mass",
-        "/path",
-        "/timing",
-        "/crane/cable_length",
-    ] {
-        assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
-    }
+    assert_reported(
+        &p,
+        &[
+            "/crane/load_mass",
+            "/path",
+            "/timing",
+            "/crane/cable_length",
+        ],
+    );
     // Per-field entries carry RFC 9457's `detail`.
     let errors = r.json()["errors"].clone();
     assert!(errors
@@ -71,22 +92,16 @@ async fn value_errors_are_reported_beside_the_missing_fields() {
     shape["crane"]["load_mass"] = json!(-2.0);
     shape["step"] = json!(-1.0);
     let p = post("/v1/crane/shape", &shape).await.pointers();
-    for want in ["/crane/gravity", "/crane/load_mass", "/step"] {
-        assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
-    }
+    assert_reported(&p, &["/crane/gravity", "/crane/load_mass", "/step"]);
     let mut compare = example("crane-compare-test1-circle-8s.json");
     compare["timing"]["start"] = json!("late");
     compare["crane"]["cable_length"] = json!(0.0);
     let p = post("/v1/crane/compare", &compare).await.pointers();
-    for want in ["/timing/start", "/crane/cable_length"] {
-        assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
-    }
+    assert_reported(&p, &["/timing/start", "/crane/cable_length"]);
     // A number where an enum is expected: valid JSON, so a 422 at the field, not a 400.
     compare["timing"]["law"] = json!(7);
     let p = post("/v1/crane/compare", &compare).await.pointers();
-    for want in ["/timing/law", "/timing/start", "/crane/cable_length"] {
-        assert!(p.iter().any(|q| q == want), "{want} missing from {p:?}");
-    }
+    assert_reported(&p, &["/timing/law", "/timing/start", "/crane/cable_length"]);
     let p = post(
         "/v1/shapers",
         &json!({"kind": "zv", "modes": [{"damping_ratio": 0.01}], "tolerance": -1}),
@@ -198,12 +213,7 @@ async fn poles_above_nyquist_warn_and_nyquist_fraction_keeps_the_points_consiste
     let s = &d["settings"];
     let nyquist = f(&s["nyquist_frequency_rad_s"]);
     assert!((nyquist - std::f64::consts::PI / 0.016).abs() < 1e-9);
-    let fastest = d["internal_dynamics_poles"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| f(&p["re"]).hypot(f(&p["im"])))
-        .fold(0.0, f64::max);
+    let fastest = fastest_pole(&d);
     assert!(fastest > nyquist, "{fastest} {nyquist}");
     let w = s["warnings"].as_array().unwrap();
     assert_eq!(w.len(), 1, "{s}");
@@ -220,12 +230,7 @@ async fn poles_above_nyquist_warn_and_nyquist_fraction_keeps_the_points_consiste
     let s = &b["settings"];
     assert_eq!(s["nyquist_fraction"], 0.5);
     assert!(["nyquist", "limits"].contains(&s["beta_rule"].as_str().unwrap()));
-    let fastest = b["internal_dynamics_poles"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| f(&p["re"]).hypot(f(&p["im"])))
-        .fold(0.0, f64::max);
+    let fastest = fastest_pole(&b);
     assert!(fastest <= 0.5 * nyquist * (1.0 + 1e-9), "{fastest}");
     assert!(s["warnings"].as_array().unwrap().is_empty());
     assert!(!r.headers.contains_key("tiptrack-warnings"));
@@ -577,12 +582,7 @@ async fn feedforward_poles_above_nyquist_warn() {
     let r = post(FEEDFORWARD, &body).await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.body);
     let d = r.json();
-    let fastest = d["internal_dynamics_poles"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| f(&p["re"]).hypot(f(&p["im"])))
-        .fold(0.0, f64::max);
+    let fastest = fastest_pole(&d);
     let output_step = f(&d["settings"]["output_step"]);
     let nyquist = std::f64::consts::PI / output_step;
     assert!(fastest > nyquist, "{fastest} {nyquist}");
