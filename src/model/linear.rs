@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DVector};
 use super::{ModelError, Plant, SecondOrder};
 
 /// A linear plant of any size with constant matrices (the thesis's vibratory feeder is one): a
-/// [`SecondOrder`] system with an output map `y = H z`.
+/// `SecondOrder` system with an output map `y = H z`.
 #[derive(Debug, Clone)]
 pub struct LinearPlant {
     system: SecondOrder,
@@ -13,7 +13,7 @@ pub struct LinearPlant {
 }
 
 impl LinearPlant {
-    /// Validates the matrices: those of [`SecondOrder::new`] (`M` symmetric positive definite,
+    /// Validates the matrices: those of `SecondOrder::new` (`M` symmetric positive definite,
     /// `C` and `K` square, everything finite), `B` `n x m` with full column rank and
     /// `1 <= m < n`, `H` `m x n`.
     pub fn new(
@@ -27,7 +27,10 @@ impl LinearPlant {
     }
 
     /// A plant from a validated system and its output matrix.
-    pub fn from_system(system: SecondOrder, output: DMatrix<f64>) -> Result<Self, ModelError> {
+    pub(crate) fn from_system(
+        system: SecondOrder,
+        output: DMatrix<f64>,
+    ) -> Result<Self, ModelError> {
         let (n, m) = (system.dofs(), system.inputs());
         if m == 0 || m >= n {
             return Err(ModelError::NotUnderactuated { inputs: m, dofs: n });
