@@ -1,13 +1,8 @@
 use super::{ApiError, Violation};
 
-/// Collects every violation of a request before any math runs, so a client sees all its mistakes at once.
-///
-/// ```
-/// use tiptrack::contract::Check;
-/// let mut c = Check::new();
-/// c.positive("/crane/cable_length", -1.0);
-/// assert!(c.finish().is_err());
-/// ```
+/// Collects every violation of a request before any math runs, so a client sees all its mistakes
+/// at once: `c.positive("/crane/cable_length", -1.0)` records one, and `c.finish()` is then the
+/// 422 that lists them (the test `collects_every_violation_before_failing`).
 #[derive(Debug, Default)]
 pub struct Check {
     violations: Vec<Violation>,
@@ -116,5 +111,28 @@ impl Check {
         } else {
             Err(ApiError::Invalid(self.violations))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn collects_every_violation_before_failing() {
+        let mut c = Check::new();
+        c.positive("/crane/cable_length", -1.0);
+        c.positive("/crane/load_mass", 0.0);
+        c.positive("/crane/gravity", 9.81);
+        let Err(e) = c.finish() else {
+            panic!("two violations must fail the check");
+        };
+        let text = format!("{e:?}");
+        assert!(
+            text.contains("/crane/cable_length") && text.contains("/crane/load_mass"),
+            "{text}"
+        );
+        assert!(!text.contains("/crane/gravity"), "{text}");
+        assert!(Check::new().finish().is_ok());
     }
 }

@@ -8,7 +8,7 @@
 //! The equations are those of [`super::crane::Crane`]: this type only adapts them to the
 //! [`Plant`] trait of the inversion (dynamic vectors, the gravity forces on the left-hand side).
 
-use nalgebra::{DMatrix, DVector, Matrix4, Vector2, Vector4};
+use nalgebra::{DMatrix, DVector, Vector2, Vector4};
 
 use super::crane::{Crane, Platform};
 use super::{ModelError, Plant};
@@ -142,8 +142,8 @@ impl Plant for CranePlant {
         mass.copy_from(&self.crane.mass_matrix_sc(sc, &self.platform));
         self.bias_sc(sc, zd, bias);
     }
-    /// The swing rows of [`Crane::mass_matrix_sc`], [`Crane::bias_sc`] and
-    /// [`Crane::gravity_forces_sc`] (Eq. 126), written out with the same operations in the same
+    /// The swing rows of `Crane::mass_matrix_sc`, `Crane::bias_sc` and
+    /// `Crane::gravity_forces_sc` (Eq. 126), written out with the same operations in the same
     /// order (so the same bits; a test compares them), without the platform rows that Eq. 112
     /// does not read.
     fn unactuated_rows4(&self, z: &[f64; 4], zd: &[f64; 4]) -> Option<([[f64; 4]; 2], [f64; 2])> {
