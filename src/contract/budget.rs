@@ -56,7 +56,7 @@ impl Budget {
     }
 
     /// Reject up front a request that needs `steps` work units: 422 at `pointer`, stating the limit.
-    pub fn admit(&self, steps: f64, pointer: &str, what: &str) -> Result<(), ApiError> {
+    pub(crate) fn admit(&self, steps: f64, pointer: &str, what: &str) -> Result<(), ApiError> {
         if !steps.is_finite() || steps > self.max_steps as f64 {
             return Err(ApiError::TooLarge(Violation::new(
                 pointer,

@@ -25,7 +25,7 @@ impl Check {
     }
 
     /// Record a violation unless `ok`. Returns `ok`.
-    pub fn require(
+    pub(crate) fn require(
         &mut self,
         ok: bool,
         pointer: impl Into<String>,
@@ -52,7 +52,7 @@ impl Check {
     }
 
     /// `value` must be finite and >= 0.
-    pub fn non_negative(&mut self, pointer: &str, value: f64) -> bool {
+    pub(crate) fn non_negative(&mut self, pointer: &str, value: f64) -> bool {
         self.require(
             value.is_finite() && value >= 0.0,
             pointer,
@@ -61,7 +61,7 @@ impl Check {
     }
 
     /// `lo < value < hi` (open interval).
-    pub fn open_interval(&mut self, pointer: &str, value: f64, lo: f64, hi: f64) -> bool {
+    pub(crate) fn open_interval(&mut self, pointer: &str, value: f64, lo: f64, hi: f64) -> bool {
         self.require(
             value.is_finite() && value > lo && value < hi,
             pointer,
@@ -69,17 +69,8 @@ impl Check {
         )
     }
 
-    /// `lo <= value <= hi`.
-    pub fn closed_interval(&mut self, pointer: &str, value: f64, lo: f64, hi: f64) -> bool {
-        self.require(
-            value.is_finite() && value >= lo && value <= hi,
-            pointer,
-            format!("must lie between {lo} and {hi}"),
-        )
-    }
-
     /// Every entry of `values` must be finite.
-    pub fn all_finite(&mut self, pointer: &str, values: &[f64]) -> bool {
+    pub(crate) fn all_finite(&mut self, pointer: &str, values: &[f64]) -> bool {
         match values.iter().position(|v| !v.is_finite()) {
             Some(i) => {
                 self.fail(format!("{pointer}/{i}"), "must be a finite number");

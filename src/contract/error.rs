@@ -77,7 +77,7 @@ impl From<crate::cancel::Stopped> for ApiError {
 
 impl ApiError {
     /// A single invalid field.
-    pub fn invalid(pointer: impl Into<String>, message: impl Into<String>) -> Self {
+    pub(crate) fn invalid(pointer: impl Into<String>, message: impl Into<String>) -> Self {
         ApiError::Invalid(vec![Violation::new(pointer, message)])
     }
 }

@@ -10,17 +10,19 @@ mod error;
 mod output;
 mod parse;
 
-pub use budget::{Budget, DEFAULT_MAX_STEPS, DEFAULT_TIME_LIMIT};
-pub use check::Check;
+pub use budget::Budget;
+pub(crate) use budget::{DEFAULT_MAX_STEPS, DEFAULT_TIME_LIMIT};
+pub(crate) use check::Check;
 pub use error::{ApiError, Violation};
 pub use output::{
     Columns, CsvOptions, Output, Rendered, TableChoice, Units, Verdict, MAX_PRECISION,
 };
-pub use parse::{parse_request, MAX_REPAIRS};
+pub(crate) use parse::parse_request;
+pub use parse::MAX_REPAIRS;
 
 /// The violations of a validation's result, for [`Endpoint::validate`]: those of an
 /// [`ApiError::Invalid`], none for success or any other error.
-pub fn violations_of<T>(result: Result<T, ApiError>) -> Vec<Violation> {
+pub(crate) fn violations_of<T>(result: Result<T, ApiError>) -> Vec<Violation> {
     match result {
         Err(ApiError::Invalid(v)) => v,
         _ => Vec::new(),
@@ -44,7 +46,7 @@ pub trait Endpoint: 'static {
     fn compute(request: Self::Request, budget: &Budget) -> Result<Self::Response, ApiError>;
 
     /// The value checks of [`Endpoint::compute`] alone, for a request that needed repair to
-    /// deserialise (see [`parse_request`]): every violation it finds. The default finds none; an
+    /// deserialise (see `parse_request`): every violation it finds. The default finds none; an
     /// endpoint whose validation is cheap and separate from its solve returns its violations here,
     /// so that a client learns of the missing fields and the bad values in one answer.
     fn validate(_request: &Self::Request) -> Vec<Violation> {

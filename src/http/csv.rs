@@ -24,7 +24,7 @@
 
 use std::fmt::Write;
 
-pub use crate::contract::{Columns, CsvOptions, Units, MAX_PRECISION};
+use crate::contract::{Columns, CsvOptions, Units};
 
 /// The physical quantity of a column: it fixes the unit suffix of the header and the scaling
 /// under [`Units::Millimetre`].

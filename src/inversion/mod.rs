@@ -14,14 +14,14 @@
 //! 4. **Output redefinition** (Eqs. 111-112): `Gamma_U` is replaced by `alpha Gamma_U` so that the
 //!    internal dynamics is stable. `alpha` is given, or chosen as `(1 - alpha_margin)` times the
 //!    largest value below which the internal dynamics is stable *and* RK4 at `step` integrates all of
-//!    its poles without growth ([`crate::numeric::rk4_amplification`]). The thesis's `alpha = 0.99`
+//!    its poles without growth (`crate::numeric::rk4_amplification`). The thesis's `alpha = 0.99`
 //!    for the feeder and the crane is this rule with the default margin 0.01. (For the arm the
 //!    thesis scales its stability limit `Gamma_lim` instead of `Gamma_U`; its `alpha` is ours times
 //!    `Gamma_U / Gamma_lim`, and [`AlphaChoice::stability_limit`] (in [`Feedforward::alpha`])
 //!    reports the limit.)
 //! 5. **Forward integration** of the stabilised, nonlinear internal dynamics (Eq. 112) by RK4 at `step`.
 //!    For a linear plant the whole method is linear and is precomputed once per request
-//!    (`linear.rs`: the RK4 step of the LTI internal dynamics as one matrix, [`crate::numeric::LtiRk4`],
+//!    (`linear.rs`: the RK4 step of the LTI internal dynamics as one matrix, `crate::numeric::LtiRk4`,
 //!    and the algebraic part as another), the same numbers to round-off in milliseconds.
 //! 6. **Exact algebraic inversion** (Eqs. 113-116): `q_A` from the true output map (closed form where
 //!    the plant has one, Newton otherwise), `q_A'` and `q_A''` from its Jacobian (Eqs. 114-115), then

@@ -14,7 +14,7 @@
 //! ```
 //!
 //! `xi_s` is integrated forward from the rest state of `y(0)`, `xi_u` backward from the rest state
-//! of `y(T)`, both by the same precomputed RK4 as the causal method ([`LtiRk4`]: the backward
+//! of `y(T)`, both by the same precomputed RK4 as the causal method (`LtiRk4`: the backward
 //! integration is RK4 of `d xi_u / d tau = -A_u xi_u - E_u w(T - tau)`). Before the reference starts
 //! `w` is constant, so `xi_s` rests and `xi_u` decays backward with the unstable zeros; after it ends
 //! `xi_u` rests and `xi_s` decays forward. The **pre-actuation** (the span before `t = 0`) and the

@@ -70,8 +70,8 @@ pub struct Verification {
 
 /// Simulate `plant` under `ff` and measure its tracking of `reference`.
 ///
-/// A linear plant `M z'' + C z' + K z = B u` is stepped by the precomputed RK4 of [`LtiRk4`] in
-/// its state `[z; z']`, in blocks of [`LtiRk4Block`] (the force, piecewise linear or through the
+/// A linear plant `M z'' + C z' + K z = B u` is stepped by the precomputed RK4 of `LtiRk4` in
+/// its state `[z; z']`, in blocks of `LtiRk4Block` (the force, piecewise linear or through the
 /// actuator lag, is a known function of time: the input of the LTI system), the same method as
 /// the generic RK4 to round-off; other plants by the generic RK4 of their nonlinear model.
 /// `cancel` is checked (and told the progress) every few thousand steps.

@@ -73,21 +73,25 @@ impl Crane {
     }
 
     /// Load offset from the platform, `g(q_U)` of Eq. 145.
-    pub fn output_offset(&self, q_u: &Vector2<f64>) -> Vector2<f64> {
+    pub(crate) fn output_offset(&self, q_u: &Vector2<f64>) -> Vector2<f64> {
         let sx = q_u[0].sin();
         let (sy, cy) = q_u[1].sin_cos();
         self.cable_length * Vector2::new(sx * cy, sy)
     }
 
     /// Jacobian `J_g(q_U)` of Eq. 147 (from Eq. 146).
-    pub fn output_jacobian(&self, q_u: &Vector2<f64>) -> Matrix2<f64> {
+    pub(crate) fn output_jacobian(&self, q_u: &Vector2<f64>) -> Matrix2<f64> {
         let (sx, cx) = q_u[0].sin_cos();
         let (sy, cy) = q_u[1].sin_cos();
         self.cable_length * Matrix2::new(cx * cy, -sx * sy, 0.0, cy)
     }
 
     /// Centripetal terms `gamma_g(q_U, q_U')` of Eq. 147 (from Eq. 146).
-    pub fn output_centripetal(&self, q_u: &Vector2<f64>, qd_u: &Vector2<f64>) -> Vector2<f64> {
+    pub(crate) fn output_centripetal(
+        &self,
+        q_u: &Vector2<f64>,
+        qd_u: &Vector2<f64>,
+    ) -> Vector2<f64> {
         let (sx, cx) = q_u[0].sin_cos();
         let (sy, cy) = q_u[1].sin_cos();
         let (wx, wy) = (qd_u[0], qd_u[1]);
@@ -193,12 +197,12 @@ impl Crane {
     }
 
     /// Full mass matrix `M(q_U)` of Eq. 126 (needs the platform masses).
-    pub fn mass_matrix(&self, q_u: &Vector2<f64>, platform: &Platform) -> Matrix4<f64> {
+    pub(crate) fn mass_matrix(&self, q_u: &Vector2<f64>, platform: &Platform) -> Matrix4<f64> {
         self.mass_matrix_sc([q_u[0].sin_cos(), q_u[1].sin_cos()], platform)
     }
 
     /// [`Crane::mass_matrix`] from `sc = [(sin, cos) of theta_x, (sin, cos) of theta_y]`.
-    pub fn mass_matrix_sc(&self, sc: [(f64, f64); 2], platform: &Platform) -> Matrix4<f64> {
+    pub(crate) fn mass_matrix_sc(&self, sc: [(f64, f64); 2], platform: &Platform) -> Matrix4<f64> {
         let (m, h) = (self.load_mass, self.cable_length);
         let [(sx, cx), (sy, cy)] = sc;
         let mut M = Matrix4::zeros();
@@ -221,7 +225,7 @@ impl Crane {
     }
 
     /// [`Crane::bias`] from the sines and cosines of the swing angles (as [`Crane::mass_matrix_sc`]).
-    pub fn bias_sc(
+    pub(crate) fn bias_sc(
         &self,
         sc: [(f64, f64); 2],
         qd: &Vector4<f64>,
@@ -240,19 +244,19 @@ impl Crane {
     }
 
     /// Gravity forces `F(q_U)` of Eq. 126 (right-hand side).
-    pub fn gravity_forces(&self, q_u: &Vector2<f64>) -> Vector4<f64> {
+    pub(crate) fn gravity_forces(&self, q_u: &Vector2<f64>) -> Vector4<f64> {
         self.gravity_forces_sc([q_u[0].sin_cos(), q_u[1].sin_cos()])
     }
 
     /// [`Crane::gravity_forces`] from the sines and cosines of the swing angles.
-    pub fn gravity_forces_sc(&self, sc: [(f64, f64); 2]) -> Vector4<f64> {
+    pub(crate) fn gravity_forces_sc(&self, sc: [(f64, f64); 2]) -> Vector4<f64> {
         let (m, h, g) = (self.load_mass, self.cable_length, self.gravity);
         let [(sx, cx), (sy, cy)] = sc;
         Vector4::new(0.0, 0.0, -m * h * g * sx * cy, -m * h * g * cx * sy)
     }
 
     /// Platform forces of Eq. 153 (`B_A = I`): the actuated rows of Eq. 143 solved for `u`.
-    pub fn platform_forces(
+    pub(crate) fn platform_forces(
         &self,
         platform: &Platform,
         q_u: &Vector2<f64>,

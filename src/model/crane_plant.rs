@@ -153,7 +153,7 @@ impl Plant for CranePlant {
     }
     /// Eqs. 113-116 for the crane, whose output is `y = q_A + g(q_U)` (Eq. 145) and `B_A = I`:
     /// `q_A = y - g(q_U)`, `q_A' = y' - J_g q_U'`, `q_A'' = y'' - J_g q_U'' - gamma_g` (Eq. 147),
-    /// `u = M_A q'' + b_A` (Eq. 153), from one [`small_sin_cos`] per swing angle.
+    /// `u = M_A q'' + b_A` (Eq. 153), from one `small_sin_cos` per swing angle.
     #[allow(clippy::type_complexity)]
     fn invert4(&self, y: &[[f64; 2]; 3], qu: &[[f64; 2]; 3]) -> Option<([[f64; 2]; 3], [f64; 2])> {
         let (crane, platform) = (&self.crane, &self.platform);
@@ -191,7 +191,7 @@ impl Plant for CranePlant {
     /// Eq. 126 solved for the accelerations in closed form, for the verification's hot path:
     /// the swing rows eliminated (`M_UU` is diagonal), then the platform's 2 x 2 Schur complement
     /// `M_AA - M_AU M_UU^{-1} M_UA` solved by Cramer's rule; the terms from one sine and cosine
-    /// per swing angle ([`small_sin_cos`]: within one ulp of the standard library's). A cable at
+    /// per swing angle (`small_sin_cos`: within one ulp of the standard library's). A cable at
     /// `theta_y = 90 deg` (`M` singular) gives non-finite values.
     fn acceleration(&self, z: &[f64], zd: &[f64], u: &[f64], zdd: &mut [f64]) -> bool {
         let (crane, platform) = (&self.crane, &self.platform);
@@ -224,7 +224,7 @@ impl Plant for CranePlant {
         out[(0, 0)] = 1.0;
         out[(1, 1)] = 1.0;
     }
-    /// The load position (Eq. 142) from one [`small_sin_cos`] per swing angle (the verification
+    /// The load position (Eq. 142) from one `small_sin_cos` per swing angle (the verification
     /// measures it at every step).
     fn output(&self, z: &DVector<f64>, out: &mut DVector<f64>) {
         let h = self.crane.cable_length;

@@ -62,7 +62,7 @@ impl Default for FlexibleArm {
 impl FlexibleArm {
     /// Checks the parameters: lengths, masses, inertias, stiffness and `v_c` positive; damping,
     /// gravity and friction non-negative.
-    pub fn validate(&self) -> Result<(), ModelError> {
+    pub(crate) fn validate(&self) -> Result<(), ModelError> {
         let positive = [
             ("link1_length", self.link1_length),
             ("link2_length", self.link2_length),

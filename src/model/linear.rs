@@ -27,7 +27,10 @@ impl LinearPlant {
     }
 
     /// A plant from a validated system and its output matrix.
-    pub fn from_system(system: SecondOrder, output: DMatrix<f64>) -> Result<Self, ModelError> {
+    pub(crate) fn from_system(
+        system: SecondOrder,
+        output: DMatrix<f64>,
+    ) -> Result<Self, ModelError> {
         let (n, m) = (system.dofs(), system.inputs());
         if m == 0 || m >= n {
             return Err(ModelError::NotUnderactuated { inputs: m, dofs: n });

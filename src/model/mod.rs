@@ -216,7 +216,7 @@ pub struct Linearization {
 }
 
 /// Linearise `plant` about `z = 0` (exact for linear plants, central differences otherwise).
-pub fn linearize(plant: &dyn Plant) -> Linearization {
+pub(crate) fn linearize(plant: &dyn Plant) -> Linearization {
     if let Some(lin) = plant.as_linear() {
         return Linearization {
             mass: lin.mass().clone(),
@@ -322,7 +322,7 @@ pub(crate) mod testing {
 
     /// The unforced plant's state derivative `[z'; -M^{-1} b]` for `x = [z; z']`, by the generic
     /// solve (the reference of the energy tests).
-    pub fn free_motion(plant: &dyn Plant, x: &DVector<f64>) -> DVector<f64> {
+    pub(crate) fn free_motion(plant: &dyn Plant, x: &DVector<f64>) -> DVector<f64> {
         let n = plant.dofs();
         let z: DVector<f64> = x.rows(0, n).into();
         let zd: DVector<f64> = x.rows(n, n).into();
@@ -335,7 +335,7 @@ pub(crate) mod testing {
     }
 
     /// `H` and `H' z'` agree with central differences of `h` along a random-ish state.
-    pub fn check_output_derivatives(plant: &dyn Plant, z: &DVector<f64>, zd: &DVector<f64>) {
+    pub(crate) fn check_output_derivatives(plant: &dyn Plant, z: &DVector<f64>, zd: &DVector<f64>) {
         let n = plant.dofs();
         let m = plant.inputs();
         let mut hj = DMatrix::zeros(m, n);
@@ -375,7 +375,7 @@ pub(crate) mod testing {
     }
 
     /// The closed-form inverse output map reproduces `y`.
-    pub fn check_inverse_output(plant: &dyn Plant, z: &DVector<f64>) {
+    pub(crate) fn check_inverse_output(plant: &dyn Plant, z: &DVector<f64>) {
         let m = plant.inputs();
         let mut y = DVector::zeros(m);
         plant.output(z, &mut y);

@@ -83,7 +83,7 @@ impl SecondOrder {
 
     /// The first-order form `x' = A x + E u` of the state `x = [q; q']`:
     /// `A = [0 I; -M^-1 K  -M^-1 C]`, `E = [0; M^-1 B]` (by the Cholesky factor of `M`).
-    pub fn first_order(&self) -> (DMatrix<f64>, DMatrix<f64>) {
+    pub(crate) fn first_order(&self) -> (DMatrix<f64>, DMatrix<f64>) {
         let n = self.dofs();
         let m = self.inputs();
         let mut a = DMatrix::zeros(2 * n, 2 * n);
@@ -116,7 +116,7 @@ impl SecondOrder {
     /// A copy with `M`, `C` and `K` perturbed entry by entry, symmetrically (one call of `factor`
     /// for `(i, j)` and `(j, i)`, nonzero entries only), `B` kept. If the perturbed mass matrix
     /// is not positive definite, the nominal one is kept.
-    pub fn perturbed(&self, factor: &mut dyn FnMut() -> f64) -> SecondOrder {
+    pub(crate) fn perturbed(&self, factor: &mut dyn FnMut() -> f64) -> SecondOrder {
         let mut p = self.clone();
         for a in [&mut p.mass, &mut p.damping, &mut p.stiffness] {
             let n = a.nrows();

@@ -122,7 +122,7 @@ impl TwoLinkArm {
     /// Checks the parameters: finite; lengths, link masses, inertias and stiffness positive; the
     /// other masses, gravity and the diagonal damping non-negative; the mass matrix positive
     /// definite in every configuration (`J2 (J_m + J_d + J1 + ...) > a^2`).
-    pub fn validate(&self) -> Result<(), ModelError> {
+    pub(crate) fn validate(&self) -> Result<(), ModelError> {
         let all = self.parameters();
         let only = |names: &[&str]| -> Vec<(&'static str, f64)> {
             all.iter()

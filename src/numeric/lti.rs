@@ -83,18 +83,8 @@ impl LtiRk4 {
         }
     }
 
-    /// Size of the state.
-    pub fn states(&self) -> usize {
-        self.nx
-    }
-
-    /// Size of the input.
-    pub fn inputs(&self) -> usize {
-        self.nw
-    }
-
     /// `P`, the state-transition matrix of one step.
-    pub fn transition(&self) -> DMatrixView<'_, f64> {
+    pub(crate) fn transition(&self) -> DMatrixView<'_, f64> {
         self.coefficients.view((0, 0), (self.nx, self.nx))
     }
 
@@ -102,7 +92,7 @@ impl LtiRk4 {
     ///
     /// # Panics
     /// If `stage > 2`.
-    pub fn input_gain(&self, stage: usize) -> DMatrixView<'_, f64> {
+    pub(crate) fn input_gain(&self, stage: usize) -> DMatrixView<'_, f64> {
         assert!(stage <= 2, "RK4 samples the input at three instants");
         self.coefficients
             .view((0, self.nx + stage * self.nw), (self.nx, self.nw))
@@ -110,7 +100,7 @@ impl LtiRk4 {
 
     /// The input buffers `(w(t_k), w(t_k + h/2), w(t_k + h))` of the next [`LtiRk4::step`]; they
     /// keep their values between steps.
-    pub fn inputs_mut(&mut self) -> (&mut [f64], &mut [f64], &mut [f64]) {
+    pub(crate) fn inputs_mut(&mut self) -> (&mut [f64], &mut [f64], &mut [f64]) {
         let (_, w) = self.operand.split_at_mut(self.nx);
         let (w0, rest) = w.split_at_mut(self.nw);
         let (wh, w1) = rest.split_at_mut(self.nw);
@@ -118,7 +108,7 @@ impl LtiRk4 {
     }
 
     /// Copy `w(t_k + h)` of the step just taken into `w(t_k)` of the next one.
-    pub fn shift_inputs(&mut self) {
+    pub(crate) fn shift_inputs(&mut self) {
         let start = self.nx + 2 * self.nw;
         self.operand.copy_within(start..start + self.nw, self.nx);
     }
@@ -166,6 +156,12 @@ pub struct LtiRk4Block {
 }
 
 impl LtiRk4Block {
+    /// Steps per block.
+    #[cfg(test)]
+    pub(crate) fn steps(&self) -> usize {
+        self.s
+    }
+
     /// `s` steps of `step` (`s >= 1`) with the output matrix `c` (`ny x nx`).
     ///
     /// # Panics
@@ -204,13 +200,8 @@ impl LtiRk4Block {
         }
     }
 
-    /// Steps per block.
-    pub fn steps(&self) -> usize {
-        self.s
-    }
-
     /// The input at the `2 s + 1` half steps `t_k + l h / 2`, `l = 0..=2s` (`nw` values each).
-    pub fn inputs_mut(&mut self) -> &mut [f64] {
+    pub(crate) fn inputs_mut(&mut self) -> &mut [f64] {
         &mut self.operand[self.nx..]
     }
 

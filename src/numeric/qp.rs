@@ -11,18 +11,18 @@
 //!
 //! - [`QpProblem`]: the data `H, g, A, l, u` in dense `nalgebra` storage;
 //!   [`QpProblem::new`] allocates an unconstrained problem of a given size to fill in place,
-//!   [`QpProblem::validate`] checks shapes, finiteness and `l ≤ u`,
+//!   `QpProblem::validate` checks shapes, finiteness and `l ≤ u`,
 //!   [`QpProblem::kkt_residual`] measures how far a primal-dual pair is from optimal.
-//! - [`QpSolution`]: primal `x`, multipliers `y` (one per row, `y_i > 0` when the upper bound is
+//! - `QpSolution`: primal `x`, multipliers `y` (one per row, `y_i > 0` when the upper bound is
 //!   active, `y_i < 0` when the lower one is, so that `H x + g + Aᵀ y = 0`), the active set
 //!   ([`Active`]: row and [`Side`]), iterations, KKT residual and objective.
-//! - [`ActiveSetSolver`]: the Goldfarb–Idnani dual active-set method for these small dense QPs,
-//!   warm-startable from the previous step's active set ([`ActiveSetSolver::solve`] takes it as a
+//! - `ActiveSetSolver`: the Goldfarb–Idnani dual active-set method for these small dense QPs,
+//!   warm-startable from the previous step's active set (`ActiveSetSolver::solve` takes it as a
 //!   slice of [`Active`]); every buffer is allocated once, so a control step does not allocate.
-//! - [`ClarabelQp`]: the same problem solved by the interior-point solver Clarabel; the solver
+//! - `ClarabelQp`: the same problem solved by the interior-point solver Clarabel; the solver
 //!   object is kept and its data updated in place while the problem's structure (sizes and which
 //!   bounds are finite) stays the same.
-//! - [`QpSolver`]: either of the two behind one `solve` call; [`QpMethod`] names them.
+//! - `QpSolver`: either of the two behind one `solve` call; [`QpMethod`] names them.
 //! - [`QpError`]: bad data (`Shape`, `NotFinite`, `NotConvex`), `Infeasible` (with the row and
 //!   side that could not be satisfied when the active-set method finds it), `MaxIterations`,
 //!   `Numerical` (Clarabel gave up).
@@ -154,7 +154,7 @@ impl QpProblem {
     }
 
     /// Check sizes and finiteness, and that `l ≤ u` (an inverted row is [`QpError::Infeasible`]).
-    pub fn validate(&self) -> Result<(), QpError> {
+    pub(crate) fn validate(&self) -> Result<(), QpError> {
         let n = self.g.len();
         let m = self.a.nrows();
         let shape = |name, what, expected, got| {
@@ -239,7 +239,7 @@ impl QpProblem {
 /// The result of a solve. Solvers own one and hand out a reference, so that repeated solves do
 /// not allocate.
 #[derive(Debug, Clone, PartialEq, Default)]
-pub struct QpSolution {
+pub(crate) struct QpSolution {
     /// Minimiser (`n`).
     pub x: DVector<f64>,
     /// Multipliers (`m`): `H x + g + Aᵀ y = 0`, `y_i ≥ 0` at an upper bound, `≤ 0` at a lower.
@@ -313,7 +313,7 @@ impl QpSolution {
 
 /// Tolerances and limits of [`ActiveSetSolver`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ActiveSetSettings {
+pub(crate) struct ActiveSetSettings {
     /// Iteration limit (additions plus drops).
     pub max_iterations: usize,
     /// A row counts as violated when it is off its bound by more than this, relative to
@@ -332,7 +332,7 @@ impl Default for ActiveSetSettings {
 
 /// Goldfarb–Idnani dual active-set solver with preallocated workspace (see the module docs).
 #[derive(Debug, Clone, Default)]
-pub struct ActiveSetSolver {
+pub(crate) struct ActiveSetSolver {
     /// Tolerances and limits.
     pub settings: ActiveSetSettings,
     n: usize,
@@ -437,14 +437,9 @@ impl ActiveSetSolver {
         self.solution.resize(n, m);
     }
 
-    /// The last solution.
-    pub fn solution(&self) -> &QpSolution {
-        &self.solution
-    }
-
     /// When the last solve returned [`QpError::Infeasible`]: the active constraints that, with the
     /// reported one, cannot hold together (empty otherwise).
-    pub fn conflict(&self) -> &[Active] {
+    pub(crate) fn conflict(&self) -> &[Active] {
         &self.conflict
     }
 
@@ -782,7 +777,7 @@ enum RowKind {
 /// The QP solved by Clarabel (interior point), with the solver object kept between solves of
 /// problems of the same structure and constraint sparsity pattern (data updated in place:
 /// `presolve_enable = false`; `A` is passed by its nonzeros only).
-pub struct ClarabelQp {
+pub(crate) struct ClarabelQp {
     settings: DefaultSettings<f64>,
     structure: Vec<RowKind>,
     n: usize,
@@ -846,11 +841,6 @@ impl ClarabelQp {
             solution: QpSolution::default(),
             scratch: Vec::new(),
         }
-    }
-
-    /// The last solution.
-    pub fn solution(&self) -> &QpSolution {
-        &self.solution
     }
 
     /// Solve `p`. Clarabel reports infeasibility without naming a row.
@@ -1030,17 +1020,17 @@ impl ClarabelQp {
 /// Which QP solver a controller uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum QpMethod {
-    /// [`ActiveSetSolver`] (the default: exact, warm-started, allocation-free).
+    /// `ActiveSetSolver` (the default: exact, warm-started, allocation-free).
     #[default]
     ActiveSet,
-    /// [`ClarabelQp`].
+    /// `ClarabelQp`.
     Clarabel,
 }
 
 /// Either solver behind one call (the active-set workspace is inline: it is the hot path).
 #[derive(Debug)]
 #[allow(clippy::large_enum_variant)]
-pub enum QpSolver {
+pub(crate) enum QpSolver {
     /// The dual active-set method.
     ActiveSet(ActiveSetSolver),
     /// Clarabel.
@@ -1056,16 +1046,8 @@ impl QpSolver {
         }
     }
 
-    /// Which method this is.
-    pub fn method(&self) -> QpMethod {
-        match self {
-            QpSolver::ActiveSet(_) => QpMethod::ActiveSet,
-            QpSolver::Clarabel(_) => QpMethod::Clarabel,
-        }
-    }
-
     /// See [`ActiveSetSolver::conflict`] (always empty for Clarabel).
-    pub fn conflict(&self) -> &[Active] {
+    pub(crate) fn conflict(&self) -> &[Active] {
         match self {
             QpSolver::ActiveSet(s) => s.conflict(),
             QpSolver::Clarabel(_) => &[],

@@ -96,7 +96,7 @@ impl Rk4 {
 
     /// The slope buffer of the first stage: fill it with `f(t, x)` and call [`Rk4::step_with_k1`]
     /// to reuse a derivative that the caller needed anyway.
-    pub fn k1_mut(&mut self) -> &mut DVector<f64> {
+    pub(crate) fn k1_mut(&mut self) -> &mut DVector<f64> {
         &mut self.k1
     }
 
@@ -112,7 +112,13 @@ impl Rk4 {
     }
 
     /// As [`Rk4::step`], with `k1` already holding `f(t, x)`.
-    pub fn step_with_k1<F>(&mut self, f: &mut F, t: f64, x: &mut DVector<f64>, h: f64) -> bool
+    pub(crate) fn step_with_k1<F>(
+        &mut self,
+        f: &mut F,
+        t: f64,
+        x: &mut DVector<f64>,
+        h: f64,
+    ) -> bool
     where
         F: FnMut(f64, &DVector<f64>, &mut DVector<f64>) -> bool,
     {

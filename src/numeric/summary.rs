@@ -9,11 +9,11 @@
 
 /// Fraction bits of the fixed-point sums: a resolution of `2^-64` (about `5.4e-20`) and a range
 /// of `2^62` (about `4.6e18`) for the sum of values and for the sum of squares.
-pub const FRACTION_BITS: i32 = 64;
+pub(crate) const FRACTION_BITS: i32 = 64;
 
 /// Largest magnitude added to the sums; larger (and non-finite) values are counted in
 /// [`Summary::non_finite`] instead, so that 10 million values cannot overflow the sums.
-pub const MAX_VALUE: f64 = 1e6;
+pub(crate) const MAX_VALUE: f64 = 1e6;
 
 /// Why two summaries cannot merge, or a value cannot be added.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -58,7 +58,7 @@ impl LogHistogram {
     }
 
     /// The edges, `bins + 1` of them.
-    pub fn edges(&self) -> Vec<f64> {
+    pub(crate) fn edges(&self) -> Vec<f64> {
         let n = self.counts.len();
         let ratio = (self.high / self.low).ln();
         (0..=n)
@@ -106,7 +106,7 @@ impl LogHistogram {
 pub struct Summary {
     /// Values added (finite ones; non-finite values are counted apart).
     pub count: u64,
-    /// Values not finite or beyond [`MAX_VALUE`] (a diverged run), not in the sums.
+    /// Values not finite or beyond `MAX_VALUE` (a diverged run), not in the sums.
     pub non_finite: u64,
     /// Sum of the values, in units of `2^-FRACTION_BITS`.
     pub sum_fixed: i128,
@@ -214,7 +214,7 @@ impl Summary {
     }
 
     /// Population standard deviation (NaN when empty).
-    pub fn std_dev(&self) -> f64 {
+    pub(crate) fn std_dev(&self) -> f64 {
         if self.count == 0 {
             return f64::NAN;
         }

@@ -14,7 +14,7 @@
 //! standard library's.
 
 /// Largest `|x|` served by the polynomials (rad); beyond it, `f64::sin_cos`.
-pub const SMALL_ANGLE: f64 = 0.75;
+pub(crate) const SMALL_ANGLE: f64 = 0.75;
 
 /// `2^-27`: below it `x^3 / 6` and `x^2 / 2` are under half an ulp of `x` and of 1.
 const TINY: f64 = 7.450_580_596_923_828e-9;
@@ -35,7 +35,7 @@ const C6: f64 = f64::from_bits(0xbda8fae9_be8838d4); // -1.13596475577881948265e
 
 /// `(sin x, cos x)`, each within one ulp of the correctly rounded value.
 #[inline]
-pub fn small_sin_cos(x: f64) -> (f64, f64) {
+pub(crate) fn small_sin_cos(x: f64) -> (f64, f64) {
     // NaN takes the polynomial path and gives NaN, as `f64::sin_cos`.
     if x.abs() > SMALL_ANGLE {
         return x.sin_cos();

@@ -47,9 +47,9 @@ mod simulate;
 mod spectrum;
 
 pub use design::{
-    analyze, design, Analysis, AnalysisSettings, Design, DesignSettings, DesignStatus,
-    NotMetReason, DEFAULT_FREQUENCY_FACTOR, DEFAULT_FREQUENCY_POINTS,
+    analyze, design, Analysis, AnalysisSettings, Design, DesignSettings, DesignStatus, NotMetReason,
 };
+pub(crate) use design::{DEFAULT_FREQUENCY_FACTOR, DEFAULT_FREQUENCY_POINTS};
 pub use model::{ModalSystem, ReceptancePlant, SecondOrderSystem, StateSpace};
 pub use nyquist::{FrequencyGrid, NyquistCurve};
 pub use placement::ReceptancePlacement;
@@ -104,7 +104,7 @@ impl Gains {
     }
 
     /// The stacked `k = [f; g]` of Eq. 57.
-    pub fn stacked(&self) -> nalgebra::DVector<f64> {
+    pub(crate) fn stacked(&self) -> nalgebra::DVector<f64> {
         let n = self.velocity.len();
         let mut k = nalgebra::DVector::zeros(2 * n);
         k.rows_mut(0, n).copy_from(&self.velocity);
@@ -276,7 +276,7 @@ pub enum ReceptanceError {
     #[error("the eigenvalues of the plant's first-order form could not be computed (the QR iteration did not converge)")]
     EigenvaluesFailed,
     /// A delay so long against the plant's frequencies that the delayed loop's phase turns more
-    /// than [`MAX_DELAY_PHASE`] over them: the Nyquist curve cannot be traced nor the spectrum
+    /// than `MAX_DELAY_PHASE` over them: the Nyquist curve cannot be traced nor the spectrum
     /// resolved, and the method says nothing useful.
     #[error("a {which} delay of {value} s against frequencies up to {frequency} rad/s turns the loop's phase by {phase:.3e} rad, more than {MAX_DELAY_PHASE:e}: the receptance method is meaningless at that scale (at most {max:.4e} s here; check the units)")]
     DelayTooLong {
@@ -291,7 +291,7 @@ pub enum ReceptanceError {
         /// The longest delay accepted here (s).
         max: f64,
     },
-    /// The plant's modes are faster than [`MAX_FREQUENCY`].
+    /// The plant's modes are faster than `MAX_FREQUENCY`.
     #[error("the plant has modes at {frequency:.4e} rad/s, above {MAX_FREQUENCY:e} rad/s: outside the scale the receptance method is computed at (check the units)")]
     FrequencyOutOfScale {
         /// The largest open-loop pole modulus (rad/s).
@@ -315,14 +315,14 @@ pub enum ReceptanceError {
 }
 
 /// Largest phase (rad) a delay may add over the problem's frequencies: `tau * w_max`.
-pub const MAX_DELAY_PHASE: f64 = 1e4;
+pub(crate) const MAX_DELAY_PHASE: f64 = 1e4;
 /// Largest open-loop pole modulus (rad/s) the method is computed for.
-pub const MAX_FREQUENCY: f64 = 1e6;
+pub(crate) const MAX_FREQUENCY: f64 = 1e6;
 
 impl Delays {
     /// Refuse delays whose phase `tau * frequency` over the problem's largest frequency exceeds
     /// [`MAX_DELAY_PHASE`] (before any work: such a problem cannot be traced nor meaningful).
-    pub fn check_scale(&self, frequency: f64) -> Result<(), ReceptanceError> {
+    pub(crate) fn check_scale(&self, frequency: f64) -> Result<(), ReceptanceError> {
         let frequency = if frequency.is_finite() && frequency > 0.0 {
             frequency
         } else {
@@ -348,7 +348,7 @@ impl Delays {
 }
 
 /// Refuse plants whose modes are faster than [`MAX_FREQUENCY`] (or not finite).
-pub fn check_frequency_scale(plant: &ReceptancePlant) -> Result<(), ReceptanceError> {
+pub(crate) fn check_frequency_scale(plant: &ReceptancePlant) -> Result<(), ReceptanceError> {
     let frequency = plant.frequency_scale();
     if !(frequency.is_finite() && frequency <= MAX_FREQUENCY) {
         return Err(ReceptanceError::FrequencyOutOfScale { frequency });

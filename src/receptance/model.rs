@@ -370,12 +370,12 @@ impl ReceptancePlant {
     }
 
     /// Number of open-loop poles in the right half-plane (P of the Nyquist criterion).
-    pub fn unstable_open_loop_poles(&self) -> usize {
+    pub(crate) fn unstable_open_loop_poles(&self) -> usize {
         self.poles.iter().filter(|p| p.re > 0.0).count()
     }
 
     /// The first-order realisation.
-    pub fn state_space(&self) -> &StateSpace {
+    pub(crate) fn state_space(&self) -> &StateSpace {
         &self.state_space
     }
 
@@ -396,7 +396,7 @@ impl ReceptancePlant {
     }
 
     /// The largest modulus of the open-loop poles: a frequency scale of the plant (rad/s).
-    pub fn frequency_scale(&self) -> f64 {
+    pub(crate) fn frequency_scale(&self) -> f64 {
         self.poles.iter().map(|p| p.norm()).fold(0.0, f64::max)
     }
 }

@@ -36,7 +36,7 @@ pub struct FrequencyGrid {
 
 impl FrequencyGrid {
     /// Checks `0 <= min < max` and `16 <= points <= 200000`.
-    pub fn validate(&self) -> Result<(), ReceptanceError> {
+    pub(crate) fn validate(&self) -> Result<(), ReceptanceError> {
         if !(self.min_frequency.is_finite() && self.min_frequency >= 0.0) {
             return Err(ReceptanceError::Setting {
                 setting: "min_frequency",
@@ -59,7 +59,7 @@ impl FrequencyGrid {
     }
 
     /// The sample frequencies, increasing.
-    pub fn frequencies(&self) -> Vec<f64> {
+    pub(crate) fn frequencies(&self) -> Vec<f64> {
         let (mut out, lo, n) = if self.min_frequency == 0.0 {
             (vec![0.0], 1e-4 * self.max_frequency, self.points - 1)
         } else {
@@ -246,7 +246,7 @@ impl WindingCounter {
 
     /// Appends the samples `z_i = re_i + j im_i` (`1 + L`), in order.
     #[inline]
-    pub fn push_block(&mut self, re: &[f64], im: &[f64]) {
+    pub(crate) fn push_block(&mut self, re: &[f64], im: &[f64]) {
         let n = re.len().min(im.len());
         if n == 0 {
             return;
@@ -284,7 +284,7 @@ impl WindingCounter {
     }
 
     /// The phase change so far in half turns (`2 x` `winding_turns`).
-    pub fn half_turns(&self) -> f64 {
+    pub(crate) fn half_turns(&self) -> f64 {
         if self.samples < 2 {
             return 0.0;
         }
@@ -292,7 +292,7 @@ impl WindingCounter {
     }
 
     /// Whether a chord passed 0 closer than [`CHORD_GUARD`] times its length.
-    pub fn ambiguous(&self) -> bool {
+    pub(crate) fn ambiguous(&self) -> bool {
         self.ambiguous
     }
 }
@@ -370,7 +370,7 @@ pub(crate) fn max_sensitivity(
 /// Every evaluation checks `cancel`; past [`MAX_EVALUATIONS`] evaluations (a curve that turns
 /// too fast to trace) the answer is [`ReceptanceError::NyquistUnresolved`], and a non-finite
 /// value of the loop gain is [`ReceptanceError::ReceptanceNotFinite`].
-pub fn encirclements(
+pub(crate) fn encirclements(
     plant: &ReceptancePlant,
     gains: &Gains,
     delays: Delays,
@@ -420,7 +420,7 @@ pub fn encirclements(
 }
 
 /// Most loop-gain evaluations [`encirclements`] spends (the thesis's cases need a few thousand).
-pub const MAX_EVALUATIONS: usize = 2_000_000;
+pub(crate) const MAX_EVALUATIONS: usize = 2_000_000;
 
 /// The phase change of `1 + L` from `wa` to `wb`, bisected until each step turns by less than
 /// `pi / 8` (at most 30 levels deep; every evaluation goes through `lg`, which checks the

@@ -178,7 +178,7 @@ impl ReceptancePlacement {
     }
 
     /// `k0` as gains.
-    pub fn k0_gains(&self) -> Gains {
+    pub(crate) fn k0_gains(&self) -> Gains {
         Gains::from_stacked(&self.k0)
     }
 

@@ -81,7 +81,7 @@ impl Default for SearchSettings {
 
 impl SearchSettings {
     /// Checks the ranges.
-    pub fn validate(&self) -> Result<(), ReceptanceError> {
+    pub(crate) fn validate(&self) -> Result<(), ReceptanceError> {
         if self.population != 0 && !(4..=2000).contains(&self.population) {
             return Err(ReceptanceError::Setting {
                 setting: "population",

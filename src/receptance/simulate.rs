@@ -39,7 +39,7 @@ impl Default for ImpulseSettings {
 
 impl ImpulseSettings {
     /// Checks positivity and finiteness.
-    pub fn validate(&self) -> Result<(), ReceptanceError> {
+    pub(crate) fn validate(&self) -> Result<(), ReceptanceError> {
         for (setting, v) in [("duration", self.duration), ("step", self.step)] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(ReceptanceError::Setting {

@@ -70,13 +70,13 @@ impl Default for SpectrumSettings {
 /// eigenvalue problem of this size (Hessenberg reduction and QR iteration, which do not check a
 /// deadline) takes about a second; 20 coordinates at the default degree 40 would be 1640 states
 /// and half a minute, so the degree must come down for large plants.
-pub const MAX_GENERATOR_STATES: usize = 1000;
+pub(crate) const MAX_GENERATOR_STATES: usize = 1000;
 
 impl SpectrumSettings {
     /// The collocation matrix for a plant of `states` first-order states must stay within
     /// `MAX_GENERATOR_STATES` (its eigenvalues are computed in one piece, before any deadline
     /// check could stop them).
-    pub fn check_size(&self, states: usize) -> Result<(), ReceptanceError> {
+    pub(crate) fn check_size(&self, states: usize) -> Result<(), ReceptanceError> {
         let size = states.saturating_mul(self.collocation_degree + 1);
         if size > MAX_GENERATOR_STATES {
             return Err(ReceptanceError::Setting {
@@ -91,7 +91,7 @@ impl SpectrumSettings {
     }
 
     /// Checks the ranges: `2 <= collocation_degree <= 200`, `1 <= max_roots <= 200`.
-    pub fn validate(&self) -> Result<(), ReceptanceError> {
+    pub(crate) fn validate(&self) -> Result<(), ReceptanceError> {
         if !(2..=200).contains(&self.collocation_degree) {
             return Err(ReceptanceError::Setting {
                 setting: "collocation_degree",
@@ -149,17 +149,17 @@ impl DelayEquation {
     }
 
     /// State dimension d.
-    pub fn dim(&self) -> usize {
+    pub(crate) fn dim(&self) -> usize {
         self.a0.nrows()
     }
 
     /// The largest delay (0 without delay).
-    pub fn max_delay(&self) -> f64 {
+    pub(crate) fn max_delay(&self) -> f64 {
         self.terms.iter().map(|(t, _)| *t).fold(0.0, f64::max)
     }
 
     /// `Delta(s) = s I - A0 - sum_j A_j e^{-s tau_j}` and its derivative `I + sum_j tau_j A_j e^{-s tau_j}`.
-    pub fn characteristic_matrix(&self, s: C64) -> (DMatrix<C64>, DMatrix<C64>) {
+    pub(crate) fn characteristic_matrix(&self, s: C64) -> (DMatrix<C64>, DMatrix<C64>) {
         let d = self.dim();
         let mut delta = DMatrix::from_fn(d, d, |i, j| {
             C64::new(-self.a0[(i, j)], 0.0) + if i == j { s } else { C64::new(0.0, 0.0) }
@@ -199,7 +199,7 @@ impl DelayEquation {
 
     /// The collocation matrix of the infinitesimal generator (size `d (n + 1)`), or `A0 + sum A_j`
     /// without delay.
-    pub fn generator_matrix(&self, degree: usize) -> DMatrix<f64> {
+    pub(crate) fn generator_matrix(&self, degree: usize) -> DMatrix<f64> {
         let d = self.dim();
         let tau = self.max_delay();
         if tau == 0.0 {

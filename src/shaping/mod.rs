@@ -12,9 +12,9 @@
 //! - its residual vibration (Singer and Seering 1990, Eq. 3) at frequency `omega` and damping `zeta`,
 //!   relative to a single unit impulse, is
 //!   `V = exp(-zeta omega t_N) sqrt(C^2 + S^2)`, `C = sum A_i exp(zeta omega t_i) cos(omega_d t_i)`,
-//!   `S = sum A_i exp(zeta omega t_i) sin(omega_d t_i)` ([`residual_vibration`]);
+//!   `S = sum A_i exp(zeta omega t_i) sin(omega_d t_i)` (`residual_vibration`);
 //! - the shaped reference is `sum A_i y(t - t_i)`, exact in position, velocity and acceleration
-//!   ([`ShapedReference`]); the crane benchmark sends it to the platform, per axis.
+//!   (`ShapedReference`); the crane benchmark sends it to the platform, per axis.
 //!
 //! Shapers ([`ShaperKind`], designed by [`Shaper::design`]):
 //!
@@ -39,15 +39,15 @@
 //! linearised pendulum).
 //!
 //! The EI family trades a small residual vibration at the design frequency for a much wider band of
-//! frequencies with vibration below a tolerance `V` ([`DEFAULT_TOLERANCE`] = 5 %). With damping,
+//! frequencies with vibration below a tolerance `V` (`DEFAULT_TOLERANCE` = 5 %). With damping,
 //! their impulses come from curve fits published by Singhose et al.; the fits hold only over a
 //! damping range, and the hump fits only for `V` = 5 %, so a design outside them is rejected
 //! ([`ShapingError`]) rather than extrapolated. At zero damping and `V` = 5 % the fits are used as
 //! Klipper uses them (within 1e-3 of the exact undamped shapers); at zero damping and another `V`
 //! the exact undamped closed forms are used.
 //!
-//! Multi-mode shaping convolves one shaper per mode ([`Shaper::convolve`]); the residual vibration
-//! of the product at each mode is the product of the factors' ([`MAX_MODES`] modes at most).
+//! Multi-mode shaping convolves one shaper per mode (`Shaper::convolve`); the residual vibration
+//! of the product at each mode is the product of the factors' (`MAX_MODES` modes at most).
 
 mod crane;
 #[cfg(test)]
@@ -57,14 +57,13 @@ mod sensitivity;
 mod shaped;
 mod shaper;
 
-pub use crane::shaped_plan;
-pub use sampling::sampling_warnings;
-pub use sensitivity::{residual_vibration, sensitivity_curve, SensitivityCurve};
-pub use shaped::ShapedReference;
-pub use shaper::{
-    Impulse, Mode, Shaper, ShaperKind, DEFAULT_TOLERANCE, KLIPPER_DAMPING_RATIO, MAX_MODES,
-    MAX_TOLERANCE,
-};
+pub(crate) use crane::shaped_plan;
+pub(crate) use sampling::sampling_warnings;
+pub(crate) use sensitivity::residual_vibration;
+pub use sensitivity::{sensitivity_curve, SensitivityCurve};
+pub(crate) use shaped::ShapedReference;
+pub use shaper::{Impulse, Mode, Shaper, ShaperKind, KLIPPER_DAMPING_RATIO, MAX_TOLERANCE};
+pub(crate) use shaper::{DEFAULT_TOLERANCE, MAX_MODES};
 
 /// Why a shaper cannot be designed or applied. Every variant says which value is wrong and why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -136,7 +135,12 @@ pub(crate) mod testkit {
     ///
     /// The input is piecewise constant between impulses, so each segment is integrated with steps
     /// that land exactly on the impulse times.
-    pub fn simulated_residual(shaper: &Shaper, w: f64, zeta: f64, steps_per_period: usize) -> f64 {
+    pub(crate) fn simulated_residual(
+        shaper: &Shaper,
+        w: f64,
+        zeta: f64,
+        steps_per_period: usize,
+    ) -> f64 {
         let t_end = shaper.duration() + 2.0 * std::f64::consts::PI / w;
         let steps: Vec<(f64, f64)> = shaper
             .impulses()

@@ -36,7 +36,7 @@ pub struct SensitivityCurve {
     pub vibration_percent: Vec<f64>,
 }
 
-/// Sample [`residual_vibration`] at `points` frequencies `ratio * reference_frequency`, ratio
+/// Sample `residual_vibration` at `points` frequencies `ratio * reference_frequency`, ratio
 /// evenly spaced over `[ratio_min, ratio_max]` (`points >= 2`, `0 < ratio_min < ratio_max`).
 pub fn sensitivity_curve(
     shaper: &Shaper,

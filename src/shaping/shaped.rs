@@ -30,11 +30,6 @@ impl<R: Reference + ?Sized> ShapedReference<R> {
         &self.inner
     }
 
-    /// The shaper.
-    pub fn shaper(&self) -> &Shaper {
-        &self.shaper
-    }
-
     fn accumulate(&self, t: f64, out: &mut [Kinematics], buf: &mut [Kinematics]) {
         out.fill(Kinematics::default());
         for imp in self.shaper.impulses() {

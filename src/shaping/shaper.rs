@@ -42,12 +42,12 @@ impl Mode {
     }
 
     /// Damped natural frequency `omega_d = omega_n sqrt(1 - zeta^2)`, rad/s.
-    pub fn damped_frequency(&self) -> f64 {
+    pub(crate) fn damped_frequency(&self) -> f64 {
         self.natural_frequency * (1.0 - self.damping_ratio * self.damping_ratio).sqrt()
     }
 
     /// Damped period `T_d = 2 pi / omega_d`, s.
-    pub fn damped_period(&self) -> f64 {
+    pub(crate) fn damped_period(&self) -> f64 {
         2.0 * PI / self.damped_frequency()
     }
 }
@@ -77,7 +77,7 @@ pub enum ShaperKind {
 
 impl ShaperKind {
     /// Every kind, in the order of the wire enum.
-    pub const ALL: [ShaperKind; 8] = [
+    pub(crate) const ALL: [ShaperKind; 8] = [
         ShaperKind::Zv,
         ShaperKind::Zvd,
         ShaperKind::Mzv,
@@ -103,7 +103,7 @@ impl ShaperKind {
     }
 
     /// Other names accepted for the kind (`ei2`, `ei3`: tiptrack's names before Klipper's).
-    pub fn aliases(self) -> &'static [&'static str] {
+    pub(crate) fn aliases(self) -> &'static [&'static str] {
         match self {
             ShaperKind::Ei2 => &["ei2"],
             ShaperKind::Ei3 => &["ei3"],
@@ -112,7 +112,7 @@ impl ShaperKind {
     }
 
     /// Whether the design uses a vibration tolerance.
-    pub fn uses_tolerance(self) -> bool {
+    pub(crate) fn uses_tolerance(self) -> bool {
         matches!(self, ShaperKind::Ei | ShaperKind::Ei2 | ShaperKind::Ei3)
     }
 
@@ -120,7 +120,7 @@ impl ShaperKind {
     /// for any underdamped mode (`max` = 1 is exclusive); the EI family's fits hold over Klipper's
     /// ranges (`max_damping_ratio` in its `shaper_defs.py`): 0.4 for EI, 0.3 for 2-hump EI, 0.2
     /// for 3-hump EI, where the fit exceeds its tolerance inside the band above (checked in the tests).
-    pub fn damping_range(self) -> (f64, f64) {
+    pub(crate) fn damping_range(self) -> (f64, f64) {
         match self {
             ShaperKind::Unshaped
             | ShaperKind::Zv
@@ -203,7 +203,7 @@ impl Shaper {
     /// (a fraction; ignored by the other kinds).
     ///
     /// Returns an error if the frequency is not positive, the damping ratio is outside
-    /// [`ShaperKind::damping_range`], or the tolerance is outside `(0, MAX_TOLERANCE]`.
+    /// `ShaperKind::damping_range`, or the tolerance is outside `(0, MAX_TOLERANCE]`.
     pub fn design(kind: ShaperKind, mode: Mode, tolerance: f64) -> Result<Self, ShapingError> {
         let w = mode.natural_frequency;
         if !(w.is_finite() && w > 0.0) {
@@ -316,7 +316,7 @@ impl Shaper {
     }
 
     /// Convolve shapers, one per mode: the result cancels every mode its factors cancel.
-    pub fn convolve(&self, other: &Shaper) -> Shaper {
+    pub(crate) fn convolve(&self, other: &Shaper) -> Shaper {
         let mut pairs = Vec::with_capacity(self.impulses.len() * other.impulses.len());
         for a in &self.impulses {
             for b in &other.impulses {
@@ -326,7 +326,7 @@ impl Shaper {
         Shaper::normalised(pairs)
     }
 
-    /// One shaper of `kind` per mode, convolved (at most [`MAX_MODES`] modes).
+    /// One shaper of `kind` per mode, convolved (at most `MAX_MODES` modes).
     pub fn design_multi(
         kind: ShaperKind,
         modes: &[Mode],

@@ -146,7 +146,7 @@ pub struct SwingSimulation {
 /// angle, shared with the load position of the same step; the platform spline is evaluated once
 /// per RK4 stage time (the two middle stages share theirs). The arithmetic is the generic code's,
 /// operation for operation, except the sines and cosines: the small-angle polynomials of
-/// [`small_sin_cos`], within one ulp of the standard library's (the metrics of every crane
+/// `small_sin_cos`, within one ulp of the standard library's (the metrics of every crane
 /// example move by less than 1e-9 relative, `tests/crane_metrics.rs`).
 pub fn simulate_swing(
     crane: &Crane,

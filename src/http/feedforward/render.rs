@@ -1,8 +1,9 @@
 //! CSV and SVG of the feedforward family's responses.
 
 use super::wire::{FeedforwardResponse, RobustnessResponse, SeriesUnits};
+use crate::contract::CsvOptions;
 use crate::http::common::ComplexWire;
-use crate::http::csv::{CsvOptions, Quantity, Table};
+use crate::http::csv::{Quantity, Table};
 use crate::plot::{self, Chart, LegendAt, Series, Style};
 
 /// One row per sample (from `t = -pre_actuation` for the noncausal method): time, the forces and
