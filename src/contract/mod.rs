@@ -53,15 +53,11 @@ pub trait Endpoint: 'static {
         Vec::new()
     }
 
-    /// The response as CSV (header row, one row per time sample), where the endpoint has one.
-    fn csv(_response: &Self::Response) -> Option<String> {
+    /// The response as CSV (header row, one row per time sample), where the endpoint has one,
+    /// with the requested conventions (units, columns, precision: an endpoint may ignore them).
+    /// Write it with `http::csv::Table`.
+    fn csv_with(_response: &Self::Response, _options: &CsvOptions) -> Option<String> {
         None
-    }
-
-    /// The response as CSV with the requested conventions (units, columns, precision); the
-    /// default ignores them and calls [`Endpoint::csv`]. Write it with `http::csv::Table`.
-    fn csv_with(response: &Self::Response, _options: &CsvOptions) -> Option<String> {
-        Self::csv(response)
     }
 
     /// What the response's verification says of it (sent as headers with every format, and

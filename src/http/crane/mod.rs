@@ -164,10 +164,6 @@ impl Endpoint for PlanEndpoint {
         plan_response(plan_inputs(&req)?, budget)
     }
 
-    fn csv(r: &PlanResponse) -> Option<String> {
-        Self::csv_with(r, &CsvOptions::default())
-    }
-
     fn csv_with(r: &PlanResponse, options: &CsvOptions) -> Option<String> {
         let columns = columns!(r);
         Some(render::series_csv(columns, options))
@@ -250,10 +246,6 @@ impl Endpoint for ShapeEndpoint {
 
     fn compute(req: ShapeRequest, budget: &Budget) -> Result<ShapeResponse, ApiError> {
         shape_response(shape_inputs(&req)?, req.shaper.kind, budget)
-    }
-
-    fn csv(r: &ShapeResponse) -> Option<String> {
-        Self::csv_with(r, &CsvOptions::default())
     }
 
     fn csv_with(r: &ShapeResponse, options: &CsvOptions) -> Option<String> {
@@ -400,10 +392,6 @@ impl Endpoint for CompareEndpoint {
             load_reference: plan.load_reference,
             methods,
         })
-    }
-
-    fn csv(r: &CompareResponse) -> Option<String> {
-        Self::csv_with(r, &CsvOptions::default())
     }
 
     fn csv_with(r: &CompareResponse, options: &CsvOptions) -> Option<String> {

@@ -6,7 +6,7 @@ mod render;
 pub mod wire;
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::contract::{ApiError, Budget, Endpoint};
+use crate::contract::{ApiError, Budget, CsvOptions, Endpoint};
 use crate::cspr::{simulate, RunResult, Scenario};
 use convert::{cspr_error, formulation_wire, inputs_from_wire, model_wire, MAX_STEPS};
 use wire::{
@@ -182,7 +182,7 @@ impl Endpoint for CsprSimulateEndpoint {
         })
     }
 
-    fn csv(r: &CsprResponse) -> Option<String> {
+    fn csv_with(r: &CsprResponse, _options: &CsvOptions) -> Option<String> {
         Some(render::cspr_csv(r))
     }
 
@@ -227,7 +227,7 @@ mod tests {
         let run = &r.runs[0];
         assert_eq!(run.t.len(), run.position.z.len());
         assert!(run.metrics.worst_bound_violation <= 1e-6);
-        let csv = CsprSimulateEndpoint::csv(&r).unwrap();
+        let csv = CsprSimulateEndpoint::csv_with(&r, &CsvOptions::default()).unwrap();
         assert_eq!(csv.lines().count(), run.t.len() + 1);
         assert!(CsprSimulateEndpoint::svg(&r).unwrap().starts_with("<svg"));
     }

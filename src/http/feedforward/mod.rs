@@ -438,10 +438,6 @@ impl Endpoint for FeedforwardEndpoint {
         Ok(r)
     }
 
-    fn csv(r: &FeedforwardResponse) -> Option<String> {
-        Self::csv_with(r, &CsvOptions::default())
-    }
-
     fn csv_with(r: &FeedforwardResponse, options: &CsvOptions) -> Option<String> {
         Some(render::feedforward_csv(r, options))
     }
@@ -572,10 +568,6 @@ impl Endpoint for RobustnessEndpoint {
             forces: ff.forces,
             t: ff.t,
         })
-    }
-
-    fn csv(r: &RobustnessResponse) -> Option<String> {
-        Self::csv_with(r, &CsvOptions::default())
     }
 
     fn csv_with(r: &RobustnessResponse, options: &CsvOptions) -> Option<String> {

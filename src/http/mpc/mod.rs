@@ -10,7 +10,7 @@ mod wire;
 use nalgebra::Complex;
 
 use super::{compute, AppState, FormatQuery, Problem};
-use crate::contract::{ApiError, Budget, Endpoint};
+use crate::contract::{ApiError, Budget, CsvOptions, Endpoint};
 use crate::motion::Reference;
 use crate::mpc::{design, DiskMargin};
 use crate::mpc::{simulate, Run};
@@ -131,7 +131,7 @@ impl Endpoint for SimulateEndpoint {
         })
     }
 
-    fn csv(r: &MpcSimulateResponse) -> Option<String> {
+    fn csv_with(r: &MpcSimulateResponse, _options: &CsvOptions) -> Option<String> {
         Some(render::simulate_csv(r))
     }
 
@@ -307,7 +307,7 @@ impl Endpoint for DesignEndpoint {
         })
     }
 
-    fn csv(r: &MpcDesignResponse) -> Option<String> {
+    fn csv_with(r: &MpcDesignResponse, _options: &CsvOptions) -> Option<String> {
         Some(render::design_csv(r))
     }
 

@@ -203,10 +203,6 @@ impl Endpoint for DesignEndpoint {
         })
     }
 
-    fn csv(r: &DesignResponse) -> Option<String> {
-        Self::csv_with(r, &CsvOptions::default())
-    }
-
     fn csv_with(r: &DesignResponse, options: &CsvOptions) -> Option<String> {
         render::receptance_csv(&r.nyquist, &r.roots, None, options)
     }
@@ -307,10 +303,6 @@ impl Endpoint for AnalyzeEndpoint {
     }
 
     /// Two tables separated by a blank line: the Nyquist samples, then the impulse response.
-    fn csv(r: &AnalyzeResponse) -> Option<String> {
-        Self::csv_with(r, &CsvOptions::default())
-    }
-
     fn csv_with(r: &AnalyzeResponse, options: &CsvOptions) -> Option<String> {
         render::receptance_csv(&r.nyquist, &r.roots, Some(&r.impulse_response), options)
     }

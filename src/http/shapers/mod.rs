@@ -65,10 +65,6 @@ impl Endpoint for ShapersEndpoint {
         })
     }
 
-    fn csv(r: &ShapersResponse) -> Option<String> {
-        Self::csv_with(r, &crate::contract::CsvOptions::default())
-    }
-
     fn csv_with(r: &ShapersResponse, options: &crate::contract::CsvOptions) -> Option<String> {
         Some(render::shapers_csv(r, options))
     }
