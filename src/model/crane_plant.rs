@@ -11,7 +11,7 @@
 use nalgebra::{DMatrix, DVector, Matrix4, Vector2, Vector4};
 
 use super::crane::{Crane, Platform};
-use super::{ModelError, Plant};
+use super::{check_parameters, ModelError, Plant};
 use crate::numeric::trig::small_sin_cos;
 
 /// The swing angles `q_U = [theta_x, theta_y]` of a state `z`.
@@ -72,35 +72,24 @@ impl CranePlant {
 
     fn validate(&self) -> Result<(), ModelError> {
         let (c, p) = (&self.crane, &self.platform);
-        for (name, value) in [
+        let positive = [
             ("cable_length", c.cable_length),
             ("load_mass", c.load_mass),
             ("platform_mass", p.mass[0]),
             ("platform_mass", p.mass[1]),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ModelError::Parameter {
-                    name,
-                    value,
-                    requirement: "must be positive",
-                });
-            }
-        }
-        for (name, value) in [
+        ];
+        check_parameters(&positive, |v| v.is_finite() && v > 0.0, "must be positive")?;
+        let non_negative = [
             ("platform_damping", p.damping[0]),
             ("platform_damping", p.damping[1]),
             ("swing_damping", c.swing_damping),
             ("gravity", c.gravity),
-        ] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ModelError::Parameter {
-                    name,
-                    value,
-                    requirement: "must be zero or positive",
-                });
-            }
-        }
-        Ok(())
+        ];
+        check_parameters(
+            &non_negative,
+            |v| v.is_finite() && v >= 0.0,
+            "must be zero or positive",
+        )
     }
 
     /// Kinetic plus potential energy (for tests of the model's consistency).

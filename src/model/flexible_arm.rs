@@ -14,7 +14,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::two_link_arm::two_link_parameters;
-use super::{ModelError, Plant, UncertainParameter};
+use super::{check_parameters, ModelError, Plant, UncertainParameter};
 
 two_link_parameters! {
 /// Parameters of the flexible arm (SI units). [`Default`] is Table 9 with the documented damping.
@@ -73,15 +73,7 @@ impl FlexibleArm {
             ("joint_stiffness", self.joint_stiffness),
             ("coulomb_velocity", self.coulomb_velocity),
         ];
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ModelError::Parameter {
-                    name,
-                    value,
-                    requirement: "must be positive",
-                });
-            }
-        }
+        check_parameters(&positive, |v| v.is_finite() && v > 0.0, "must be positive")?;
         let non_negative = [
             ("motor_inertia", self.motor_inertia),
             ("coupling_inertia", self.coupling_inertia),
@@ -91,16 +83,11 @@ impl FlexibleArm {
             ("gravity", self.gravity),
             ("coulomb_friction", self.coulomb_friction),
         ];
-        for (name, value) in non_negative {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ModelError::Parameter {
-                    name,
-                    value,
-                    requirement: "must be zero or positive",
-                });
-            }
-        }
-        Ok(())
+        check_parameters(
+            &non_negative,
+            |v| v.is_finite() && v >= 0.0,
+            "must be zero or positive",
+        )
     }
 
     /// `(1/2) m2 l1 l2`, the coupling coefficient of Eq. 131.

@@ -86,15 +86,10 @@ mod tests {
     #[test]
     fn curve_agrees_with_simulation_off_the_design_frequency() {
         let w = 2.5;
-        for kind in [
-            ShaperKind::Zv,
-            ShaperKind::Zvd,
-            ShaperKind::Mzv,
-            ShaperKind::Zv3,
-            ShaperKind::Ei,
-            ShaperKind::Ei2,
-            ShaperKind::Ei3,
-        ] {
+        for kind in ShaperKind::ALL
+            .into_iter()
+            .filter(|k| *k != ShaperKind::Unshaped)
+        {
             for z_design in [0.0, 0.08] {
                 let s = Shaper::design(kind, Mode::new(w, z_design), 0.05).unwrap();
                 for (r, z_plant) in [(0.6, 0.0), (0.8, 0.08), (1.25, 0.02), (1.7, 0.15)] {
