@@ -136,17 +136,7 @@ fn crane_section_6_4_circle() {
     let contour = v.contour.unwrap();
     // The window search this crate used before the exact contour index, for the record.
     let windowed = |v: &Verification| {
-        let mut kin = [Kinematics::default(); 2];
-        let refs: Vec<Vec<f64>> = (0..2)
-            .map(|j| {
-                v.t.iter()
-                    .map(|&t| {
-                        circle.eval(t, &mut kin);
-                        kin[j].p
-                    })
-                    .collect()
-            })
-            .collect();
+        let refs = super::verify::tests::positions_at(&circle, &v.t);
         super::verify::tests::windowed(&v.outputs, &refs)
     };
     eprintln!(

@@ -604,6 +604,19 @@ pub(crate) mod tests {
         ((p[0] - a[0] - s * dx).powi(2) + (p[1] - a[1] - s * dy).powi(2)).sqrt()
     }
 
+    /// The positions of `reference` at the instants `t`, one series per output.
+    pub(crate) fn positions_at(reference: &dyn Reference, t: &[f64]) -> Vec<Vec<f64>> {
+        let mut kin = vec![Kinematics::default(); reference.dim()];
+        let mut out = vec![Vec::with_capacity(t.len()); reference.dim()];
+        for &ti in t {
+            reference.eval(ti, &mut kin);
+            for (o, k) in out.iter_mut().zip(&kin) {
+                o.push(k.p);
+            }
+        }
+        out
+    }
+
     /// The window search this module used before the contour index: the reference polyline at
     /// the output samples, searched 200 samples either side of the same time.
     pub(crate) fn windowed(out: &[Vec<f64>], refs: &[Vec<f64>]) -> f64 {
@@ -684,16 +697,7 @@ pub(crate) mod tests {
             // The old window search on the output samples' polyline differs from the exact
             // distance by at most the (Hausdorff) distance between the two polylines: the chords
             // of the coarser one.
-            let refs: Vec<Vec<f64>> = (0..2)
-                .map(|j| {
-                    v.t.iter()
-                        .map(|&t| {
-                            reference.eval(t, &mut kin);
-                            kin[j].p
-                        })
-                        .collect()
-                })
-                .collect();
+            let refs = positions_at(&reference, &v.t);
             let old = windowed(&v.outputs, &refs);
             let coarse: Vec<[f64; 2]> = (0..v.t.len()).map(|i| [refs[0][i], refs[1][i]]).collect();
             let one_sided = |a: &[[f64; 2]], b: &[[f64; 2]]| {
