@@ -3,13 +3,9 @@
 
 use std::time::{Duration, Instant};
 
-use axum::body::Body;
-use axum::http::Request;
-use http_body_util::BodyExt;
 use serde_json::{json, Value};
-use tower::ServiceExt;
 
-use crate::support::{example, Reply};
+use crate::support::{example, send_with, Reply};
 use tiptrack::http::jobs::JobsConfig;
 use tiptrack::http::Config;
 
@@ -18,32 +14,14 @@ use tiptrack::http::Config;
 /// seconds a 1500 s plan would still run uncancelled.
 const PROMPT: Duration = Duration::from_secs(6);
 
+/// `method uri` on `app`, with `Prefer: respond-async` if `prefer`.
 async fn call(app: &axum::Router, method: &str, uri: &str, body: &str, prefer: bool) -> Reply {
-    let mut req = Request::builder()
-        .method(method)
-        .uri(uri)
-        .header("content-type", "application/json");
-    if prefer {
-        req = req.header("prefer", "respond-async");
-    }
-    let res = app
-        .clone()
-        .oneshot(req.body(Body::from(body.to_string())).unwrap())
-        .await
-        .unwrap();
-    let status = res.status();
-    let headers = res.headers().clone();
-    let content_type = headers
-        .get("content-type")
-        .map(|v| v.to_str().unwrap().to_string())
-        .unwrap_or_default();
-    let bytes = res.into_body().collect().await.unwrap().to_bytes();
-    Reply {
-        status,
-        content_type,
-        headers,
-        body: String::from_utf8_lossy(&bytes).into_owned(),
-    }
+    let headers: &[(&str, &str)] = if prefer {
+        &[("prefer", "respond-async")]
+    } else {
+        &[]
+    };
+    send_with(app.clone(), method, uri, body.to_string(), headers).await
 }
 
 /// Submit `body` to `path` as a job: asserts the 202 answer and returns the job's URL.
@@ -85,6 +63,17 @@ async fn poll(app: &axum::Router, url: &str, every: Duration, limit: Duration) -
     }
 }
 
+/// Submit `body` to `path` as a job and poll it every `every` until it ends (within 60 s): its URL
+/// and its last resource.
+async fn finished(app: &axum::Router, path: &str, body: &str, every: Duration) -> (String, Value) {
+    let url = submit(app, path, body).await;
+    let last = poll(app, &url, every, Duration::from_secs(60))
+        .await
+        .pop()
+        .unwrap();
+    (url, last)
+}
+
 fn config(max_concurrent: usize, jobs: JobsConfig) -> Config {
     Config {
         max_concurrent,
@@ -107,15 +96,7 @@ async fn a_job_answers_202_and_ends_with_the_synchronous_result() {
     let body = example("crane-plan-test1-circle-8s.json").to_string();
     let sync = call(&app, "POST", "/v1/crane/plan", &body, false).await;
     assert_eq!(sync.status, 200, "{}", sync.body);
-    let url = submit(&app, "/v1/crane/plan", &body).await;
-    let seen = poll(
-        &app,
-        &url,
-        Duration::from_millis(50),
-        Duration::from_secs(60),
-    )
-    .await;
-    let last = seen.last().unwrap();
+    let (_, last) = finished(&app, "/v1/crane/plan", &body, Duration::from_millis(50)).await;
     assert_eq!(last["state"], "succeeded", "{last}");
     assert_eq!(last["progress"], 1.0);
     assert_eq!(last["estimated_remaining_seconds"], 0.0);
@@ -144,15 +125,13 @@ async fn a_csv_job_holds_the_csv_text() {
     let body = example("crane-plan-test1-circle-8s.json").to_string();
     let sync = call(&app, "POST", "/v1/crane/plan?format=csv", &body, false).await;
     assert_eq!(sync.status, 200);
-    let url = submit(&app, "/v1/crane/plan?format=csv", &body).await;
-    let seen = poll(
+    let (_, last) = finished(
         &app,
-        &url,
+        "/v1/crane/plan?format=csv",
+        &body,
         Duration::from_millis(50),
-        Duration::from_secs(60),
     )
     .await;
-    let last = seen.last().unwrap();
     assert_eq!(last["state"], "succeeded", "{last}");
     assert!(last["media_type"].as_str().unwrap().starts_with("text/csv"));
     assert_eq!(last["result"].as_str().unwrap(), sync.body);
@@ -310,15 +289,13 @@ async fn a_failed_job_carries_the_problem_with_its_pointers() {
     bad["crane"]["cable_length"] = json!(-1.0);
     let sync = call(&app, "POST", "/v1/crane/plan", &bad.to_string(), false).await;
     assert_eq!(sync.status, 422);
-    let url = submit(&app, "/v1/crane/plan", &bad.to_string()).await;
-    let seen = poll(
+    let (_, last) = finished(
         &app,
-        &url,
+        "/v1/crane/plan",
+        &bad.to_string(),
         Duration::from_millis(20),
-        Duration::from_secs(30),
     )
     .await;
-    let last = seen.last().unwrap();
     assert_eq!(last["state"], "failed", "{last}");
     assert!(last["result"].is_null());
     assert_eq!(
@@ -334,16 +311,13 @@ async fn a_failed_job_carries_the_problem_with_its_pointers() {
         .collect();
     assert!(pointers.contains(&"/crane/cable_length"), "{pointers:?}");
     // Malformed JSON fails the job with the 400 problem.
-    let url = submit(&app, "/v1/crane/plan", "{\"crane\": ").await;
-    let last = poll(
+    let (url, last) = finished(
         &app,
-        &url,
+        "/v1/crane/plan",
+        "{\"crane\": ",
         Duration::from_millis(20),
-        Duration::from_secs(30),
     )
-    .await
-    .pop()
-    .unwrap();
+    .await;
     assert_eq!(last["state"], "failed");
     assert_eq!(last["problem"]["status"], 400);
     // The result of a failed job is a 409 problem.
@@ -389,16 +363,7 @@ async fn finished_jobs_expire_after_their_ttl() {
     };
     let app = tiptrack::http::app_with(config(2, jobs));
     let body = example("shapers-zv-crane.json").to_string();
-    let url = submit(&app, "/v1/shapers", &body).await;
-    let last = poll(
-        &app,
-        &url,
-        Duration::from_millis(10),
-        Duration::from_secs(30),
-    )
-    .await
-    .pop()
-    .unwrap();
+    let (url, last) = finished(&app, "/v1/shapers", &body, Duration::from_millis(10)).await;
     assert_eq!(last["state"], "succeeded", "{last}");
     // Still there within the TTL...
     let ended = Instant::now();

@@ -754,28 +754,13 @@ fn crane_zero_dynamics_is_rank_deficient_at_alpha_one() {
             },
         )
         .unwrap();
-        let err = noncausal::solve(
-            &plant,
-            &reference,
-            &NoncausalSettings::new(1e-3, 1e-2),
-            &Cancel::never(),
-        )
-        .unwrap_err();
-        match &err {
-            NoncausalError::SingularZeroDynamics {
-                rank,
-                dofs,
-                smallest,
-                scale,
-            } => {
-                assert_eq!((*rank, *dofs), (0, 2), "{err}");
-                let expected = mass * h * h;
-                assert!((scale - expected).abs() <= 1e-12 * expected, "{err}");
-                assert!(*smallest <= 1e-12 * expected, "{err}");
-            }
-            e => panic!("h {h}, m {mass}: {e}"),
-        }
-        assert!(err.to_string().contains("rank 0 of 2"), "{err}");
+        let (smallest, scale) = m_id_rank_refusal(&plant, &reference, 0, 2);
+        let expected = mass * h * h;
+        assert!(
+            (scale - expected).abs() <= 1e-12 * expected,
+            "h {h}: {scale}"
+        );
+        assert!(smallest <= 1e-12 * expected, "h {h}: {smallest}");
     }
 }
 
@@ -796,24 +781,42 @@ fn a_partly_fixed_output_names_the_rank_of_m_id() {
         DMatrix::from_row_slice(1, 3, &[49.0, 1.0, 0.0]),
     )
     .unwrap();
+    let (smallest, scale) = m_id_rank_refusal(&plant, &move_20mm(), 1, 2);
+    assert!(
+        smallest <= 1e-12 && (scale - 1.0).abs() < 1e-12,
+        "{smallest} {scale}"
+    );
+}
+
+/// The noncausal inversion of `plant` is refused as `SingularZeroDynamics` with `M_ID` of
+/// `rank` of `dofs`, saying so; its smallest singular value and scale.
+fn m_id_rank_refusal(
+    plant: &dyn Plant,
+    reference: &dyn Reference,
+    rank: usize,
+    dofs: usize,
+) -> (f64, f64) {
     let err = noncausal::solve(
-        &plant,
-        &move_20mm(),
+        plant,
+        reference,
         &NoncausalSettings::new(1e-3, 1e-2),
         &Cancel::never(),
     )
     .unwrap_err();
-    match &err {
+    assert!(
+        err.to_string().contains(&format!("rank {rank} of {dofs}")),
+        "{err}"
+    );
+    match err {
         NoncausalError::SingularZeroDynamics {
-            rank,
-            dofs,
+            rank: r,
+            dofs: d,
             smallest,
             scale,
         } => {
-            assert_eq!((*rank, *dofs), (1, 2), "{err}");
-            assert!(*smallest <= 1e-12 && (*scale - 1.0).abs() < 1e-12, "{err}");
+            assert_eq!((r, d), (rank, dofs));
+            (smallest, scale)
         }
         e => panic!("{e}"),
     }
-    assert!(err.to_string().contains("rank 1 of 2"), "{err}");
 }

@@ -57,12 +57,24 @@ pub async fn send_to(
     body: impl Into<Body>,
     accept: Option<&str>,
 ) -> Reply {
+    let accept: Vec<(&str, &str)> = accept.map(|a| ("accept", a)).into_iter().collect();
+    send_with(app, method, uri, body, &accept).await
+}
+
+/// Send a JSON request with further `headers` to a given app.
+pub async fn send_with(
+    app: axum::Router,
+    method: &str,
+    uri: &str,
+    body: impl Into<Body>,
+    headers: &[(&str, &str)],
+) -> Reply {
     let mut req = Request::builder()
         .method(method)
         .uri(uri)
         .header("content-type", "application/json");
-    if let Some(a) = accept {
-        req = req.header("accept", a);
+    for (name, value) in headers {
+        req = req.header(*name, *value);
     }
     let res = app.oneshot(req.body(body.into()).unwrap()).await.unwrap();
     let status = res.status();
