@@ -13,10 +13,10 @@ mod parse;
 pub use budget::Budget;
 pub(crate) use budget::{DEFAULT_MAX_STEPS, DEFAULT_TIME_LIMIT};
 pub(crate) use check::Check;
-pub use error::ApiError;
-pub(crate) use error::Violation;
-pub use output::{Columns, CsvOptions, Output, Units, Verdict, MAX_PRECISION};
-pub(crate) use output::{Rendered, TableChoice};
+pub use error::{ApiError, Violation};
+pub use output::{
+    Columns, CsvOptions, Output, Rendered, TableChoice, Units, Verdict, MAX_PRECISION,
+};
 pub(crate) use parse::parse_request;
 pub use parse::MAX_REPAIRS;
 
@@ -53,15 +53,11 @@ pub trait Endpoint: 'static {
         Vec::new()
     }
 
-    /// The response as CSV (header row, one row per time sample), where the endpoint has one.
-    fn csv(_response: &Self::Response) -> Option<String> {
+    /// The response as CSV (header row, one row per time sample), where the endpoint has one,
+    /// with the requested conventions (units, columns, precision: an endpoint may ignore them).
+    /// Write it with `http::csv::Table`.
+    fn csv_with(_response: &Self::Response, _options: &CsvOptions) -> Option<String> {
         None
-    }
-
-    /// The response as CSV with the requested conventions (units, columns, precision); the
-    /// default ignores them and calls [`Endpoint::csv`]. Write it with `http::csv::Table`.
-    fn csv_with(response: &Self::Response, _options: &CsvOptions) -> Option<String> {
-        Self::csv(response)
     }
 
     /// What the response's verification says of it (sent as headers with every format, and

@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DVector};
 use super::{ModelError, Plant, SecondOrder};
 
 /// A linear plant of any size with constant matrices (the thesis's vibratory feeder is one): a
-/// `SecondOrder` system with an output map `y = H z`.
+/// [`SecondOrder`] system with an output map `y = H z`.
 #[derive(Debug, Clone)]
 pub struct LinearPlant {
     system: SecondOrder,
@@ -13,7 +13,7 @@ pub struct LinearPlant {
 }
 
 impl LinearPlant {
-    /// Validates the matrices: those of `SecondOrder::new` (`M` symmetric positive definite,
+    /// Validates the matrices: those of [`SecondOrder::new`] (`M` symmetric positive definite,
     /// `C` and `K` square, everything finite), `B` `n x m` with full column rank and
     /// `1 <= m < n`, `H` `m x n`.
     pub fn new(

@@ -29,7 +29,7 @@ pub use crane_plant::CranePlant;
 pub use feeder::VibratoryFeeder;
 pub use flexible_arm::FlexibleArm;
 pub use linear::LinearPlant;
-pub(crate) use second_order::SecondOrder;
+pub use second_order::SecondOrder;
 
 use nalgebra::{DMatrix, DVector};
 

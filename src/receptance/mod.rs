@@ -27,7 +27,7 @@
 //! The free `k_r` is chosen for robustness (Eq. 61): the Nyquist curve of the loop gain
 //! `L(jw) = -(g e^{-jw tau_g} + jw f e^{-jw tau_f})^T H(jw) B` (Eq. 60 with the factor `jw` of
 //! ERRATA item 3) must stay outside the circle of radius `1/Ms` around `-1` and must not encircle
-//! it ([`NyquistCurve`], `SearchSettings`).
+//! it ([`NyquistCurve`], [`SearchSettings`]).
 //!
 //! Stability is certified independently of the Nyquist test by the rightmost roots of the
 //! delayed closed loop ([`DelayEquation`]: Chebyshev collocation of the infinitesimal generator, then
@@ -46,19 +46,15 @@ mod search;
 mod simulate;
 mod spectrum;
 
-pub use design::{analyze, design, AnalysisSettings, Design, DesignSettings};
-pub(crate) use design::{
-    Analysis, DesignStatus, NotMetReason, DEFAULT_FREQUENCY_FACTOR, DEFAULT_FREQUENCY_POINTS,
+pub use design::{
+    analyze, design, Analysis, AnalysisSettings, Design, DesignSettings, DesignStatus, NotMetReason,
 };
-pub(crate) use model::ModalSystem;
-pub use model::{ReceptancePlant, SecondOrderSystem, StateSpace};
-pub(crate) use nyquist::FrequencyGrid;
-pub use nyquist::NyquistCurve;
+pub(crate) use design::{DEFAULT_FREQUENCY_FACTOR, DEFAULT_FREQUENCY_POINTS};
+pub use model::{ModalSystem, ReceptancePlant, SecondOrderSystem, StateSpace};
+pub use nyquist::{FrequencyGrid, NyquistCurve};
 pub use placement::ReceptancePlacement;
-pub use search::SearchOutcome;
-pub(crate) use search::{Objective, SearchSettings, Termination};
-pub(crate) use simulate::ImpulseSettings;
-pub use simulate::{impulse_response, ImpulseResponse};
+pub use search::{Objective, SearchOutcome, SearchSettings, Termination};
+pub use simulate::{impulse_response, ImpulseResponse, ImpulseSettings};
 pub use spectrum::{CharacteristicRoot, DelayEquation, SpectrumSettings};
 
 /// Complex numbers of the receptance method.

@@ -33,7 +33,7 @@ pub struct StateSpace {
 }
 
 /// `M q'' + D q' + K q = B u` with symmetric positive-definite `M` (Eq. 50): a
-/// `SecondOrder` system with one input column.
+/// [`SecondOrder`] system with one input column.
 #[derive(Debug, Clone)]
 pub struct SecondOrderSystem {
     system: SecondOrder,
