@@ -3,7 +3,7 @@
 //! Offline trajectory planning for underactuated machines, where the point that matters is the one
 //! that is not actuated: the swinging load of a crane, the tip of a flexible arm.
 //!
-//! Module map (layering: `http` -> solver modules -> `model`, `motion`, `numeric`, `sim`; solver
+//! Module map (layering: `http` -> solver modules -> `model`, `motion`, `numeric`, `crane_sim`; solver
 //! modules never import axum or utoipa):
 //!
 //! - [`contract`]: the transport-free endpoint trait, request validation and the compute budget.
@@ -16,13 +16,15 @@
 //! - [`planning`]: crane motion planning by stable inversion (Chapter 7).
 //! - [`shaping`]: input shapers (ZV, ZVD, MZV, EI family), their sensitivity, shaped references.
 //! - [`receptance`]: receptance pole placement with time delays and a robustness margin (Ch. 3).
-//! - [`sim`]: forward simulation and the metrics that verify every plan.
+//! - [`crane_sim`]: the overhead crane simulated under a platform motion, and the metrics that
+//!   verify every crane plan and shaped command.
 //! - [`http`]: the HTTP service (axum, utoipa): router, problem+json, output formats.
 //! - [`plot`]: a small SVG chart writer.
 #![warn(missing_docs)]
 
 pub mod cancel;
 pub mod contract;
+pub mod crane_sim;
 pub mod cspr;
 pub mod http;
 pub mod inversion;
@@ -34,4 +36,3 @@ pub mod planning;
 pub mod plot;
 pub mod receptance;
 pub mod shaping;
-pub mod sim;

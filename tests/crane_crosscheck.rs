@@ -647,7 +647,7 @@ fn an_aggressive_small_triangle_is_refused_with_the_reason_and_plans_when_slower
 
 /// Regression test of a finding: before main's faster verification (commit "Faster verification:
 /// ... coherent contour search"), the same triangle with beta = 0.999 given did not come back: it
-/// sat in the contour-error search (perf: 99.7 % in `sim::ContourIndex::distance`) for
+/// sat in the contour-error search (perf: 99.7 % in `numeric::ContourIndex::distance`) for
 /// more than 4 minutes, past the 20 s compute limit. With a 2 s limit the answer (a plan or a 503)
 /// must come within 10 s.
 #[test]

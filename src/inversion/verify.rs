@@ -7,12 +7,12 @@ use nalgebra::{DMatrix, DVector};
 use super::feedforward::{equilibrium, Path};
 use super::{Feedforward, InversionError, Partition, PartitionedPlant};
 use crate::cancel::Cancel;
+use crate::crane_sim::reference_path;
 use crate::model::{LinearPlant, Plant};
 use crate::motion::{Kinematics, Reference};
 use crate::numeric::matvec;
 use crate::numeric::{rk4_step_array, solve_in_place, Rk4};
 use crate::numeric::{LtiRk4, LtiRk4Block};
-use crate::sim::reference_path;
 
 /// Options of the open-loop simulation.
 #[derive(Debug, Clone)]
@@ -366,7 +366,7 @@ impl<'a> Stats<'a> {
 }
 
 /// Distance of each recorded output point to the reference path: the path is the reference
-/// sampled at the simulation step `h`, indexed by [`crate::sim::ContourIndex`], the same exact nearest-segment
+/// sampled at the simulation step `h`, indexed by [`crate::numeric::ContourIndex`], the same exact nearest-segment
 /// search the crane planner reports (not a window of samples around the same time).
 fn contour(
     reference: &dyn Reference,

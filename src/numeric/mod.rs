@@ -1,8 +1,10 @@
 //! Numerical building blocks shared by the solvers, each in one place: eigenvalues
 //! (`eigenvalues`: balanced Hessenberg QR), RK4 in all its variants (`Rk4`, `rk4_step`,
-//! `LtiRk4`), dense solves (`solve_in_place`), dense convex QPs ([`qp`]) and interpolation
-//! ([`CubicSpline`]).
+//! `LtiRk4`), dense solves (`solve_in_place`), dense convex QPs ([`qp`]), interpolation
+//! ([`CubicSpline`]) and the distance from a point to a polyline ([`ContourIndex`]: the contour
+//! error of the crane's verification and of the feedforward's).
 
+mod contour;
 mod dense;
 pub(crate) mod eigen;
 mod lti;
@@ -12,6 +14,7 @@ mod spline;
 pub mod summary;
 pub(crate) mod trig;
 
+pub use contour::ContourIndex;
 pub(crate) use dense::solve_in_place;
 pub(crate) use eigen::{eigenvalues, eigenvalues_or_nan};
 pub(crate) use lti::{matvec, LtiRk4, LtiRk4Block};

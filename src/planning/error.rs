@@ -4,7 +4,7 @@
 use nalgebra::Complex;
 
 use crate::cancel::Stopped;
-use crate::sim::SimError;
+use crate::crane_sim::SimError;
 
 /// Peak load acceleration (in g) above which a divergence is blamed on the motion, not the step.
 pub(crate) const AGGRESSIVE_ACCELERATION: f64 = 0.05;

@@ -313,8 +313,8 @@ mod tests {
 #[cfg(test)]
 mod golden {
     use super::*;
+    use crate::crane_sim::{reference_path, verify_crane, PlatformSpline};
     use crate::motion::PlanarTrajectory;
-    use crate::sim::{reference_path, verify_crane, PlatformSpline};
 
     /// Thesis Section 7.3.2.1 (test case 1, numerical): beta 0.9999, RK4 at 1 ms; the thesis reports
     /// a max load tracking error of 0.008 mm and RMS 0.004 mm.

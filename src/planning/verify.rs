@@ -10,10 +10,10 @@ use super::{
     BetaRule, CranePlan, Limits, PlanningError, DEFAULT_RK4_MARGIN,
 };
 use crate::cancel::Cancel;
+use crate::crane_sim::{self, CraneMetrics, PlatformSpline, SimError, SwingSimulation};
 use crate::model::Crane;
 use crate::motion::{Reference, ReferenceTable};
 use crate::numeric::rk4_amplification;
-use crate::sim::{self, CraneMetrics, PlatformSpline, SimError, SwingSimulation};
 
 /// The time grid of a crane computation (validated by the caller).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,9 +97,9 @@ pub fn verify_positions(
     cancel: &Cancel,
 ) -> Result<Verified, SimError> {
     let h = grid.verification_step();
-    let index = sim::reference_path_on(reference, table, grid.step);
+    let index = crane_sim::reference_path_on(reference, table, grid.step);
     let run = |spline: &PlatformSpline, cancel: &Cancel| {
-        sim::verify_crane_on(
+        crane_sim::verify_crane_on(
             crane,
             reference,
             table,

@@ -6,10 +6,10 @@ use nalgebra::{Vector2, Vector4};
 
 use super::ShapedReference;
 use crate::cancel::Cancel;
+use crate::crane_sim::SimError;
 use crate::model::Crane;
 use crate::motion::{Kinematics, Reference, ReferenceTable};
 use crate::planning::{verify_positions, CranePlan, Grid, Verified};
-use crate::sim::SimError;
 
 /// The unshaped load reference, but "in motion" until the shaped command ends: the residual is
 /// measured once the platform has stopped.

@@ -1,6 +1,6 @@
 //! An overhead-crane simulator written apart from tiptrack's planner, to check its plans.
 //!
-//! Nothing here uses `tiptrack::model`, `tiptrack::planning` or `tiptrack::sim`: the dynamics are
+//! Nothing here uses `tiptrack::model`, `tiptrack::planning` or `tiptrack::crane_sim`: the dynamics are
 //! derived again from first principles, the integrator is a different one (adaptive Dormand-Prince
 //! 5(4) instead of fixed-step RK4), and the platform motion is rebuilt from the points a client
 //! receives, by a different interpolation (not-a-knot cubic spline instead of a clamped one).

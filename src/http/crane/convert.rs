@@ -1,10 +1,11 @@
 //! Crane-family wire requests -> validated domain types (every violation collected with
-//! [`Check`]), and the domain errors of `planning` and `sim` -> JSON pointers.
+//! [`Check`]), and the domain errors of `planning` and `crane_sim` -> JSON pointers.
 
 use std::f64::consts::PI;
 
 use super::wire::{CraneWire, LawWire, LimitsWire, PathWire, ShaperSpecWire, TimingWire};
 use crate::contract::{ApiError, Check};
+use crate::crane_sim::SimError;
 use crate::http::shapers::{frequency_ok, shaping_violation};
 use crate::model::{Crane, Platform};
 use crate::motion::{
@@ -12,7 +13,6 @@ use crate::motion::{
 };
 use crate::planning::{Grid, Limits, PlanSpec, PlanningError, DEFAULT_RK4_MARGIN};
 use crate::shaping::{Mode, Shaper, ShaperKind, ShapingError, DEFAULT_TOLERANCE};
-use crate::sim::SimError;
 
 /// Most samples a response may hold (at `output_step`).
 pub(crate) const MAX_OUTPUT_SAMPLES: f64 = 200_000.0;

@@ -5,10 +5,11 @@ use super::wire::{
     CompareResponse, ForceSeries, MetricsWire, PlatformSeries, SwingSeries, XySeries,
 };
 use crate::contract::{CsvOptions, Verdict};
+use crate::crane_sim::{CraneMetrics, SwingSimulation};
 use crate::http::csv::{Quantity, Table};
+use crate::numeric::ContourIndex;
 use crate::planning::{CranePlan, Grid, Limits, Peaks, Verified};
 use crate::plot::{self, Chart, LegendAt, Series, Style};
-use crate::sim::{ContourIndex, CraneMetrics, SwingSimulation};
 
 /// The assumed controller reconstruction, stated in every response.
 pub(crate) const RECONSTRUCTION: &str =

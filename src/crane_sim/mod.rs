@@ -2,14 +2,12 @@
 //! that verify a crane plan or a shaped command against its reference (tracking, contour and
 //! residual errors).
 //!
-//! This module holds the crane's simulation only: the general plants of the feedforward family
+//! The crane's simulation only, as its name says: the general plants of the feedforward family
 //! (any [`crate::model::Plant`]) are simulated by `inversion::verify`, next to the solver whose
-//! results they check. [`ContourIndex`] is the distance-to-path index both use.
+//! results they check; the distance-to-path index both use is [`crate::numeric::ContourIndex`].
 
-mod contour;
 mod crane;
 
-pub use contour::ContourIndex;
 pub use crane::{
     reference_path, reference_path_on, simulate_swing, verify_crane, verify_crane_on, CraneMetrics,
     PlatformSpline, SimError, SwingSimulation,

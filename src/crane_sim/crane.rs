@@ -8,11 +8,11 @@
 
 use nalgebra::Vector2;
 
-use super::ContourIndex;
 use crate::cancel::{Cancel, Stopped};
 use crate::model::Crane;
 use crate::motion::{Kinematics, Reference, ReferenceTable};
 use crate::numeric::trig::small_sin_cos;
+use crate::numeric::ContourIndex;
 use crate::numeric::CubicSpline;
 
 /// Platform motion through uniformly sampled positions (x and y), as a controller would execute it.
