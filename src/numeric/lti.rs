@@ -93,6 +93,11 @@ impl LtiRk4 {
         self.nw
     }
 
+    /// `[P, G0, G1, G2]` (`nx x (nx + 3 nw)`): the step is this matrix times `[x; w0; w½; w1]`.
+    pub fn coefficients(&self) -> &DMatrix<f64> {
+        &self.coefficients
+    }
+
     /// `P`, the state-transition matrix of one step.
     pub fn transition(&self) -> DMatrixView<'_, f64> {
         self.coefficients.view((0, 0), (self.nx, self.nx))

@@ -1,6 +1,7 @@
 //! Numerical building blocks shared by the solvers, each in one place: eigenvalues
 //! ([`eigenvalues`]: balanced Hessenberg QR), RK4 in all its variants ([`Rk4`], [`rk4_step`],
-//! [`LtiRk4`]), dense solves ([`solve_in_place`]), dense convex QPs ([`qp`]) and interpolation
+//! [`LtiRk4`]), dense solves ([`solve_in_place`]),
+//! recurrences and maps over series of small vectors ([`series`]), dense convex QPs ([`qp`]) and interpolation
 //! ([`CubicSpline`]).
 
 mod dense;
@@ -8,6 +9,7 @@ pub(crate) mod eigen;
 mod lti;
 pub mod qp;
 mod rk4;
+pub mod series;
 mod spline;
 pub mod summary;
 pub mod trig;
