@@ -115,6 +115,11 @@ impl LinearInversion {
         })
     }
 
+    /// `U` of `u = U [x; w]` (Eq. 116), `m x (2k + 3m)`.
+    pub(crate) fn u_map(&self) -> &DMatrix<f64> {
+        &self.u_map
+    }
+
     /// `u` (Eq. 116) at the state `x` and the reference `w = [y; y'; y'']` at the same instant.
     pub(crate) fn force(&mut self, x: &DVector<f64>, w: &[f64], u: &mut DVector<f64>) {
         let nx = 2 * self.k;

@@ -44,9 +44,8 @@ use super::{AlphaChoice, Feedforward, InternalDynamics, InversionError, Inversio
 use crate::cancel::{Cancel, Stopped};
 use crate::model::{LinearPlant, ModelError, Plant};
 use crate::motion::{Kinematics, Reference};
-use crate::numeric::matvec;
-use crate::numeric::rk4_amplification;
-use crate::numeric::LtiRk4;
+use crate::numeric::series::{self, Entries, EntriesMut};
+use crate::numeric::{matvec, rk4_amplification, LtiRk4};
 
 /// Settings of one noncausal inversion.
 #[derive(Debug, Clone)]
@@ -384,16 +383,32 @@ fn rest(
         .unwrap_or_else(|| DVector::zeros(e.nrows()))
 }
 
-/// Steps between two [`Cancel::check`]s in the per-step loops.
-const CHECK_EVERY: usize = 256;
+/// Steps per call of a series kernel ([`series`]): a [`Cancel::check`] between calls.
+const CHUNK: usize = 4096;
 
-/// `dst = src` entry by entry (the slices are a few entries long: no `memcpy` call).
+/// `f(start, len)` over `0..count` in chunks of [`CHUNK`], each followed by a cancel check and a
+/// progress report between `span.0` and `span.1`.
+fn in_chunks(
+    count: usize,
+    cancel: &Cancel,
+    span: (f64, f64),
+    mut f: impl FnMut(usize, usize),
+) -> Result<(), Stopped> {
+    let mut start = 0;
+    while start < count {
+        let len = CHUNK.min(count - start);
+        f(start, len);
+        start += len;
+        cancel.check()?;
+        cancel.report(span.0 + (span.1 - span.0) * start as f64 / count as f64);
+    }
+    Ok(())
+}
+
+/// `dst = src`.
 #[inline(always)]
 fn copy(dst: &mut [f64], src: &[f64]) {
-    debug_assert_eq!(dst.len(), src.len());
-    for (d, s) in dst.iter_mut().zip(src) {
-        *d = *s;
-    }
+    dst.copy_from_slice(src);
 }
 
 /// A capacity hint for the pre- or post-actuation: the steps after which a tail `first` decays to
@@ -413,14 +428,25 @@ fn estimated_steps(
     ((1.05 * span / step) as usize + 2 * ratio).min(limit.saturating_add(ratio))
 }
 
-/// One tail: a part's deviation from its rest state outside the reference's span.
+/// One tail: a part's deviation `d` from its rest state outside the reference's span, and the
+/// input it commands.
 struct Decay<'a> {
     /// `P`, the RK4 transition of the part (forward, or backward for the unstable part).
     p: DMatrix<f64>,
     /// The part's basis `V_s` or `V_u` in `x`.
     basis: &'a DMatrix<f64>,
+    /// `F_s` or `F_u`: the input is `rest_input + F d`.
+    input: &'a DMatrix<f64>,
+    /// The input at the rest state.
+    rest_input: &'a [f64],
+    /// Keep every `d_j` (the truncation of a preview looks them up).
+    keep: bool,
+    /// Entries of `m` values to reserve in `inputs` beyond the tail's own (what follows it there).
+    reserve: usize,
     /// Output step in steps: the tail is measured every `ratio` steps.
     ratio: usize,
+    /// `d_j` is kept for the returned series where `(j + phase) % ratio == 0`.
+    phase: usize,
     /// The preview in steps: the tail is cut there.
     stop_at: Option<usize>,
     max_steps: usize,
@@ -432,59 +458,103 @@ struct Decay<'a> {
     too_long: NoncausalError,
 }
 
-/// How a tail ended: after `steps` steps with the tail `reached`, cut by the preview or not.
+/// How a tail ended: after `steps` steps with the tail `reached`, cut by the preview or not, with
+/// what it computed.
 struct TailEnd {
     steps: usize,
     reached: f64,
     cut: bool,
+    /// `d_j` at the output steps, `j = first, first + ratio, ...` ([`TailEnd::at_output`]).
+    outputs: Vec<f64>,
+    /// The first `j` of `outputs`.
+    first: usize,
+    /// Every `d_j`, `j = 1..=steps`, when kept.
+    all: Vec<f64>,
 }
 
-/// `d_{j+1} = P d_j` from `d0`, written in place into `dev` (`d_j` at `(j - 1) * len` for `j >= 1`,
-/// from the previous entry into the next, the capacity estimated from the slowest zero), until
+impl TailEnd {
+    /// `d_j` at an output step within the part computed.
+    fn at_output(&self, j: usize, ratio: usize, len: usize) -> Option<&[f64]> {
+        let k = (j.checked_sub(self.first)?) / ratio;
+        (j <= self.steps).then(|| &self.outputs[k * len..(k + 1) * len])
+    }
+
+    /// `d_j`, `j >= 1`, within the part computed (kept only).
+    fn at(&self, j: usize, len: usize) -> Option<&[f64]> {
+        (j <= self.steps && j * len <= self.all.len()).then(|| &self.all[(j - 1) * len..j * len])
+    }
+}
+
+/// `d_{j+1} = P d_j` from `d0`, one output step (`ratio` steps) per kernel call, with the input
+/// `u_j = rest_input + F d_j` (`j = 1..=steps`, `m` values each) appended to `inputs`, until
 /// `tail(basis d_j)` (measured every output step) is at most the tolerance, or the preview cuts.
 fn decay(
     s: &Decay,
     d0: &[f64],
-    dev: &mut Vec<f64>,
-    tail: &mut dyn FnMut(&DVector<f64>) -> f64,
-    dx: &mut DVector<f64>,
+    inputs: &mut Vec<f64>,
+    tail: &mut dyn FnMut(&[f64]) -> f64,
+    dx: &mut [f64],
     cancel: &Cancel,
 ) -> Result<TailEnd, NoncausalError> {
     let len = d0.len();
-    let nx = dx.len();
+    let (nx, m) = (dx.len(), s.rest_input.len());
+    let first = (s.ratio - s.phase % s.ratio) % s.ratio;
+    let mut end = TailEnd {
+        steps: 0,
+        reached: 0.0,
+        cut: false,
+        outputs: Vec::new(),
+        first,
+        all: Vec::new(),
+    };
+    let mut d = d0.to_vec();
+    let mut chunk = vec![0.0; s.ratio * len];
     let mut j = 0;
     loop {
-        if j % s.ratio == 0 {
-            let d = if j == 0 {
-                d0
-            } else {
-                &dev[(j - 1) * len..j * len]
-            };
-            matvec(s.basis.as_slice(), nx, d, dx.as_mut_slice());
-            let reached = tail(dx);
-            if j == 0 {
-                let limit = s.stop_at.map_or(s.max_steps, |p| p.min(s.max_steps));
-                dev.reserve(estimated_steps(reached, s.tol, s.rate, s.step, limit, s.ratio) * len);
-            }
-            let cut = s.stop_at.is_some_and(|p| j >= p);
-            if reached <= s.tol || cut {
-                // A binding preview: the truncation sets the rest.
-                return Ok(TailEnd {
-                    steps: j,
-                    reached,
-                    cut: cut && reached > s.tol,
-                });
-            }
-            if j >= s.max_steps {
-                return Err(s.too_long.clone());
+        if first == 0 {
+            end.outputs.extend_from_slice(&d);
+        }
+        matvec(s.basis.as_slice(), nx, &d, dx);
+        let reached = tail(dx);
+        if j == 0 {
+            let limit = s.stop_at.map_or(s.max_steps, |p| p.min(s.max_steps));
+            let capacity = estimated_steps(reached, s.tol, s.rate, s.step, limit, s.ratio);
+            inputs.reserve((capacity + s.reserve) * m);
+            if s.keep {
+                end.all.reserve(capacity * len);
             }
         }
-        dev.resize((j + 1) * len, 0.0);
-        let (done, next) = dev.split_at_mut(j * len);
-        let d = if j == 0 { d0 } else { &done[(j - 1) * len..] };
-        matvec(s.p.as_slice(), len, d, next);
-        j += 1;
-        if j % CHECK_EVERY == 0 {
+        let cut = s.stop_at.is_some_and(|p| j >= p);
+        if reached <= s.tol || cut {
+            // A binding preview: the truncation sets the rest.
+            end.steps = j;
+            end.reached = reached;
+            end.cut = cut && reached > s.tol;
+            return Ok(end);
+        }
+        if j >= s.max_steps {
+            return Err(s.too_long.clone());
+        }
+        let out = EntriesMut::new(&mut chunk, len, s.ratio).map(|o| ([] as [&[f64]; 0], o));
+        series::recurrence(&s.p, &mut d, out);
+        let at = inputs.len();
+        inputs.resize(at + s.ratio * m, 0.0);
+        let out = EntriesMut::new(&mut inputs[at..], m, s.ratio);
+        let chunk_d = Entries::new(&chunk, len, s.ratio);
+        series::map(
+            s.input,
+            Some(s.rest_input),
+            chunk_d.zip(out).map(|(d, o)| ([d], o)),
+        );
+        if first > 0 {
+            end.outputs
+                .extend_from_slice(&chunk[(first - 1) * len..first * len]);
+        }
+        if s.keep {
+            end.all.extend_from_slice(&chunk);
+        }
+        j += s.ratio;
+        if (j / s.ratio) % 16 == 0 {
             cancel.check()?;
         }
     }
@@ -574,103 +644,137 @@ pub(crate) fn solve_linear(
     let (ns, nu) = (sp.ns, unstable_zeros);
     let as_lu = sp.a_s.clone().lu();
     let au_lu = sp.a_u.clone().lu();
-    let mut fwd = LtiRk4::new(&sp.a_s, &sp.e_s, step);
-    let mut bwd = LtiRk4::new(&(-&sp.a_u), &(-&sp.e_u), step);
+    // The RK4 steps of both parts (the unstable part's is that of
+    // `d xi_u / d tau = -A_u xi_u - E_u w(T - tau)`), the parts' bases in `x = V [xi_s; xi_u]`,
+    // Eq. 116 as `u = U [x; w] = U_x x + U_w w`, and `F = U_x V`, the input a deviation of a part
+    // commands.
+    let nw = 3 * m;
+    let fwd = LtiRk4::new(&sp.a_s, &sp.e_s, step);
+    let bwd = LtiRk4::new(&(-&sp.a_u), &(-&sp.e_u), step);
     let v_s = sp.v.columns(0, ns).clone_owned();
     let v_u = sp.v.columns(ns, nu).clone_owned();
+    let u_map = inversion.u_map().clone();
+    let u_x = u_map.columns(0, nx).clone_owned();
+    let f_s = &u_x * &v_s;
+    let f_u = &u_x * &v_u;
 
-    // The reference's own span, sampled at the grid and at the half steps.
+    // Pass 1, forward over the reference's span, a chunk of steps at a time: the reference at
+    // every half step (entry 2i of `w_fine` is t_i = i step, 2i + 1 the half step after it, so
+    // that the three samples of a forward RK4 step are one piece), and the stable part forward
+    // from its rest state at 0.
     let ratio = ((settings.output_step / step).round() as usize).max(1);
     let steps = (reference.end_time() / step - 1e-9).ceil().max(1.0) as usize;
-    let nw = 3 * m;
     let mut kin = vec![Kinematics::default(); m];
-    let mut w_grid = vec![0.0; (steps + 1) * nw];
-    let mut w_half = vec![0.0; steps * nw];
-    for i in 0..=steps {
-        let t = i as f64 * step;
-        pack(reference, t, &mut kin, &mut w_grid[i * nw..(i + 1) * nw]);
-        if i < steps {
-            pack(
-                reference,
-                t + 0.5 * step,
-                &mut kin,
-                &mut w_half[i * nw..(i + 1) * nw],
-            );
-        }
-        if i % CHECK_EVERY == 0 {
-            cancel.check()?;
-        }
-    }
-    let w0 = w_grid[..nw].to_vec();
-    let w_end = w_grid[steps * nw..].to_vec();
+    let mut w_fine = vec![0.0; (2 * steps + 1) * nw];
+    pack(reference, 0.0, &mut kin, &mut w_fine[..nw]);
+    let w0 = w_fine[..nw].to_vec();
     let rest_s0 = rest(&as_lu, &sp.e_s, &w0);
     let rest_u0 = rest(&au_lu, &sp.e_u, &w0);
+    let mut xi_s = vec![0.0; (steps + 1) * ns];
+    copy(&mut xi_s[..ns], rest_s0.as_slice());
+    let mut state = rest_s0.as_slice().to_vec();
+    in_chunks(steps, cancel, (0.0, 0.4), |start, len| {
+        let fine = &mut w_fine[(2 * start + 1) * nw..(2 * (start + len) + 1) * nw];
+        for (s, pair) in fine.chunks_exact_mut(2 * nw).enumerate() {
+            let i = start + s;
+            let t = i as f64 * step;
+            let (half, next) = pair.split_at_mut(nw);
+            pack(reference, t + 0.5 * step, &mut kin, half);
+            pack(reference, (i + 1) as f64 * step, &mut kin, next);
+        }
+        let pieces = Entries::strided(&w_fine[2 * start * nw..], 3 * nw, 2 * nw, len);
+        let out = EntriesMut::new(&mut xi_s[(start + 1) * ns..], ns, len);
+        let fwd_steps = pieces.zip(out).map(|(w, o)| ([w], o));
+        series::recurrence(fwd.coefficients(), &mut state, fwd_steps);
+    })?;
+    let wf = w_fine.as_slice();
+    // `len` grid samples (two half steps apart) from half step `at`.
+    let samples_at = |at: usize, len: usize| Entries::strided(&wf[at * nw..], nw, 2 * nw, len);
+    let w_i = |i: usize| &wf[2 * i * nw..(2 * i + 1) * nw];
+    let w_end = w_i(steps).to_vec();
     let rest_s_end = rest(&as_lu, &sp.e_s, &w_end);
     let rest_u_end = rest(&au_lu, &sp.e_u, &w_end);
 
-    // The unstable part backward over [0, T] from its rest state at T.
-    let mut xi_u = vec![0.0; (steps + 1) * nu];
-    let mut state = rest_u_end.clone();
-    xi_u[steps * nu..].copy_from_slice(state.as_slice());
-    for i in (0..steps).rev() {
-        let (b0, bh, b1) = bwd.inputs_mut();
-        copy(b0, &w_grid[(i + 1) * nw..(i + 2) * nw]);
-        copy(bh, &w_half[i * nw..(i + 1) * nw]);
-        copy(b1, &w_grid[i * nw..(i + 1) * nw]);
-        bwd.step(&mut state);
-        copy(&mut xi_u[i * nu..(i + 1) * nu], state.as_slice());
-        if i % CHECK_EVERY == 0 {
-            cancel.check()?;
-            cancel.report(0.3 * (steps - i) as f64 / steps as f64);
+    // Pass 2, backward over the span: the unstable part backward from its rest state at T (its
+    // step samples t_{i+1}, t_i + step / 2, t_i), then x = V [xi_s; xi_u] and u = U [x; w]
+    // (Eq. 116) at those points, the ranges of x and of u (the scale of the tails), u, and x at
+    // the output steps (and with a preview, xi_u for the truncation).
+    let keep = settings.preview.is_some();
+    let mut xi_u = vec![0.0; if keep { (steps + 1) * nu } else { 0 }];
+    let mut u_span = vec![0.0; (steps + 1) * m];
+    let mut x_span = vec![0.0; (steps / ratio + 1) * nx];
+    let mut y_span = vec![0.0; (steps / ratio + 1) * m];
+    let mut block = vec![0.0; CHUNK * nx];
+    let mut lo = vec![f64::INFINITY; nx + m];
+    let mut hi = vec![f64::NEG_INFINITY; nx + m];
+    // The extremes of `len` values `width` apart (a NaN is not a bound, as in `f64::min`).
+    let extremes = |data: &[f64], width: usize, len: usize, l: &mut f64, h: &mut f64| {
+        for &v in data.iter().step_by(width).take(len) {
+            if v < *l {
+                *l = v;
+            }
+            if v > *h {
+                *h = v;
+            }
         }
-    }
-    // The stable part forward over [0, T] from its rest state at 0.
-    let mut xi_s = vec![0.0; (steps + 1) * ns];
-    let mut state = rest_s0.clone();
-    xi_s[..ns].copy_from_slice(state.as_slice());
-    for i in 0..steps {
-        let (b0, bh, b1) = fwd.inputs_mut();
-        copy(b0, &w_grid[i * nw..(i + 1) * nw]);
-        copy(bh, &w_half[i * nw..(i + 1) * nw]);
-        copy(b1, &w_grid[(i + 1) * nw..(i + 2) * nw]);
-        fwd.step(&mut state);
-        copy(&mut xi_s[(i + 1) * ns..(i + 2) * ns], state.as_slice());
-        if i % CHECK_EVERY == 0 {
-            cancel.check()?;
-            cancel.report(0.3 + 0.3 * (i + 1) as f64 / steps as f64);
-        }
-    }
-
-    // Ranges of x and u over the reference's span set the scale of the tails.
-    // x = V [xi_s; xi_u], one matrix-vector product (V column-major).
-    let v_all = sp.v.clone();
-    let compose = |s: &[f64], u: &[f64], buf: &mut [f64], x: &mut DVector<f64>| {
-        copy(&mut buf[..ns], s);
-        copy(&mut buf[ns..], u);
-        matvec(v_all.as_slice(), nx, buf, x.as_mut_slice());
     };
-    let mut xbuf = vec![0.0; nx];
-    let mut x = DVector::zeros(nx);
-    let mut u = DVector::zeros(m);
-    let mut lo = (vec![f64::INFINITY; nx], vec![f64::INFINITY; m]);
-    let mut hi = (vec![f64::NEG_INFINITY; nx], vec![f64::NEG_INFINITY; m]);
-    for i in 0..=steps {
-        compose(
-            &xi_s[i * ns..(i + 1) * ns],
-            &xi_u[i * nu..(i + 1) * nu],
-            &mut xbuf,
-            &mut x,
+    // The grid points `first..first + len`, their xi_u in `xu`.
+    let mut finish = |first: usize, len: usize, xu: &[f64]| {
+        let xs = Entries::new(&xi_s[first * ns..], ns, len);
+        let us = Entries::new(xu, nu, len);
+        let out = EntriesMut::new(&mut block, nx, len);
+        series::map(
+            &sp.v,
+            None,
+            xs.zip(us).zip(out).map(|((a, b), o)| ([a, b], o)),
         );
-        inversion.force(&x, &w_grid[i * nw..(i + 1) * nw], &mut u);
-        for (j, v) in x.iter().enumerate() {
-            lo.0[j] = lo.0[j].min(*v);
-            hi.0[j] = hi.0[j].max(*v);
+        let xs = Entries::new(&block, nx, len);
+        let ws = samples_at(2 * first, len);
+        let out = EntriesMut::new(&mut u_span[first * m..], m, len);
+        series::map(
+            &u_map,
+            None,
+            xs.zip(ws).zip(out).map(|((a, b), o)| ([a, b], o)),
+        );
+        let (lx, lu) = lo.split_at_mut(nx);
+        let (hx, hu) = hi.split_at_mut(nx);
+        for (c, (l, h)) in lx.iter_mut().zip(hx.iter_mut()).enumerate() {
+            extremes(&block[c..], nx, len, l, h);
         }
-        for (j, v) in u.iter().enumerate() {
-            lo.1[j] = lo.1[j].min(*v);
-            hi.1[j] = hi.1[j].max(*v);
+        for (c, (l, h)) in lu.iter_mut().zip(hu.iter_mut()).enumerate() {
+            extremes(&u_span[first * m + c..], m, len, l, h);
         }
-    }
+        for i in (first.div_ceil(ratio) * ratio..first + len).step_by(ratio) {
+            let (j, o) = (i - first, i / ratio);
+            copy(
+                &mut x_span[o * nx..(o + 1) * nx],
+                &block[j * nx..(j + 1) * nx],
+            );
+            copy(&mut y_span[o * m..(o + 1) * m], &w_i(i)[..m]);
+        }
+        if keep {
+            copy(&mut xi_u[first * nu..(first + len) * nu], &xu[..len * nu]);
+        }
+    };
+    finish(steps, 1, rest_u_end.as_slice());
+    let mut state = rest_u_end.as_slice().to_vec();
+    let mut xu_chunk = vec![0.0; CHUNK * nu];
+    in_chunks(steps, cancel, (0.4, 0.6), |start, len| {
+        // Steps start..start + len from the end: from t_{i+1} to t_i for i in first..first + len.
+        let first = steps - start - len;
+        let w1 = samples_at(2 * first + 2, len).rev();
+        let wh = samples_at(2 * first + 1, len).rev();
+        let w0 = samples_at(2 * first, len).rev();
+        let out = EntriesMut::new(&mut xu_chunk, nu, len).rev();
+        let bwd_steps = w1.zip(wh).zip(w0).zip(out);
+        series::recurrence(
+            bwd.coefficients(),
+            &mut state,
+            bwd_steps.map(|(((a, b), c), o)| ([a, b, c], o)),
+        );
+        finish(first, len, &xu_chunk);
+    })?;
+    let xi_u0 = state;
     let spread = |lo: &[f64], hi: &[f64]| {
         let r = lo.iter().zip(hi).fold(0.0f64, |s, (a, b)| s.max(b - a));
         if r.is_finite() && r > 0.0 {
@@ -679,15 +783,17 @@ pub(crate) fn solve_linear(
             1.0
         }
     };
-    let range_x = spread(&lo.0, &hi.0);
-    let range_u = spread(&lo.1, &hi.1);
+    let range_x = spread(&lo[..nx], &hi[..nx]);
+    let range_u = spread(&lo[nx..], &hi[nx..]);
     let zero_w = vec![0.0; nw];
-    let mut dx = DVector::zeros(nx);
-    let mut du = DVector::zeros(m);
-    let mut tail_du = DVector::zeros(m);
-    let mut tail = |dxv: &DVector<f64>, inv: &mut LinearInversion| {
-        inv.force(dxv, &zero_w, &mut tail_du);
-        (amax(tail_du.as_slice()) / range_u).max(amax(dxv.as_slice()) / range_x)
+    let mut dx = vec![0.0; nx];
+    let mut tail_du = vec![0.0; m];
+    let mut operand = vec![0.0; nx + nw];
+    let mut tail = |dxv: &[f64]| {
+        copy(&mut operand[..nx], dxv);
+        copy(&mut operand[nx..], &zero_w);
+        matvec(u_map.as_slice(), m, &operand, &mut tail_du);
+        (amax(&tail_du) / range_u).max(amax(dxv) / range_x)
     };
     let tol = settings.tail_tolerance;
     let max_steps = (settings.max_span / step).ceil() as usize;
@@ -699,6 +805,32 @@ pub(crate) fn solve_linear(
             .min_by(|a, b| a.re.abs().total_cmp(&b.re.abs()))
             .unwrap_or_default()
     };
+    // `A [a; b]` once (column-major `A`, the operand in two pieces).
+    let apply = |a: &DMatrix<f64>, p: &[f64], q: &[f64]| -> Vec<f64> {
+        let mut out = vec![0.0; a.nrows()];
+        series::map(a, None, std::iter::once(([p, q], &mut out[..])));
+        out
+    };
+    // The plant at rest in the equilibrium of y(0) and of y(T), and its input there.
+    let x_rest = DVector::from_vec(apply(&sp.v, rest_s0.as_slice(), rest_u0.as_slice()));
+    let u_rest0 = apply(&u_map, x_rest.as_slice(), &w0);
+    let x_rest_end = apply(&sp.v, rest_s_end.as_slice(), rest_u_end.as_slice());
+    let u_rest_end = apply(&u_map, &x_rest_end, &w_end);
+
+    // The input at every step of the whole grid (index g = pre_steps + i is t_i = i step on the
+    // reference's axis) goes to `samples`: the pre-actuation's as its tail computes it (backward
+    // in time, reversed below), the span's, the post-actuation's. Without a preview the reference's
+    // samples are no longer needed: their buffer, already in memory, takes the input.
+    let (mut samples, w_fine) = if keep {
+        (Vec::new(), w_fine)
+    } else {
+        let mut reuse = w_fine;
+        reuse.clear();
+        (reuse, Vec::new())
+    };
+    let wf = w_fine.as_slice();
+    let w_i = |i: usize| &wf[2 * i * nw..(2 * i + 1) * nw];
+    let samples_at = |at: usize, len: usize| Entries::strided(&wf[at * nw..], nw, 2 * nw, len);
 
     // Pre-actuation: the unstable part backward with w(0) held; xi_u(-j step) = rest + d_j.
     let preview_steps = settings.preview.map(|p| (p / step + 1e-9).floor() as usize);
@@ -707,12 +839,20 @@ pub(crate) fn solve_linear(
     let deviation = |a: &[f64], b: &DVector<f64>| -> Vec<f64> {
         a.iter().zip(b.iter()).map(|(a, b)| a - b).collect()
     };
-    let mut pre_dev: Vec<f64> = Vec::new();
+    let post_d0 = deviation(&xi_s[steps * ns..], &rest_s_end);
+    matvec(v_s.as_slice(), nx, &post_d0, &mut dx);
+    let post_estimate = estimated_steps(tail(&dx), tol, -slowest(false).re, step, max_steps, ratio);
     let pre = decay(
         &Decay {
             p: bwd.transition().clone_owned(),
             basis: &v_u,
+            input: &f_u,
+            rest_input: &u_rest0,
+            keep,
+            // The span and the post-actuation follow (at the decay rate of the slowest stable zero).
+            reserve: steps + 1 + post_estimate,
             ratio,
+            phase: 0,
             stop_at: preview_steps,
             max_steps,
             tol,
@@ -725,9 +865,9 @@ pub(crate) fn solve_linear(
                 slowest: slowest(true),
             },
         },
-        &deviation(&xi_u[..nu], &rest_u0),
-        &mut pre_dev,
-        &mut |d| tail(d, &mut inversion),
+        &deviation(&xi_u0, &rest_u0),
+        &mut samples,
+        &mut tail,
         &mut dx,
         cancel,
     )?;
@@ -738,13 +878,33 @@ pub(crate) fn solve_linear(
         Some(p) if preview_binds => p.div_ceil(ratio) * ratio,
         _ => needed_pre.div_ceil(ratio) * ratio,
     };
-    // Post-actuation: the stable part forward with w(T) held.
-    let mut post_dev: Vec<f64> = Vec::new();
+    // The pre-actuation's inputs in time order, at rest before the part computed.
+    let pre_len = pre.steps.min(pre_steps);
+    samples.truncate(pre_len * m);
+    samples.reverse();
+    if m > 1 {
+        for u in samples.chunks_exact_mut(m) {
+            u.reverse();
+        }
+    }
+    if pre_len < pre_steps {
+        let at_rest: Vec<f64> = (pre_len..pre_steps)
+            .flat_map(|_| u_rest0.iter().copied())
+            .collect();
+        samples.splice(0..0, at_rest);
+    }
+    samples.extend_from_slice(&u_span);
+    // Post-actuation: the stable part forward with w(T) held, its inputs after the span's.
     let post = decay(
         &Decay {
             p: fwd.transition().clone_owned(),
             basis: &v_s,
+            input: &f_s,
+            rest_input: &u_rest_end,
+            keep: false,
+            reserve: 0,
             ratio,
+            phase: steps % ratio,
             stop_at: None,
             max_steps,
             tol,
@@ -757,62 +917,87 @@ pub(crate) fn solve_linear(
                 slowest: slowest(false),
             },
         },
-        &deviation(&xi_s[steps * ns..], &rest_s_end),
-        &mut post_dev,
-        &mut |d| tail(d, &mut inversion),
+        &post_d0,
+        &mut samples,
+        &mut tail,
         &mut dx,
         cancel,
     )?;
     let (post_steps, post_tail) = (post.steps, post.reached);
-
-    // The whole grid: index g = pre_steps + i is t_i = i step on the reference's axis.
     let total = pre_steps + steps + post_steps;
+    debug_assert_eq!(samples.len(), (total + 1) * m);
+
+    cancel.check()?;
+
+    // The grid's reference (kept with a preview; held outside the span) and the full
+    // (unbounded-preview) solution's xi_u at any grid index, with a preview.
     let w_at = |g: usize| -> &[f64] {
         if g < pre_steps {
             &w0
         } else if g - pre_steps <= steps {
-            &w_grid[(g - pre_steps) * nw..(g - pre_steps + 1) * nw]
+            w_i(g - pre_steps)
         } else {
             &w_end
         }
     };
-    // [xi_s; xi_u] of the full (unbounded-preview) solution at grid index g, into `buf`.
-    let full_into = |g: usize, buf: &mut [f64]| {
-        let (bs, bu) = buf.split_at_mut(ns);
+    let y_at = |g: usize| -> &[f64] {
         if g < pre_steps {
-            copy(bs, rest_s0.as_slice());
-            let j = pre_steps - g;
-            if j * nu <= pre_dev.len() {
-                let dev = &pre_dev[(j - 1) * nu..j * nu];
-                for ((x, r), d) in bu.iter_mut().zip(rest_u0.iter()).zip(dev) {
-                    *x = *r + *d;
+            &w0[..m]
+        } else if g - pre_steps <= steps {
+            let o = (g - pre_steps) / ratio;
+            &y_span[o * m..(o + 1) * m]
+        } else {
+            &w_end[..m]
+        }
+    };
+    let xu_full = |g: usize, bu: &mut [f64]| {
+        if g < pre_steps {
+            match pre.at(pre_steps - g, nu) {
+                Some(dev) => {
+                    for ((x, r), d) in bu.iter_mut().zip(rest_u0.iter()).zip(dev) {
+                        *x = *r + *d;
+                    }
                 }
-            } else {
-                copy(bu, rest_u0.as_slice());
+                None => copy(bu, rest_u0.as_slice()),
             }
         } else if g - pre_steps <= steps {
             let i = g - pre_steps;
-            copy(bs, &xi_s[i * ns..(i + 1) * ns]);
             copy(bu, &xi_u[i * nu..(i + 1) * nu]);
         } else {
-            let j = g - pre_steps - steps;
-            if j * ns <= post_dev.len() {
-                let dev = &post_dev[(j - 1) * ns..j * ns];
-                for ((x, r), d) in bs.iter_mut().zip(rest_s_end.iter()).zip(dev) {
-                    *x = *r + *d;
-                }
-            } else {
-                copy(bs, rest_s_end.as_slice());
-            }
             copy(bu, rest_u_end.as_slice());
         }
     };
-    // The truncation of a binding preview: xi_u(t) += P^N (b(t + T_p) - xi_u(t + T_p)).
-    let truncation = if preview_binds {
+    // [xi_s; xi_u] of the full solution at an output step outside the span, into `buf`.
+    let tails_into = |g: usize, buf: &mut [f64]| {
+        let (bs, bu) = buf.split_at_mut(ns);
+        let add = |x: &mut [f64], r: &DVector<f64>, d: Option<&[f64]>| match d {
+            Some(d) => {
+                for ((x, r), d) in x.iter_mut().zip(r.iter()).zip(d) {
+                    *x = *r + *d;
+                }
+            }
+            None => copy(x, r.as_slice()),
+        };
+        if g < pre_steps {
+            copy(bs, rest_s0.as_slice());
+            add(bu, &rest_u0, pre.at_output(pre_steps - g, ratio, nu));
+        } else {
+            let j = g - pre_steps - steps;
+            add(bs, &rest_s_end, post.at_output(j, ratio, ns));
+            copy(bu, rest_u_end.as_slice());
+        }
+    };
+
+    // The truncation of a binding preview: xi_u(t) += c(t) = -P^N (xi_u(t + T_p) - b(t + T_p)),
+    // b = -A_u^{-1} E_u w the rest state, i.e. c = C_x xi_u(t + T_p) + C_w w(t + T_p); the input by
+    // F_u c (beyond the end the reference is held and the correction vanishes).
+    let records = total / ratio + 1;
+    let mut delta_u: Vec<f64> = Vec::new();
+    let mut correction = None;
+    if preview_binds {
         let np = preview_steps.unwrap_or(0);
-        let p = bwd.transition().clone_owned();
         let mut pn = DMatrix::<f64>::identity(nu, nu);
-        let mut base = p;
+        let mut base = bwd.transition().clone_owned();
         let mut e = np;
         while e > 0 {
             if e & 1 == 1 {
@@ -821,113 +1006,146 @@ pub(crate) fn solve_linear(
             base = &base * &base;
             e >>= 1;
         }
-        // b = -A_u^{-1} E_u w as one map.
         let rest_map = au_lu
             .solve(&(-&sp.e_u))
             .ok_or(NoncausalError::SingularZeroDynamics)?;
-        Some((np, pn, rest_map))
-    } else {
-        None
-    };
+        let mut c_map = DMatrix::zeros(nu, nu + nw);
+        c_map.columns_mut(0, nu).copy_from(&(-&pn));
+        c_map.columns_mut(nu, nw).copy_from(&(&pn * &rest_map));
+        let du_map = &f_u * &c_map;
+        let du_x = du_map.columns(0, nu).clone_owned();
+        delta_u = vec![0.0; (total + 1) * m];
+        // g + np below pre_steps: xi_u = rest + d_j and w = w(0); in the span: xi_u and w there;
+        // beyond it, the rest state of y(T).
+        let du_pre = apply(&du_map, rest_u0.as_slice(), &w0);
+        let du_post = apply(&du_map, rest_u_end.as_slice(), &w_end);
+        let corrected = (total + 1).saturating_sub(np);
+        let in_pre = pre_steps.saturating_sub(np).min(corrected);
+        let in_span = (pre_steps + steps + 1).saturating_sub(np).min(corrected);
+        // Below `computed` the tail of g + np was neglected (at rest).
+        let computed = pre_steps
+            .saturating_sub(np)
+            .saturating_sub(pre.all.len() / nu.max(1))
+            .min(in_pre);
+        for du in delta_u[..computed * m].chunks_exact_mut(m) {
+            copy(du, &du_pre);
+        }
+        in_chunks(in_pre - computed, cancel, (0.8, 0.85), |start, len| {
+            // g = computed + start + s: j = pre_steps - g - np, d_j at (j - 1) nu.
+            let top = pre_steps - np - computed - start;
+            let d = Entries::new(&pre.all[(top - len) * nu..], nu, len).rev();
+            let out = EntriesMut::new(&mut delta_u[(computed + start) * m..], m, len);
+            series::map(&du_x, Some(&du_pre), d.zip(out).map(|(d, o)| ([d], o)));
+        })?;
+        in_chunks(in_span - in_pre, cancel, (0.85, 0.9), |start, len| {
+            // g = in_pre + start + s: i = g + np - pre_steps on the reference's grid.
+            let i = in_pre + start + np - pre_steps;
+            let xu = Entries::new(&xi_u[i * nu..], nu, len);
+            let w = samples_at(2 * i, len);
+            let out = EntriesMut::new(&mut delta_u[(in_pre + start) * m..], m, len);
+            series::map(
+                &du_map,
+                None,
+                xu.zip(w).zip(out).map(|((a, b), o)| ([a, b], o)),
+            );
+        })?;
+        for du in delta_u[in_span * m..corrected * m].chunks_exact_mut(m) {
+            copy(du, &du_post);
+        }
+        for (s, d) in samples.iter_mut().zip(&delta_u) {
+            *s += *d;
+        }
+        correction = Some((np, c_map));
+    }
+    cancel.check()?;
 
-    let records = total / ratio + 1;
+    // The returned series, every output step.
     let mut out_t = Vec::with_capacity(records);
-    let series = |count: usize| {
+    let series_of = |count: usize| {
         (0..count)
             .map(|_| Vec::with_capacity(records))
             .collect::<Vec<Vec<f64>>>()
     };
     let (mut forces, mut actuated, mut unactuated, mut original) =
-        (series(m), series(m), series(k), series(n));
-    let mut samples = Vec::with_capacity((total + 1) * m);
-    let mut delta_u: Vec<f64> = Vec::new();
+        (series_of(m), series_of(m), series_of(k), series_of(n));
     let mut qv = DVector::zeros(n);
     let mut z = DVector::zeros(n);
-    let mut x_ahead = vec![0.0; nx];
-    let mut xu_ahead = DVector::zeros(nu);
+    let mut xo = DVector::zeros(nx);
+    let mut xbuf = vec![0.0; nx];
+    let mut ahead = vec![0.0; nu];
     let mut first_full = DVector::zeros(nx);
-    let mut x_full = vec![0.0; nx];
-    let mut corr = DVector::zeros(nu);
-    let mut wbuf = DVector::zeros(nw);
-    for g in 0..=total {
-        full_into(g, &mut x_full);
-        if let Some((np, pn, rest_map)) = &truncation {
-            // x_full = V [xi_s; xi_u] first, then xi_u += the correction.
-            matvec(v_all.as_slice(), nx, &x_full, dx.as_mut_slice());
-            if g == 0 {
-                first_full.copy_from(&dx);
+    // The first grid index where the input or x is not finite.
+    let mut diverged = samples
+        .chunks_exact(m)
+        .position(|u| !u.iter().all(|v| v.is_finite()));
+    for o in 0..records {
+        let g = o * ratio;
+        let in_span = g >= pre_steps && g - pre_steps <= steps;
+        match &correction {
+            None if in_span => {
+                let i = (g - pre_steps) / ratio;
+                copy(xo.as_mut_slice(), &x_span[i * nx..(i + 1) * nx]);
             }
-            // Beyond the end the reference is held and the correction vanishes.
-            let ahead = g + np;
-            if ahead <= total {
-                full_into(ahead, &mut x_ahead);
-                xu_ahead.copy_from_slice(&x_ahead[ns..]);
-                wbuf.copy_from_slice(w_at(ahead));
-                xu_ahead.gemv(-1.0, rest_map, &wbuf, 1.0);
-                corr.gemv(-1.0, pn, &xu_ahead, 0.0);
-                for (x, c) in x_full[ns..].iter_mut().zip(corr.iter()) {
-                    *x += *c;
+            None => {
+                tails_into(g, &mut xbuf);
+                matvec(sp.v.as_slice(), nx, &xbuf, xo.as_mut_slice());
+            }
+            Some((np, c_map)) => {
+                if in_span {
+                    let i = g - pre_steps;
+                    copy(&mut xbuf[..ns], &xi_s[i * ns..(i + 1) * ns]);
+                    copy(&mut xbuf[ns..], &xi_u[i * nu..(i + 1) * nu]);
+                } else {
+                    tails_into(g, &mut xbuf);
                 }
+                if g == 0 {
+                    matvec(sp.v.as_slice(), nx, &xbuf, first_full.as_mut_slice());
+                }
+                if g + np <= total {
+                    xu_full(g + np, &mut ahead);
+                    let c = apply(c_map, &ahead, w_at(g + np));
+                    for (x, c) in xbuf[ns..].iter_mut().zip(&c) {
+                        *x += *c;
+                    }
+                }
+                matvec(sp.v.as_slice(), nx, &xbuf, xo.as_mut_slice());
             }
         }
-        matvec(v_all.as_slice(), nx, &x_full, x.as_mut_slice());
-        let w = w_at(g);
-        inversion.force(&x, w, &mut u);
-        if !(u.iter().all(|v| v.is_finite()) && x.iter().all(|v| v.is_finite())) {
-            return Err(InversionError::Diverged {
-                time: g as f64 * step - pre_steps as f64 * step,
-            }
-            .into());
+        if diverged.is_none_or(|d| d > g) && !xo.iter().all(|v| v.is_finite()) {
+            diverged = Some(g);
         }
-        for v in u.iter() {
-            samples.push(*v);
+        inversion.coordinates(&xo, y_at(g), &mut qv);
+        z.gemv(1.0, q, &qv, 0.0);
+        out_t.push(g as f64 * step);
+        for (s, v) in forces.iter_mut().zip(&samples[g * m..(g + 1) * m]) {
+            s.push(*v);
         }
-        if truncation.is_some() {
-            // dx = x_truncated - x_full.
-            dx.neg_mut();
-            dx += &x;
-            inversion.force(&dx, &zero_w, &mut du);
-            delta_u.extend(du.iter().copied());
+        for (i, s) in actuated.iter_mut().enumerate() {
+            s.push(qv[i]);
         }
-        if g % ratio == 0 {
-            inversion.coordinates(&x, &w[..m], &mut qv);
-            z.gemv(1.0, q, &qv, 0.0);
-            out_t.push(g as f64 * step);
-            for (s, v) in forces.iter_mut().zip(u.iter()) {
-                s.push(*v);
-            }
-            for (i, s) in actuated.iter_mut().enumerate() {
-                s.push(qv[i]);
-            }
-            for (i, s) in unactuated.iter_mut().enumerate() {
-                s.push(qv[m + i]);
-            }
-            for (i, s) in original.iter_mut().enumerate() {
-                s.push(z[i]);
-            }
+        for (i, s) in unactuated.iter_mut().enumerate() {
+            s.push(qv[m + i]);
         }
-        if g % CHECK_EVERY == 0 {
-            cancel.check()?;
-            cancel.report(0.6 + 0.4 * g as f64 / total.max(1) as f64);
+        for (i, s) in original.iter_mut().enumerate() {
+            s.push(z[i]);
         }
+    }
+    if let Some(g) = diverged {
+        return Err(InversionError::Diverged {
+            time: g as f64 * step - pre_steps as f64 * step,
+        }
+        .into());
     }
     let tails = (if preview_binds { 0.0 } else { pre_tail }, post_tail);
 
     // The plant at rest in the equilibrium of y(0) (the rest state of the zero dynamics at alpha = 1
     // is the plant's static equilibrium).
-    let mut x_rest = DVector::zeros(nx);
-    compose(
-        rest_s0.as_slice(),
-        rest_u0.as_slice(),
-        &mut xbuf,
-        &mut x_rest,
-    );
     inversion.coordinates(&x_rest, &w0[..m], &mut qv);
     let mut initial_state = DVector::zeros(n);
     initial_state.gemv(1.0, q, &qv, 0.0);
 
-    let predicted_preview_error = match &truncation {
-        Some(_) => Some(predict(
+    let predicted_preview_error = if preview_binds {
+        Some(predict(
             lin,
             &mut inversion,
             q,
@@ -937,9 +1155,11 @@ pub(crate) fn solve_linear(
             &delta_u,
             step,
             cancel,
-        )?),
-        None => None,
+        )?)
+    } else {
+        None
     };
+    cancel.report(1.0);
 
     let (stability_limit, integrator_limit) = internal.limits(step, 0.5);
     let pre_actuation = pre_steps as f64 * step;
@@ -1031,30 +1251,43 @@ fn predict(
     a.view_mut((n, n), (n, n)).copy_from(&-mc);
     let mut e = DMatrix::zeros(2 * n, m);
     e.view_mut((n, 0), (n, m)).copy_from(&mb);
-    let mut rk = LtiRk4::new(&a, &e, step);
+    // RK4 of the plant with the inputs linear between the samples.
+    let rk = LtiRk4::new(&a, &e, step);
     let c = lin.output_matrix();
-    let mut worst = vec![0.0f64; m];
-    let observe = |state: &DVector<f64>, worst: &mut Vec<f64>| {
-        let y = c * state.rows(0, n);
-        for (w, v) in worst.iter_mut().zip(y.iter()) {
-            *w = w.max(v.abs());
+    let ny = c.nrows();
+    let mut worst = vec![0.0f64; ny];
+    let mut observe = |x: &[f64]| {
+        for (r, w) in worst.iter_mut().enumerate() {
+            let y = (0..n).fold(0.0, |s, j| s + c[(r, j)] * x[j]);
+            *w = w.max(y.abs());
         }
     };
-    observe(&state, &mut worst);
-    let count = delta_u.len() / m.max(1);
-    for i in 0..count.saturating_sub(1) {
-        let (w0, wh, w1) = rk.inputs_mut();
-        for r in 0..m {
-            let a0 = delta_u[i * m + r];
-            let a1 = delta_u[(i + 1) * m + r];
-            w0[r] = a0;
-            wh[r] = 0.5 * (a0 + a1);
-            w1[r] = a1;
+    observe(state.as_slice());
+    let count = (delta_u.len() / m.max(1)).saturating_sub(1);
+    let mut x = state.as_slice().to_vec();
+    let mut states = vec![0.0; CHUNK * 2 * n];
+    let mut half = vec![0.0; CHUNK * m];
+    in_chunks(count, cancel, (0.9, 1.0), |start, len| {
+        let here = &delta_u[start * m..(start + len + 1) * m];
+        for (h, (a, b)) in half.iter_mut().zip(here.iter().zip(&here[m..])) {
+            *h = 0.5 * (a + b);
         }
-        rk.step(&mut state);
-        observe(&state, &mut worst);
-        cancel.check()?;
-    }
+        let a = Entries::new(&delta_u[start * m..], m, len);
+        let h = Entries::new(&half, m, len);
+        let b = Entries::new(&delta_u[(start + 1) * m..], m, len);
+        let out = EntriesMut::new(&mut states, 2 * n, len);
+        series::recurrence(
+            rk.coefficients(),
+            &mut x,
+            a.zip(h)
+                .zip(b)
+                .zip(out)
+                .map(|(((a, h), b), o)| ([a, h, b], o)),
+        );
+        for x in Entries::new(&states, 2 * n, len) {
+            observe(x);
+        }
+    })?;
     Ok(worst)
 }
 
