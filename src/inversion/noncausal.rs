@@ -1251,42 +1251,48 @@ fn predict(
     a.view_mut((n, n), (n, n)).copy_from(&-mc);
     let mut e = DMatrix::zeros(2 * n, m);
     e.view_mut((n, 0), (n, m)).copy_from(&mb);
-    // RK4 of the plant with the inputs linear between the samples.
+    // RK4 of the plant with the inputs linear between the samples: with w½ = (w0 + w1) / 2 the
+    // step is [P, G0 + G1 / 2, G1 / 2 + G2] [x; u_i; u_{i+1}], the two samples one piece.
     let rk = LtiRk4::new(&a, &e, step);
-    let c = lin.output_matrix();
-    let ny = c.nrows();
+    let mut linear = DMatrix::zeros(2 * n, 2 * n + 2 * m);
+    linear.columns_mut(0, 2 * n).copy_from(&rk.transition());
+    linear
+        .columns_mut(2 * n, m)
+        .copy_from(&(rk.input_gain(0) + rk.input_gain(1) * 0.5));
+    linear
+        .columns_mut(2 * n + m, m)
+        .copy_from(&(rk.input_gain(1) * 0.5 + rk.input_gain(2)));
+    // y = [C, 0] x.
+    let ny = lin.output_matrix().nrows();
+    let mut c = DMatrix::zeros(ny, 2 * n);
+    c.columns_mut(0, n).copy_from(lin.output_matrix());
     let mut worst = vec![0.0f64; ny];
-    let mut observe = |x: &[f64]| {
+    let mut y = vec![0.0; CHUNK * ny];
+    let mut observe = |states: &[f64], len: usize, y: &mut [f64]| {
+        let out = EntriesMut::new(y, ny, len);
+        series::map(
+            &c,
+            None,
+            Entries::new(states, 2 * n, len)
+                .zip(out)
+                .map(|(x, o)| ([x], o)),
+        );
         for (r, w) in worst.iter_mut().enumerate() {
-            let y = (0..n).fold(0.0, |s, j| s + c[(r, j)] * x[j]);
-            *w = w.max(y.abs());
+            for &v in y[r..].iter().step_by(ny).take(len) {
+                *w = w.max(v.abs());
+            }
         }
     };
-    observe(state.as_slice());
-    let count = (delta_u.len() / m.max(1)).saturating_sub(1);
     let mut x = state.as_slice().to_vec();
+    observe(&x, 1, &mut y);
+    let count = (delta_u.len() / m.max(1)).saturating_sub(1);
     let mut states = vec![0.0; CHUNK * 2 * n];
-    let mut half = vec![0.0; CHUNK * m];
     in_chunks(count, cancel, (0.9, 1.0), |start, len| {
-        let here = &delta_u[start * m..(start + len + 1) * m];
-        for (h, (a, b)) in half.iter_mut().zip(here.iter().zip(&here[m..])) {
-            *h = 0.5 * (a + b);
-        }
-        let a = Entries::new(&delta_u[start * m..], m, len);
-        let h = Entries::new(&half, m, len);
-        let b = Entries::new(&delta_u[(start + 1) * m..], m, len);
+        let inputs = Entries::strided(&delta_u[start * m..], 2 * m, m, len);
         let out = EntriesMut::new(&mut states, 2 * n, len);
-        series::recurrence(
-            rk.coefficients(),
-            &mut x,
-            a.zip(h)
-                .zip(b)
-                .zip(out)
-                .map(|(((a, h), b), o)| ([a, h, b], o)),
-        );
-        for x in Entries::new(&states, 2 * n, len) {
-            observe(x);
-        }
+        let steps = inputs.zip(out).map(|(u, o)| ([u], o));
+        series::recurrence(&linear, &mut x, steps);
+        observe(&states, len, &mut y);
     })?;
     Ok(worst)
 }
