@@ -475,7 +475,7 @@ mod tests {
     fn a_short_operand_panics() {
         let a = DMatrix::<f64>::zeros(2, 5);
         let mut x = vec![0.0; 2];
-        let mut out = vec![0.0; 2];
+        let mut out = [0.0; 2];
         recurrence(&a, &mut x, std::iter::once(([&[1.0][..]], &mut out[..])));
     }
 }
