@@ -2,8 +2,8 @@
 //! (tracking, pre- and post-actuation, bounded input, rest at the end) checked by an independent
 //! simulation of the returned forces, the 5 s preview against the causal method and its predicted
 //! error, `compare: true`, a minimum-phase plant (noncausal equals the exact causal inversion), the
-//! refusals (imaginary-axis zeros, the feeder's singular zero dynamics, the iteration's budget
-//! and a preview on a nonlinear plant, bad settings, spans over the step cap), CSV and SVG from `t = -pre_actuation`.
+//! refusals (imaginary-axis zeros, the feeder's singular zero dynamics, the iteration's budget,
+//! its divergence and a preview on a nonlinear plant, bad settings, spans over the step cap), CSV and SVG from `t = -pre_actuation`.
 
 use axum::http::StatusCode;
 use nalgebra::{DMatrix, DVector};
@@ -264,6 +264,24 @@ async fn refusals_name_the_reason_and_point_at_the_field() {
     assert_eq!(r.pointers(), ["/max_iterations"]);
     assert!(
         r.body.contains("did not converge in 2 iterations"),
+        "{}",
+        r.body
+    );
+    // A swing the linearisation cannot follow (0.3 m out and back in 0.25 s): the iteration
+    // diverges, and the 422 says why at the reference.
+    let mut fast = example("feedforward-noncausal-arm-30deg.json");
+    fast.as_object_mut().unwrap().remove("compare");
+    fast["reference"]["segments"] = json!([
+        {"to": [0.3], "duration": 0.25, "law": "poly5"},
+        {"dwell": 0.5},
+        {"to": [0.0], "duration": 0.25, "law": "poly5"},
+        {"dwell": 0.5}
+    ]);
+    let r = post(FF, &fast).await;
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{}", r.body);
+    assert_eq!(r.pointers(), ["/reference"]);
+    assert!(
+        r.body.contains("diverges at iteration") && r.body.contains("method causal"),
         "{}",
         r.body
     );
