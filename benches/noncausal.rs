@@ -1,5 +1,5 @@
 //! Noncausal stable inversion (issue 16): the 3-mass chain with right-half-plane zeros at 0.1 ms
-//! (a 20 mm move, 14 s, plus about 21 s of pre- and 10 s of post-actuation), with and without a
+//! (a 20 mm move, 10 s, plus about 21 s of pre- and 10 s of post-actuation), with and without a
 //! 5 s preview, and its open-loop verification.
 
 use criterion::{criterion_group, criterion_main, Criterion};
