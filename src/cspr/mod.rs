@@ -25,10 +25,13 @@ mod plant;
 mod robot;
 mod simulate;
 
-pub use controller::{ErdHold, Formulation, MotorEnvelope, MpcSettings, StepInput, TensionMpc};
+pub use controller::{
+    ErdHold, Formulation, MotorEnvelope, MpcSettings, ReferenceModel, StepInput, StepOutput,
+    TensionMpc,
+};
 pub use path::{test3_spiral, Path3, Trajectory3};
-pub use plant::{CableModel, CablePlant};
-pub use robot::Robot;
+pub use plant::{CableModel, CablePlant, Evaluation};
+pub use robot::{CableGeometry, Robot};
 pub use simulate::{simulate, Metrics, RunResult, Scenario, Sensors};
 
 use crate::cancel::Stopped;

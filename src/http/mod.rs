@@ -92,7 +92,7 @@ use utoipa_swagger_ui::SwaggerUi;
 use crate::contract::{self, ApiError, Budget, Endpoint, Format, Output};
 pub use openapi::openapi;
 pub use problem::{FieldError, Problem};
-pub use running::Running;
+pub use running::{Registration, Running};
 pub use server::{serve, ServerSettings};
 
 /// Run an endpoint on a raw JSON body: what the CLI calls for `tiptrack run NAME`.

@@ -30,12 +30,13 @@ mod reference;
 mod simulate;
 
 pub use condense::{Condensed, RowInfo, RowKind};
-pub use controller::Controller;
-pub use design::{design, prepare, DiskMargin, MpcDesign};
+pub use controller::{Controller, StepFailure, StepReport};
+pub use design::{design, prepare, DiskMargin, MpcDesign, Prepared};
 pub use model::{Augmented, DiscreteModel};
-pub use reference::{Dmd, Formulation, ReferenceModelKind, ReferencePlan};
+pub use reference::{Dmd, Formulation, PredictionError, ReferenceModelKind, ReferencePlan};
 pub use simulate::{
-    run, simulate, Disturbance, Initial, Metrics, Run, Sensors, SimulationSettings, TraceStep,
+    run, simulate, Disturbance, Initial, Metrics, Run, Sensors, SimulationSettings, SolveTime,
+    TraceStep,
 };
 
 use crate::cancel::Stopped;

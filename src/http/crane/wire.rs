@@ -5,8 +5,9 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::http::common::ComplexWire;
-use crate::http::shapers::wire::{ShaperImpulse, ShaperKindWire};
+// Shared with other families, named here (their own modules are crate-private).
+pub use crate::http::common::ComplexWire;
+pub use crate::http::shapers::wire::{ShaperImpulse, ShaperKindWire};
 use crate::motion::Law;
 
 /// The overhead crane (thesis Eq. 126; Table 10 gives the values of the example).

@@ -37,13 +37,13 @@ pub(crate) struct Inputs {
     pub substeps: usize,
 }
 
-impl From<CsprFormulationWire> for Formulation {
-    fn from(f: CsprFormulationWire) -> Self {
-        match f {
-            CsprFormulationWire::Ei => Formulation::Ei,
-            CsprFormulationWire::Classic => Formulation::Classic,
-            CsprFormulationWire::Erd => Formulation::Erd,
-        }
+/// The wire's formulation as the solver's (a function, not a `From`: the wire type stays
+/// crate-private).
+pub(crate) fn formulation(f: CsprFormulationWire) -> Formulation {
+    match f {
+        CsprFormulationWire::Ei => Formulation::Ei,
+        CsprFormulationWire::Classic => Formulation::Classic,
+        CsprFormulationWire::Erd => Formulation::Erd,
     }
 }
 
@@ -277,7 +277,7 @@ fn trajectory_from_wire(
 fn controller_from_wire(w: &CsprControllerWire, c: &mut Check) -> MpcSettings {
     let d = MpcSettings::default();
     let mut s = MpcSettings {
-        formulation: w.formulation.map(Into::into).unwrap_or(d.formulation),
+        formulation: w.formulation.map(formulation).unwrap_or(d.formulation),
         sample_time: w.sample_time.unwrap_or(d.sample_time),
         prediction_horizon: w.prediction_horizon.unwrap_or(d.prediction_horizon),
         control_horizon: w.control_horizon.unwrap_or(d.control_horizon),
@@ -410,7 +410,7 @@ pub(crate) fn inputs_from_wire(req: &CsprRequest) -> Result<Inputs, ApiError> {
     };
     let mut formulations = vec![mpc.formulation];
     for f in &req.compare {
-        let f: Formulation = (*f).into();
+        let f = formulation(*f);
         if !formulations.contains(&f) {
             formulations.push(f);
         }
@@ -450,3 +450,7 @@ pub(crate) fn cspr_error(e: CsprError) -> ApiError {
         }
     }
 }
+
+#[cfg(test)]
+#[path = "convert_tests.rs"]
+mod tests;

@@ -231,47 +231,4 @@ mod tests {
         assert_eq!(csv.lines().count(), run.t.len() + 1);
         assert!(CsprSimulateEndpoint::svg(&r).unwrap().starts_with("<svg"));
     }
-
-    #[test]
-    fn bad_input_points_at_the_fields() {
-        let req = request(serde_json::json!({
-            "robot": {"end_effector_mass": -1.0},
-            "path": {"kind": "polyline", "points": [[0.0, 0.3, -0.5]]},
-            "timing": {"duration": 1.0},
-            "controller": {"tension_bounds": [50.0, 20.0], "control_horizon": 0}
-        }));
-        let Err(ApiError::Invalid(v)) = CsprSimulateEndpoint::compute(req, &Budget::unlimited())
-        else {
-            panic!("expected 422");
-        };
-        let ptrs: Vec<&str> = v.iter().map(|x| x.pointer.as_str()).collect();
-        for p in [
-            "/robot/end_effector_mass",
-            "/path/points",
-            "/controller/tension_bounds",
-            "/controller/control_horizon",
-        ] {
-            assert!(ptrs.contains(&p), "{p} missing from {ptrs:?}");
-        }
-        let req = request(serde_json::json!({
-            "robot": {"anchors": [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]},
-            "path": {"kind": "step", "from": [0.0, 0.3, -0.8], "to": [0.0, 0.3, -0.9]},
-            "timing": {"duration": 0.0}
-        }));
-        let Err(ApiError::Invalid(v)) = CsprSimulateEndpoint::compute(req, &Budget::unlimited())
-        else {
-            panic!("expected 422");
-        };
-        assert_eq!(v[0].pointer, "/robot/anchors");
-        let req = request(serde_json::json!({
-            "path": {"kind": "step", "from": [0.0, 0.3, -0.8], "to": [0.0, 0.3, -3.0]},
-            "timing": {"start": 0.2, "duration": 0.0, "hold": 0.2}
-        }));
-        let Err(ApiError::Invalid(v)) = CsprSimulateEndpoint::compute(req, &Budget::unlimited())
-        else {
-            panic!("expected 422");
-        };
-        assert_eq!(v[0].pointer, "/path");
-        assert!(v[0].message.contains("workspace"), "{}", v[0].message);
-    }
 }

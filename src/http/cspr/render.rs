@@ -151,3 +151,152 @@ pub(crate) fn cspr_svg(r: &CsprResponse) -> String {
     });
     plot::render_grid(&charts, 2, 480.0, 400.0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::http::cspr::wire::{
+        CsprCableModelWire, CsprFormulationWire, CsprMetrics, CsprRun, CsprSettings, CsprSolveTime,
+        CsprXyz,
+    };
+
+    /// A run of `n` samples whose every series is distinct (`base + column * 0.01 + k`).
+    fn run(model: CsprCableModelWire, form: CsprFormulationWire, n: usize, base: f64) -> CsprRun {
+        let s = |column: usize| -> Vec<f64> {
+            (0..n)
+                .map(|k| base + column as f64 * 0.01 + k as f64)
+                .collect()
+        };
+        let xyz = |c: usize| CsprXyz {
+            x: s(c),
+            y: s(c + 1),
+            z: s(c + 2),
+        };
+        let cables = |c: usize| vec![s(c), s(c + 1), s(c + 2)];
+        CsprRun {
+            cable_model: model,
+            formulation: form,
+            t: s(0),
+            reference: xyz(1),
+            position: xyz(4),
+            estimated_position: xyz(7),
+            tension_command: cables(10),
+            tension_lower: cables(20),
+            tension_upper: cables(23),
+            tension: cables(13),
+            torque: cables(16),
+            current: None,
+            contour_error: s(19),
+            metrics: CsprMetrics {
+                max_contour_error: 0.0,
+                rms_contour_error: 0.0,
+                static_deflection: 0.0,
+                min_tension: 0.0,
+                max_tension: 0.0,
+                worst_bound_violation: 0.0,
+                qp_bound_residual: 0.0,
+                slack_time: 0.0,
+                qp_failures: 0,
+                lower_bound_active_time: 0.0,
+                upper_bound_active_time: 0.0,
+                envelope_active_time: 0.0,
+                contour: "3d".into(),
+                solve_time_us: CsprSolveTime {
+                    mean: 0.0,
+                    p99: 0.0,
+                    max: 0.0,
+                },
+            },
+        }
+    }
+
+    fn response(runs: Vec<CsprRun>) -> CsprResponse {
+        CsprResponse {
+            runs,
+            settings: CsprSettings {
+                robot: Default::default(),
+                cables: Default::default(),
+                controller: Default::default(),
+                sensors: Default::default(),
+                substeps: 8,
+                unloaded_lengths: [1.0; 3],
+            },
+        }
+    }
+
+    #[test]
+    fn csv_has_one_row_per_sample_and_run_in_the_header_order() {
+        let r = response(vec![
+            run(CsprCableModelWire::Rigid, CsprFormulationWire::Ei, 3, 0.0),
+            run(
+                CsprCableModelWire::Flexible,
+                CsprFormulationWire::Erd,
+                2,
+                100.0,
+            ),
+        ]);
+        let csv = cspr_csv(&r);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 1 + 3 + 2);
+        let header: Vec<&str> = lines[0].split(',').collect();
+        assert_eq!(header.len(), 22);
+        // Column c of the header holds series c of `run` (column 0 is t), after the two names.
+        for (i, line) in lines[1..].iter().enumerate() {
+            let fields: Vec<&str> = line.split(',').collect();
+            assert_eq!(fields.len(), header.len(), "{line}");
+            let (names, base, k) = if i < 3 {
+                (["rigid", "ei"], 0.0, i)
+            } else {
+                (["flexible", "erd"], 100.0, i - 3)
+            };
+            assert_eq!(&fields[..2], &names);
+            for (c, f) in fields[2..].iter().enumerate() {
+                let expected = base + c as f64 * 0.01 + k as f64;
+                assert_eq!(
+                    f.parse::<f64>().unwrap(),
+                    expected,
+                    "{} in {line}",
+                    header[c + 2]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn svg_draws_three_projections_and_the_first_runs_tensions() {
+        let r = response(vec![
+            run(
+                CsprCableModelWire::Rigid,
+                CsprFormulationWire::Ei,
+                4000,
+                0.0,
+            ),
+            run(
+                CsprCableModelWire::Flexible,
+                CsprFormulationWire::Erd,
+                4000,
+                1.0,
+            ),
+        ]);
+        let svg = cspr_svg(&r);
+        assert!(svg.starts_with("<svg"));
+        for title in ["top view (xy)", "front view (xz)", "side view (yz)"] {
+            assert!(svg.contains(title), "{title}");
+        }
+        assert!(svg.contains("Commanded cable tensions and their bounds (rigid cable, ei)"));
+        assert!(svg.contains("flexible cable, erd"));
+        for legend in ["T1 command", "T3 bounds"] {
+            assert!(svg.contains(legend), "{legend}");
+        }
+        // An empty response is an empty chart, not a panic.
+        assert!(cspr_svg(&response(Vec::new())).starts_with("<svg"));
+    }
+
+    #[test]
+    fn thinning_keeps_every_nth_point_from_the_first() {
+        let v: Vec<f64> = (0..10).map(f64::from).collect();
+        assert_eq!(thin(&v, 3), vec![0.0, 3.0, 6.0, 9.0]);
+        assert_eq!(thin(&v, 0), v);
+        assert_eq!(thin(&v, 1), v);
+    }
+}

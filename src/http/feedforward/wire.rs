@@ -3,8 +3,11 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::http::common::{ComplexWire, LinearPlantWire};
+// Shared with other families, named here (their own modules are crate-private).
+use crate::http::common::ComplexWire;
+pub use crate::http::common::LinearPlantWire;
 use crate::http::crane::wire::{LawWire, PathWire, TimingWire};
+pub use crate::http::studies::{StudyHistogram, StudyShard, StudyStatistics};
 
 /// The plant: `linear` (any size), or the thesis's built-in `crane` and `flexible_arm`.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
