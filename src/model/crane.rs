@@ -203,20 +203,34 @@ impl Crane {
 
     /// [`Crane::mass_matrix`] from `sc = [(sin, cos) of theta_x, (sin, cos) of theta_y]`.
     pub(crate) fn mass_matrix_sc(&self, sc: [(f64, f64); 2], platform: &Platform) -> Matrix4<f64> {
-        let (m, h) = (self.load_mass, self.cable_length);
-        let [(sx, cx), (sy, cy)] = sc;
+        let m = self.load_mass;
+        let rows = self.swing_mass_rows_sc(sc);
         let mut M = Matrix4::zeros();
         M[(0, 0)] = platform.mass[0] + m;
         M[(1, 1)] = platform.mass[1] + m;
-        M[(0, 2)] = m * h * cx * cy;
-        M[(0, 3)] = -m * h * sx * sy;
-        M[(1, 3)] = m * h * cy;
-        M[(2, 2)] = m * h * h * cy * cy;
-        M[(3, 3)] = m * h * h;
+        for (i, row) in rows.iter().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                M[(2 + i, j)] = v;
+            }
+        }
+        // M is symmetric: the platform rows' coupling terms are the swing rows' first columns.
         for (i, j) in [(0, 2), (0, 3), (1, 3)] {
-            M[(j, i)] = M[(i, j)];
+            M[(i, j)] = M[(j, i)];
         }
         M
+    }
+
+    /// The swing rows `[M_UA | M_UU]` of Eq. 126 (2 x 4) from the sines and cosines of the swing
+    /// angles: the one place they are written (the full matrix and the feedforward's Eq. 112 both
+    /// read them).
+    #[inline]
+    pub(crate) fn swing_mass_rows_sc(&self, sc: [(f64, f64); 2]) -> [[f64; 4]; 2] {
+        let (m, h) = (self.load_mass, self.cable_length);
+        let [(sx, cx), (sy, cy)] = sc;
+        [
+            [m * h * cx * cy, 0.0, m * h * h * cy * cy, 0.0],
+            [-m * h * sx * sy, m * h * cy, 0.0, m * h * h],
+        ]
     }
 
     /// Speed-dependent terms `C(q_U, q')` of Eq. 126 (left-hand side; inertial and viscous).
@@ -231,16 +245,28 @@ impl Crane {
         qd: &Vector4<f64>,
         platform: &Platform,
     ) -> Vector4<f64> {
-        let (m, h, c) = (self.load_mass, self.cable_length, self.swing_damping);
+        let (m, h) = (self.load_mass, self.cable_length);
         let [(sx, cx), (sy, cy)] = sc;
         let (vx, vy, wx, wy) = (qd[0], qd[1], qd[2], qd[3]);
+        let swing = self.swing_bias_sc(sc, wx, wy);
         Vector4::new(
             -m * h * (wx * wx + wy * wy) * sx * cy - 2.0 * m * h * wx * wy * cx * sy
                 + platform.damping[0] * vx,
             -m * h * wy * wy * sy + platform.damping[1] * vy,
+            swing[0],
+            swing[1],
+        )
+    }
+
+    /// The swing rows `C_U` of [`Crane::bias_sc`], with `(wx, wy)` the swing rates.
+    #[inline]
+    pub(crate) fn swing_bias_sc(&self, sc: [(f64, f64); 2], wx: f64, wy: f64) -> [f64; 2] {
+        let (m, h, c) = (self.load_mass, self.cable_length, self.swing_damping);
+        let [_, (sy, cy)] = sc;
+        [
             -2.0 * m * h * h * wx * wy * sy * cy + c * wx,
             m * h * h * wx * wx * sy * cy + c * wy,
-        )
+        ]
     }
 
     /// Gravity forces `F(q_U)` of Eq. 126 (right-hand side).
@@ -250,9 +276,16 @@ impl Crane {
 
     /// [`Crane::gravity_forces`] from the sines and cosines of the swing angles.
     pub(crate) fn gravity_forces_sc(&self, sc: [(f64, f64); 2]) -> Vector4<f64> {
+        let [fx, fy] = self.swing_gravity_sc(sc);
+        Vector4::new(0.0, 0.0, fx, fy)
+    }
+
+    /// The swing rows `F_U` of [`Crane::gravity_forces_sc`] (the platform rows are zero).
+    #[inline]
+    pub(crate) fn swing_gravity_sc(&self, sc: [(f64, f64); 2]) -> [f64; 2] {
         let (m, h, g) = (self.load_mass, self.cable_length, self.gravity);
         let [(sx, cx), (sy, cy)] = sc;
-        Vector4::new(0.0, 0.0, -m * h * g * sx * cy, -m * h * g * cx * sy)
+        [-m * h * g * sx * cy, -m * h * g * cx * sy]
     }
 
     /// Platform forces of Eq. 153 (`B_A = I`): the actuated rows of Eq. 143 solved for `u`.

@@ -131,29 +131,15 @@ impl Plant for CranePlant {
         mass.copy_from(&self.crane.mass_matrix_sc(sc, &self.platform));
         self.bias_sc(sc, zd, bias);
     }
-    /// The swing rows of `Crane::mass_matrix_sc`, `Crane::bias_sc` and
-    /// `Crane::gravity_forces_sc` (Eq. 126), written out with the same operations in the same
-    /// order (so the same bits; a test compares them), without the platform rows that Eq. 112
-    /// does not read.
+    /// The swing rows of Eq. 126 (`Crane::swing_mass_rows_sc`, `C_U - F_U` from
+    /// `Crane::swing_bias_sc` and `Crane::swing_gravity_sc`), without the platform rows that
+    /// Eq. 112 does not read; the same functions build the full model, so the same bits.
     fn unactuated_rows4(&self, z: &[f64; 4], zd: &[f64; 4]) -> Option<([[f64; 4]; 2], [f64; 2])> {
         let crane = &self.crane;
-        let (m, h, c, g) = (
-            crane.load_mass,
-            crane.cable_length,
-            crane.swing_damping,
-            crane.gravity,
-        );
-        let [(sx, cx), (sy, cy)] = [small_sin_cos(z[2]), small_sin_cos(z[3])];
-        let (wx, wy) = (zd[2], zd[3]);
-        let rows = [
-            [m * h * cx * cy, 0.0, m * h * h * cy * cy, 0.0],
-            [-m * h * sx * sy, m * h * cy, 0.0, m * h * h],
-        ];
-        let bias = [
-            (-2.0 * m * h * h * wx * wy * sy * cy + c * wx) - (-m * h * g * sx * cy),
-            (m * h * h * wx * wx * sy * cy + c * wy) - (-m * h * g * cx * sy),
-        ];
-        Some((rows, bias))
+        let sc = [small_sin_cos(z[2]), small_sin_cos(z[3])];
+        let c = crane.swing_bias_sc(sc, zd[2], zd[3]);
+        let f = crane.swing_gravity_sc(sc);
+        Some((crane.swing_mass_rows_sc(sc), [c[0] - f[0], c[1] - f[1]]))
     }
     /// Eqs. 113-116 for the crane, whose output is `y = q_A + g(q_U)` (Eq. 145) and `B_A = I`:
     /// `q_A = y - g(q_U)`, `q_A' = y' - J_g q_U'`, `q_A'' = y'' - J_g q_U'' - gamma_g` (Eq. 147),
