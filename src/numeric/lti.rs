@@ -280,15 +280,7 @@ fn row_block<const B: usize>(a: &[f64], rows: usize, r0: usize, v: &[f64], out: 
 mod tests {
     use super::*;
     use crate::numeric::rk4_step;
-
-    fn random(rows: usize, cols: usize, seed: &mut u64) -> DMatrix<f64> {
-        DMatrix::from_fn(rows, cols, |_, _| {
-            *seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (*seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        })
-    }
+    use crate::numeric::testing::random;
 
     /// The precomputed step and the generic RK4 step of `A x + E w(t)` agree to round-off over a
     /// long run, for random stable and unstable systems and a smooth input.

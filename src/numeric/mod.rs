@@ -22,3 +22,6 @@ pub(crate) use eigen::{eigenvalues, eigenvalues_or_nan};
 pub(crate) use lti::{matvec, LtiRk4, LtiRk4Block};
 pub(crate) use rk4::{rk4_amplification, rk4_step, rk4_step_array, Rk4};
 pub use spline::CubicSpline;
+
+#[cfg(test)]
+pub(crate) mod testing;

@@ -342,16 +342,8 @@ mod tests {
     use nalgebra::DVector;
 
     use super::*;
+    use crate::numeric::testing::random;
     use crate::numeric::LtiRk4;
-
-    fn random(rows: usize, cols: usize, seed: &mut u64) -> DMatrix<f64> {
-        DMatrix::from_fn(rows, cols, |_, _| {
-            *seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (*seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        })
-    }
 
     /// The recurrence is [`LtiRk4::step`] repeated, bit for bit, for the fixed sizes and beyond.
     #[test]
