@@ -94,7 +94,7 @@ impl Quantity {
 
 /// Write `x` as the shortest decimal that parses back to `x`, with an exponent when
 /// `|x| < 1e-4` or `|x| >= 1e9`; `0` for either zero.
-pub fn write_number(out: &mut String, x: f64) {
+pub(crate) fn write_number(out: &mut String, x: f64) {
     if x == 0.0 {
         out.push('0');
     } else if x.is_nan() {
@@ -110,7 +110,7 @@ pub fn write_number(out: &mut String, x: f64) {
 
 /// Write `x` in fixed notation with `precision` digits after the point; a value that rounds to
 /// zero is written without a sign. Non-finite values as in [`write_number`].
-pub fn write_fixed(out: &mut String, x: f64, precision: usize) {
+pub(crate) fn write_fixed(out: &mut String, x: f64, precision: usize) {
     if !x.is_finite() {
         write_number(out, x);
         return;
@@ -124,7 +124,7 @@ pub fn write_fixed(out: &mut String, x: f64, precision: usize) {
     }
 }
 
-/// A number formatted as [`write_number`] does.
+/// A number formatted as `write_number` does.
 pub fn number(x: f64) -> String {
     let mut s = String::new();
     write_number(&mut s, x);
@@ -133,7 +133,7 @@ pub fn number(x: f64) -> String {
 
 /// A sampling step as an exact decimal `mantissa * 10^-scale` (its shortest round-trip digits).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DecimalStep {
+pub(crate) struct DecimalStep {
     mantissa: u64,
     scale: u32,
     step: f64,

@@ -34,11 +34,11 @@ use crate::cancel::Cancel;
 use crate::contract::{self, ApiError, Budget, Endpoint, Output, Rendered};
 
 /// Default of [`JobsConfig::max_jobs`] (`TIPTRACK_MAX_JOBS`).
-pub const DEFAULT_MAX_JOBS: usize = 64;
+pub(crate) const DEFAULT_MAX_JOBS: usize = 64;
 /// Default of [`JobsConfig::ttl`] (`TIPTRACK_JOB_TTL`).
-pub const DEFAULT_TTL: Duration = Duration::from_secs(600);
+pub(crate) const DEFAULT_TTL: Duration = Duration::from_secs(600);
 /// Default of [`JobsConfig::max_result_bytes`] (`TIPTRACK_JOB_RESULT_BYTES`): 256 MiB.
-pub const DEFAULT_MAX_RESULT_BYTES: usize = 256 * 1024 * 1024;
+pub(crate) const DEFAULT_MAX_RESULT_BYTES: usize = 256 * 1024 * 1024;
 
 /// Limits of the job store.
 #[derive(Debug, Clone)]
@@ -78,7 +78,7 @@ pub struct PreferHeader {
 
 /// Whether the request's `Prefer` headers ask for `respond-async` (RFC 7240: a comma-separated
 /// list of preferences, each with optional `;` parameters; names are case-insensitive).
-pub fn prefers_async(headers: &HeaderMap) -> bool {
+pub(crate) fn prefers_async(headers: &HeaderMap) -> bool {
     headers
         .get_all("prefer")
         .iter()
@@ -594,7 +594,7 @@ fn unknown(id: &str) -> Response {
         (status = 401, description = "Missing or wrong bearer token (only when the service has one)", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such job (never existed, deleted, or expired)", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> Response {
+pub(crate) async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> Response {
     match state.jobs.get(&id) {
         Some(r) => axum::Json(r).into_response(),
         None => unknown(&id),
@@ -610,7 +610,7 @@ pub async fn get_job(State(state): State<AppState>, Path(id): Path<String>) -> R
         (status = 401, description = "Missing or wrong bearer token (only when the service has one)", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn delete_job(State(state): State<AppState>, Path(id): Path<String>) -> Response {
+pub(crate) async fn delete_job(State(state): State<AppState>, Path(id): Path<String>) -> Response {
     match state.jobs.delete(&id) {
         Some(r) => axum::Json(r).into_response(),
         None => unknown(&id),
@@ -630,7 +630,10 @@ pub async fn delete_job(State(state): State<AppState>, Path(id): Path<String>) -
         (status = 404, description = "No such job", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The job has not succeeded (see its `state` and `problem`)", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn get_job_result(State(state): State<AppState>, Path(id): Path<String>) -> Response {
+pub(crate) async fn get_job_result(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Response {
     match state.jobs.result(&id) {
         None => unknown(&id),
         Some((_, Some(r))) => {

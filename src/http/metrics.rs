@@ -18,7 +18,7 @@ use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 /// Upper bounds (seconds) of the computation-time histogram's buckets.
-pub const BUCKETS: [f64; 14] = [
+pub(crate) const BUCKETS: [f64; 14] = [
     0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 20.0, 30.0, 60.0,
 ];
 
@@ -51,7 +51,7 @@ struct Tables {
 
 /// One computation's "deadline already counted" flag, shared by the computation and its handler.
 #[derive(Debug, Default)]
-pub struct DeadlineOnce(AtomicBool);
+pub(crate) struct DeadlineOnce(AtomicBool);
 
 /// The service's counters. Shared by the middleware and the handlers.
 #[derive(Debug)]
@@ -77,7 +77,7 @@ impl Default for Metrics {
 
 /// The gauges read at scrape time.
 #[derive(Debug, Clone, Copy)]
-pub struct Gauges {
+pub(crate) struct Gauges {
     /// Computation slots.
     pub slots_total: usize,
     /// Slots held now.
@@ -91,7 +91,7 @@ pub struct Gauges {
 }
 
 /// At most one overload warning per this interval.
-pub const WARNING_INTERVAL: Duration = Duration::from_secs(5);
+pub(crate) const WARNING_INTERVAL: Duration = Duration::from_secs(5);
 
 impl Metrics {
     fn lock(&self) -> MutexGuard<'_, Tables> {
@@ -129,7 +129,7 @@ impl Metrics {
     /// Count a computation's deadline hit once, through its [`DeadlineOnce`]: both the
     /// computation (which saw its deadline) and the handler (which answered at the deadline
     /// without waiting for it) report it, and on a loaded machine both can happen.
-    pub fn deadline_hit_once(&self, once: &DeadlineOnce, endpoint: &'static str) {
+    pub(crate) fn deadline_hit_once(&self, once: &DeadlineOnce, endpoint: &'static str) {
         if !once.0.swap(true, Ordering::AcqRel) {
             self.deadline_hit(endpoint);
         }
@@ -141,7 +141,7 @@ impl Metrics {
     }
 
     /// A 503 was answered: returns `Some(n)` when a warning line is due now (n = the 503s it
-    /// covers), `None` while within [`WARNING_INTERVAL`] of the last one.
+    /// covers), `None` while within `WARNING_INTERVAL` (5 s) of the last one.
     pub fn unavailable(&self) -> Option<u64> {
         self.unlogged_503.fetch_add(1, Ordering::Relaxed);
         let now = self.started.elapsed().as_millis() as u64 + 1;
@@ -171,7 +171,7 @@ impl Metrics {
     }
 
     /// The Prometheus text exposition.
-    pub fn render(&self, g: Gauges) -> String {
+    pub(crate) fn render(&self, g: Gauges) -> String {
         let t = self.lock();
         let mut out = String::new();
         let family = |out: &mut String, name: &str, kind: &str, help: &str| {

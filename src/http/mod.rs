@@ -40,7 +40,7 @@ macro_rules! post_endpoint {
                 (status = 503, description = "Overloaded, past the time limit, or (with `Prefer: respond-async`) too many jobs", body = Problem, content_type = "application/problem+json"),
             )
         )]
-        pub async fn $name(
+        pub(crate) async fn $name(
             state: axum::extract::State<AppState>,
             query: Result<axum::extract::Query<FormatQuery>, axum::extract::rejection::QueryRejection>,
             headers: axum::http::HeaderMap,
@@ -290,7 +290,7 @@ async fn healthz() -> &'static str {
 
 /// Readiness of one replica.
 #[derive(Debug, serde::Serialize, utoipa::ToSchema)]
-pub struct Readiness {
+pub(crate) struct Readiness {
     /// Whether a computation sent now would get a slot.
     pub ready: bool,
     /// Computation slots.
@@ -437,7 +437,7 @@ fn negotiate(query: &FormatQuery, headers: &HeaderMap) -> Result<Format, ApiErro
 /// The verdict as response headers: `Tiptrack-Within-Limits`, `Tiptrack-Max-Tracking-Error` (m),
 /// `Tiptrack-Violations` (comma-separated) and `Tiptrack-Warnings` (`; `-separated); absent when
 /// empty.
-pub fn verdict_headers(headers: &mut HeaderMap, v: &contract::Verdict) {
+pub(crate) fn verdict_headers(headers: &mut HeaderMap, v: &contract::Verdict) {
     let mut put = |name: &'static str, value: String| {
         if let Ok(value) = axum::http::HeaderValue::from_str(&value) {
             headers.insert(name, value);
@@ -471,13 +471,13 @@ pub fn verdict_headers(headers: &mut HeaderMap, v: &contract::Verdict) {
 }
 
 /// Verdict header: `true` or `false`.
-pub const WITHIN_LIMITS: &str = "tiptrack-within-limits";
+pub(crate) const WITHIN_LIMITS: &str = "tiptrack-within-limits";
 /// Verdict header: the largest tracking error measured (m).
-pub const MAX_TRACKING_ERROR: &str = "tiptrack-max-tracking-error";
+pub(crate) const MAX_TRACKING_ERROR: &str = "tiptrack-max-tracking-error";
 /// Verdict header: the limits missed.
-pub const VIOLATIONS: &str = "tiptrack-violations";
+pub(crate) const VIOLATIONS: &str = "tiptrack-violations";
 /// Verdict header: warnings (aliasing at the output step, ...).
-pub const WARNINGS: &str = "tiptrack-warnings";
+pub(crate) const WARNINGS: &str = "tiptrack-warnings";
 
 /// The generic handler: body limit, format, concurrency limit, computation off the async runtime.
 pub async fn compute<E: Endpoint>(

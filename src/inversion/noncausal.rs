@@ -28,7 +28,7 @@
 //! first sample. Outside the reference's span the input is `u_rest + F d` with `F = U_x V_s` or
 //! `U_x V_u`, the input a deviation `d` of a part commands.
 //!
-//! The span takes two passes, on the kernels of [`crate::numeric::series`]: the reference sampled
+//! The span takes two passes, on the kernels of `numeric::series`: the reference sampled
 //! at every half step with the stable part forward, then the unstable part backward a chunk at a
 //! time, with `x`, `u` and their ranges formed from the chunk; each tail takes one.
 //!

@@ -1,7 +1,7 @@
 //! Numerical building blocks shared by the solvers, each in one place: eigenvalues
 //! (`eigenvalues`: balanced Hessenberg QR), RK4 in all its variants (`Rk4`, `rk4_step`,
 //! `LtiRk4`), dense solves (`solve_in_place`), recurrences and maps over series of small vectors
-//! ([`series`]), dense convex QPs ([`qp`]), interpolation ([`CubicSpline`]) and the distance from
+//! (`series`), dense convex QPs ([`qp`]), interpolation ([`CubicSpline`]) and the distance from
 //! a point to a polyline ([`ContourIndex`]: the contour error of the crane's verification and of
 //! the feedforward's).
 
@@ -11,7 +11,7 @@ pub(crate) mod eigen;
 mod lti;
 pub mod qp;
 mod rk4;
-pub mod series;
+pub(crate) mod series;
 mod spline;
 pub mod summary;
 pub(crate) mod trig;

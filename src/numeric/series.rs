@@ -20,7 +20,9 @@ use nalgebra::DMatrix;
 use super::matvec;
 
 /// The largest vector with a compile-time kernel; larger ones take [`matvec`] per step.
-pub const FIXED: usize = 8;
+pub(crate) const FIXED: usize = 8;
+// The `fixed!` lists of `recurrence` and `map` run from 1 to FIXED.
+const _: () = assert!(FIXED == 8);
 
 /// `x_{i+1} = A [x_i; pieces_i]` over the steps `(pieces_i, out_i)`, from `x_0 = x`, each
 /// `x_{i+1}` written to `out_i`; `x` ends as the last state. `A` is `n x (n + c)` (column-major,

@@ -16,11 +16,11 @@ use crate::model::{Crane, CranePlant, FlexibleArm, ModelError, Plant, Platform};
 use crate::motion::{Moves, PeriodicWave, Reference, SampledReference, SampledSignal, Segment};
 
 /// Most samples a response may hold (at `output_step`), per series.
-pub const MAX_OUTPUT_SAMPLES: f64 = 200_000.0;
+pub(crate) const MAX_OUTPUT_SAMPLES: f64 = 200_000.0;
 /// Most degrees of freedom of a linear plant.
-pub const MAX_DOFS: usize = 200;
+pub(crate) const MAX_DOFS: usize = 200;
 /// Most Monte Carlo runs of one request.
-pub const MAX_RUNS: usize = 20_000;
+pub(crate) const MAX_RUNS: usize = 20_000;
 
 /// The pointer below `/plant` of a plant's [`ModelError`].
 pub(crate) fn model_pointer(e: &ModelError) -> String {

@@ -11,7 +11,7 @@ pub(crate) use convert::model_pointer;
 pub(crate) mod render;
 mod wire;
 
-pub use convert::{MAX_DOFS, MAX_OUTPUT_SAMPLES, MAX_RUNS};
+pub(crate) use convert::MAX_OUTPUT_SAMPLES;
 pub use wire::*;
 
 use convert::{

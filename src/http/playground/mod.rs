@@ -52,7 +52,7 @@ pub fn endpoint_of(file_name: &str) -> Option<&'static str> {
 
 /// One example request.
 #[derive(Debug, Serialize, utoipa::ToSchema)]
-pub struct ExampleInfo {
+pub(crate) struct ExampleInfo {
     /// File name, e.g. `crane-plan-test1-circle-8s.json`; `GET /v1/examples/{name}` returns it.
     pub name: String,
     /// The endpoint it is a request for, e.g. `crane/plan` (`POST /v1/crane/plan`).
@@ -69,7 +69,7 @@ pub async fn index() -> Response {
 }
 
 /// The playground's script.
-pub async fn app_js() -> Response {
+pub(crate) async fn app_js() -> Response {
     (
         [(header::CONTENT_TYPE, "text/javascript; charset=utf-8")],
         APP_JS,
@@ -78,7 +78,7 @@ pub async fn app_js() -> Response {
 }
 
 /// The playground's jobs script.
-pub async fn jobs_js() -> Response {
+pub(crate) async fn jobs_js() -> Response {
     (
         [(header::CONTENT_TYPE, "text/javascript; charset=utf-8")],
         JOBS_JS,
@@ -87,7 +87,7 @@ pub async fn jobs_js() -> Response {
 }
 
 /// The playground's style.
-pub async fn style_css() -> Response {
+pub(crate) async fn style_css() -> Response {
     (
         [(header::CONTENT_TYPE, "text/css; charset=utf-8")],
         STYLE_CSS,
@@ -98,7 +98,7 @@ pub async fn style_css() -> Response {
 /// The example requests shipped with the service, each with the endpoint it is for.
 #[utoipa::path(get, path = "/v1/examples", tag = "service", responses(
     (status = 200, description = "Every example request, by file name", body = Vec<ExampleInfo>)))]
-pub async fn list_examples() -> Response {
+pub(crate) async fn list_examples() -> Response {
     let list: Vec<ExampleInfo> = EXAMPLES
         .iter()
         .filter_map(|(name, _)| {
@@ -117,7 +117,7 @@ pub async fn list_examples() -> Response {
     responses(
         (status = 200, description = "The request body", body = Object, content_type = "application/json"),
         (status = 404, description = "No such example", body = Problem, content_type = "application/problem+json")))]
-pub async fn get_example(Path(name): Path<String>) -> Response {
+pub(crate) async fn get_example(Path(name): Path<String>) -> Response {
     match EXAMPLES.iter().find(|(n, _)| *n == name) {
         Some((_, body)) => ([(header::CONTENT_TYPE, "application/json")], *body).into_response(),
         None => Problem::new(
