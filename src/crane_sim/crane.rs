@@ -295,6 +295,32 @@ pub fn verify_crane_on(
     Ok((m, sim))
 }
 
+/// [`verify_crane_on`] under two platform motions over the same span and step, their
+/// simulations advanced together ([`super::simulate_swing_pair`]): element `i` is
+/// `verify_crane_on` under `platforms[i]`, to the bit.
+#[allow(clippy::too_many_arguments)]
+pub fn verify_crane_pair_on(
+    crane: &Crane,
+    reference: &dyn Reference,
+    table: Option<&ReferenceTable>,
+    path: &ContourIndex,
+    platforms: [&PlatformSpline; 2],
+    t_end: f64,
+    h: f64,
+    contour_stride: usize,
+    cancel: &Cancel,
+) -> [Result<(CraneMetrics, SwingSimulation), SimError>; 2] {
+    let sims = super::simulate_swing_pair(crane, platforms, t_end, h, cancel);
+    let table = table.and_then(|t| Some((t, t.stride_for(h)?)));
+    sims.map(|sim| {
+        let sim = sim?;
+        Ok((
+            measure_on(reference, table, path, &sim, contour_stride),
+            sim,
+        ))
+    })
+}
+
 /// [`measure`], with the reference at sample `k` read from `table` at `k * stride` where the
 /// table holds it.
 fn measure_on(

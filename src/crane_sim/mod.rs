@@ -7,8 +7,10 @@
 //! results they check; the distance-to-path index both use is [`crate::numeric::ContourIndex`].
 
 mod crane;
+mod lockstep;
 
 pub use crane::{
-    reference_path, reference_path_on, simulate_swing, verify_crane, verify_crane_on, CraneMetrics,
-    PlatformSpline, SimError, SwingSimulation,
+    reference_path, reference_path_on, simulate_swing, verify_crane, verify_crane_on,
+    verify_crane_pair_on, CraneMetrics, PlatformSpline, SimError, SwingSimulation,
 };
+pub use lockstep::simulate_swing_pair;

@@ -8,6 +8,7 @@
 mod contour;
 mod dense;
 pub(crate) mod eigen;
+pub(crate) mod lanes;
 mod lti;
 pub mod qp;
 mod rk4;

@@ -13,6 +13,8 @@
 //! planner of Eq. 151, which loses four digits to cancellation at `beta = 0.9999`, keeps the
 //! standard library's.
 
+use super::lanes::F64x2;
+
 /// Largest `|x|` served by the polynomials (rad); beyond it, `f64::sin_cos`.
 pub(crate) const SMALL_ANGLE: f64 = 0.75;
 
@@ -58,6 +60,38 @@ pub(crate) fn small_sin_cos(x: f64) -> (f64, f64) {
     (s, c)
 }
 
+/// [`small_sin_cos`] of two angles at once, in the two lanes of [`F64x2`]: each lane's sine and
+/// cosine are `small_sin_cos`'s to the bit (the same polynomials, operation for operation, on both
+/// lanes, and the same tiny-angle values; a lane beyond the polynomials' range sends both lanes
+/// through the scalar function).
+#[inline(always)]
+pub(crate) fn small_sin_cos_x2(x: F64x2) -> (F64x2, F64x2) {
+    let [a, b] = [x.0[0].abs(), x.0[1].abs()];
+    // NaN takes the polynomial path, as in `small_sin_cos`.
+    if a > SMALL_ANGLE || b > SMALL_ANGLE {
+        let [(s0, c0), (s1, c1)] = [small_sin_cos(x.0[0]), small_sin_cos(x.0[1])];
+        return (F64x2([s0, s1]), F64x2([c0, c1]));
+    }
+    let z = x * x;
+    let w = z * z;
+    // __kernel_sin(x, 0, 0).
+    let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
+    let v = z * x;
+    let s = x + v * (S1 + z * r);
+    // __kernel_cos(x, 0).
+    let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
+    let hz = 0.5 * z;
+    let one_minus = 1.0 - hz;
+    let c = one_minus + (((1.0 - one_minus) - hz) + z * r);
+    // The tiny-angle branch of `small_sin_cos`, lane by lane.
+    let tiny = |i: usize, v: f64| if [a, b][i] < TINY { x.0[i] } else { v };
+    let one = |i: usize, v: f64| if [a, b][i] < TINY { 1.0 } else { v };
+    (
+        F64x2([tiny(0, s.0[0]), tiny(1, s.0[1])]),
+        F64x2([one(0, c.0[0]), one(1, c.0[1])]),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -95,6 +129,31 @@ mod tests {
         assert!(s.is_nan() && c.is_nan());
         let (s, c) = small_sin_cos(f64::INFINITY);
         assert!(s.is_nan() && c.is_nan());
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(5_000))]
+
+        /// Each lane of the paired function is the scalar function's to the bit, on the
+        /// polynomials' range, at its edges and beyond.
+        #[test]
+        fn the_pair_is_the_scalar_function_per_lane(
+            x in -SMALL_ANGLE..SMALL_ANGLE,
+            y in -1.0..1.0f64,
+            pick in 0usize..8,
+        ) {
+            let special = [0.0, -0.0, 1e-9, TINY, SMALL_ANGLE, 0.8, f64::NAN, y];
+            for pair in [[x, y], [y, x], [x, special[pick]], [special[pick], x]] {
+                let (s, c) = small_sin_cos_x2(F64x2(pair));
+                for l in 0..2 {
+                    let (s0, c0) = small_sin_cos(pair[l]);
+                    // A NaN is a NaN (its payload is not a result).
+                    let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+                    prop_assert!(same(s.0[l], s0), "sin {}: {} vs {}", pair[l], s.0[l], s0);
+                    prop_assert!(same(c.0[l], c0), "cos {}: {} vs {}", pair[l], c.0[l], c0);
+                }
+            }
+        }
     }
 
     #[test]

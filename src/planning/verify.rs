@@ -82,6 +82,13 @@ fn has_spare_core() -> bool {
     *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get())) > 1
 }
 
+/// `TIPTRACK_VERIFY_ONE_THREAD` set (to anything): the lockstep path even for a lone verification
+/// (to measure it, and to compare the two paths; read once).
+fn one_thread() -> bool {
+    static ONE: OnceLock<bool> = OnceLock::new();
+    *ONE.get_or_init(|| std::env::var_os("TIPTRACK_VERIFY_ONE_THREAD").is_some())
+}
+
 /// Verify platform positions at `grid.step` (as planned) and decimated (as executed).
 ///
 /// `table` is the reference tabulated at the half steps ([`super::reference_table`]), shared
@@ -111,32 +118,40 @@ pub fn verify_positions(
             cancel,
         )
     };
-    let fine = |cancel: &Cancel| run(&PlatformSpline::through(0.0, grid.step, x, y), cancel);
-    let coarse = |cancel: &Cancel| {
+    let fine_spline = || PlatformSpline::through(0.0, grid.step, x, y);
+    let coarse_spline = || {
         let xd: Vec<f64> = x.iter().step_by(grid.ratio).copied().collect();
         let yd: Vec<f64> = y.iter().step_by(grid.ratio).copied().collect();
-        run(
-            &PlatformSpline::through(0.0, grid.output_step, &xd, &yd),
-            cancel,
-        )
+        PlatformSpline::through(0.0, grid.output_step, &xd, &yd)
     };
     let (_running, alone) = Running::enter();
-    // Progress: side by side, both simulations report on the whole slice (the overall progress
-    // is the further of the two); one after the other, each on its half.
-    let (fine, coarse) = if alone && has_spare_core() {
+    // Progress: both simulations report on the whole slice (side by side, the overall progress is
+    // the further of the two).
+    let (fine, coarse) = if alone && has_spare_core() && !one_thread() {
         std::thread::scope(|s| {
-            let fine = s.spawn(|| fine(cancel));
-            let coarse = coarse(cancel);
+            let fine = s.spawn(|| run(&fine_spline(), cancel));
+            let coarse = run(&coarse_spline(), cancel);
             let fine = fine
                 .join()
                 .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
             (fine, coarse)
         })
     } else {
-        (
-            fine(&cancel.stage(0.0, 0.5)),
-            coarse(&cancel.stage(0.5, 1.0)),
-        )
+        // On one thread, the two simulations in lockstep: one in each SIMD lane, each lane the
+        // scalar simulation's to the bit.
+        let (fine, coarse) = (fine_spline(), coarse_spline());
+        let [fine, coarse] = crane_sim::verify_crane_pair_on(
+            crane,
+            reference,
+            table,
+            &index,
+            [&fine, &coarse],
+            grid.end_time,
+            h,
+            grid.substeps,
+            cancel,
+        );
+        (fine, coarse)
     };
     let (metrics_at_step, _) = fine?;
     let (metrics, simulated) = coarse?;
