@@ -1,10 +1,12 @@
 //! Chapter 7 test 1 (circle, 8 s, Table 10 crane, beta 0.9999, RK4 at 1 ms, 16 ms output):
-//! the planner alone, one verification, the whole computation (plan, decimation, both
-//! verifications), and the same request end to end through the router; `crane/compare` of test 1
+//! the planner alone, the two verification simulations (one after the other and in lockstep), the
+//! whole computation (plan, decimation, both verifications), and the same request end to end
+//! through the router; `crane/compare` of test 1
 //! (plan, ZV, unshaped) and the feedforward crane circle example through `contract::run`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use tiptrack::contract::{Budget, Endpoint, Format};
+use tiptrack::crane_sim::{simulate_swing, simulate_swing_pair, PlatformSpline};
 use tiptrack::http::crane::wire::PlanRequest;
 use tiptrack::http::crane::PlanEndpoint;
 use tiptrack::model::Crane;
@@ -39,6 +41,32 @@ fn bench(c: &mut Criterion) {
             })
         },
     );
+    // The verification's two simulations (Eq. 144 at 0.5 ms over 14 s, under the plan at 1 ms and
+    // under its 16 ms decimation): one after the other, as two threads would each run one, and in
+    // lockstep in the two lanes of one thread (each lane bit for bit the scalar simulation).
+    {
+        let cancel = tiptrack::cancel::Cancel::never();
+        let plan = tiptrack::planning::plan(&crane, &traj, 0.9999, 1e-3, 14_000, &cancel).unwrap();
+        let [x, y] = plan
+            .platform
+            .map(|k| k.iter().map(|k| k.p).collect::<Vec<f64>>());
+        let decimate = |v: &[f64]| v.iter().step_by(16).copied().collect::<Vec<f64>>();
+        let fine = PlatformSpline::through(0.0, 1e-3, &x, &y);
+        let coarse = PlatformSpline::through(0.0, 0.016, &decimate(&x), &decimate(&y));
+        c.bench_function(
+            "crane/plan test1: the two verification simulations, one after the other",
+            |b| {
+                b.iter(|| {
+                    [&fine, &coarse]
+                        .map(|p| simulate_swing(&crane, p, 14.0, 5e-4, &cancel).unwrap())
+                })
+            },
+        );
+        c.bench_function(
+            "crane/plan test1: the two verification simulations in lockstep",
+            |b| b.iter(|| simulate_swing_pair(&crane, [&fine, &coarse], 14.0, 5e-4, &cancel)),
+        );
+    }
     c.bench_function("crane/plan test1: plan + decimation + verification", |b| {
         b.iter(|| {
             let req: PlanRequest = serde_json::from_str(&body).unwrap();

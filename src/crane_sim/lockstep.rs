@@ -166,7 +166,7 @@ mod tests {
     }
 
     /// A fast circle of radius 0.2 m sampled at `step`, the platform at rest after `t_move`;
-    /// `jump`: from that instant on, the platform 1e300 m away (the simulation diverges there).
+    /// `jump`: from that instant on, the platform 1e300 m away (the simulation diverges).
     fn positions(step: f64, n: usize, t_move: f64, jump: Option<f64>) -> (Vec<f64>, Vec<f64>) {
         (0..=n)
             .map(|i| {
@@ -219,7 +219,9 @@ mod tests {
         let Err(SimError::Diverged { t: t_bad }) = scalar_bad else {
             panic!("the jump must make the scalar simulation diverge: {scalar_bad:?}");
         };
-        assert!(t_bad > 0.5 && t_bad < 0.8, "diverged at {t_bad}");
+        // (The clamped spline spreads the jump back over earlier intervals: it diverges before
+        // 0.7 s, but well after the start, so that the other lane runs on alone for most of it.)
+        assert!(t_bad > 0.05 && t_bad < 0.7, "diverged at {t_bad}");
         let scalar_good = simulate_swing(&crane, &good, t_end, h, &cancel).unwrap();
         for order in [[&good, &bad], [&bad, &good]] {
             let results = simulate_swing_pair(&crane, order, t_end, h, &cancel);

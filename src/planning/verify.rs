@@ -82,18 +82,13 @@ fn has_spare_core() -> bool {
     *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get())) > 1
 }
 
-/// `TIPTRACK_VERIFY_ONE_THREAD` set (to anything): the lockstep path even for a lone verification
-/// (to measure it, and to compare the two paths; read once).
-fn one_thread() -> bool {
-    static ONE: OnceLock<bool> = OnceLock::new();
-    *ONE.get_or_init(|| std::env::var_os("TIPTRACK_VERIFY_ONE_THREAD").is_some())
-}
-
 /// Verify platform positions at `grid.step` (as planned) and decimated (as executed).
 ///
 /// `table` is the reference tabulated at the half steps ([`super::reference_table`]), shared
 /// with the planner; without it the reference is evaluated where needed. The two simulations are
-/// independent: when no other verification is running, they run on two threads.
+/// independent: when no other verification is running, they run on two threads; otherwise (or on
+/// one core) they run on one thread in lockstep ([`crane_sim::verify_crane_pair_on`]), with the
+/// same results to the bit.
 pub fn verify_positions(
     crane: &Crane,
     reference: &dyn Reference,
@@ -127,7 +122,7 @@ pub fn verify_positions(
     let (_running, alone) = Running::enter();
     // Progress: both simulations report on the whole slice (side by side, the overall progress is
     // the further of the two).
-    let (fine, coarse) = if alone && has_spare_core() && !one_thread() {
+    let (fine, coarse) = if alone && has_spare_core() {
         std::thread::scope(|s| {
             let fine = s.spawn(|| run(&fine_spline(), cancel));
             let coarse = run(&coarse_spline(), cancel);
