@@ -145,12 +145,12 @@ mod tests {
             let special = [0.0, -0.0, 1e-9, TINY, SMALL_ANGLE, 0.8, f64::NAN, y];
             for pair in [[x, y], [y, x], [x, special[pick]], [special[pick], x]] {
                 let (s, c) = small_sin_cos_x2(F64x2(pair));
-                for l in 0..2 {
-                    let (s0, c0) = small_sin_cos(pair[l]);
+                for (l, &v) in pair.iter().enumerate() {
+                    let (s0, c0) = small_sin_cos(v);
                     // A NaN is a NaN (its payload is not a result).
                     let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
-                    prop_assert!(same(s.0[l], s0), "sin {}: {} vs {}", pair[l], s.0[l], s0);
-                    prop_assert!(same(c.0[l], c0), "cos {}: {} vs {}", pair[l], c.0[l], c0);
+                    prop_assert!(same(s.0[l], s0), "sin {}: {} vs {}", v, s.0[l], s0);
+                    prop_assert!(same(c.0[l], c0), "cos {}: {} vs {}", v, c.0[l], c0);
                 }
             }
         }
