@@ -205,6 +205,31 @@ mod tests {
     }
 
     #[test]
+    fn the_chapter7_test1_plan_and_its_decimation_to_the_bit() {
+        // The verification of Chapter 7 test 1 (circle, 8 s, beta 0.9999, RK4 at 1 ms, 16 ms
+        // output, verification at 0.5 ms over 14 s), as `verify_positions` runs it.
+        let crane = Crane::table10();
+        let cancel = Cancel::never();
+        let traj = crate::motion::PlanarTrajectory::thesis_circle(2.0, 8.0, 4.0);
+        let plan = crate::planning::plan(&crane, &traj, 0.9999, 1e-3, 14_000, &cancel).unwrap();
+        let [x, y] = plan
+            .platform
+            .map(|k| k.iter().map(|k| k.p).collect::<Vec<f64>>());
+        let decimate = |v: &[f64]| v.iter().step_by(16).copied().collect::<Vec<f64>>();
+        let fine = PlatformSpline::through(0.0, 1e-3, &x, &y);
+        let coarse = PlatformSpline::through(0.0, 0.016, &decimate(&x), &decimate(&y));
+        let [a, b] = simulate_swing_pair(&crane, [&fine, &coarse], 14.0, 5e-4, &cancel);
+        assert_same(
+            &a.unwrap(),
+            &simulate_swing(&crane, &fine, 14.0, 5e-4, &cancel).unwrap(),
+        );
+        assert_same(
+            &b.unwrap(),
+            &simulate_swing(&crane, &coarse, 14.0, 5e-4, &cancel).unwrap(),
+        );
+    }
+
+    #[test]
     fn a_lane_that_diverges_stops_alone_where_the_scalar_simulation_does() {
         let crane = Crane::table10();
         let cancel = Cancel::never();
