@@ -5,8 +5,9 @@
 //! platform splines differ. Each lane's arithmetic is [`simulate_swing`]'s, operation for
 //! operation and in the same order (no fused multiply-add, no reassociation), so each lane's
 //! series are the scalar simulation's to the bit; the compiler pairs the lanes' operations into
-//! SSE2 instructions (`mulpd`, `divpd`, ...), about halving the arithmetic of the two
-//! simulations on one core.
+//! SSE2 instructions (`mulpd`, `divpd`, ...). On one core the pair costs about 30 % fewer
+//! instructions than the two simulations one after the other (SSE2's two-operand form adds
+//! register copies, and the platform splines are still evaluated one lane at a time).
 //!
 //! [`simulate_swing`]: super::simulate_swing
 
