@@ -86,7 +86,9 @@ fn has_spare_core() -> bool {
 ///
 /// `table` is the reference tabulated at the half steps ([`super::reference_table`]), shared
 /// with the planner; without it the reference is evaluated where needed. The two simulations are
-/// independent: when no other verification is running, they run on two threads.
+/// independent: when no other verification is running, they run on two threads; otherwise (or on
+/// one core) they run on one thread in lockstep ([`crane_sim::verify_crane_pair_on`]), with the
+/// same results to the bit.
 pub fn verify_positions(
     crane: &Crane,
     reference: &dyn Reference,
@@ -111,32 +113,40 @@ pub fn verify_positions(
             cancel,
         )
     };
-    let fine = |cancel: &Cancel| run(&PlatformSpline::through(0.0, grid.step, x, y), cancel);
-    let coarse = |cancel: &Cancel| {
+    let fine_spline = || PlatformSpline::through(0.0, grid.step, x, y);
+    let coarse_spline = || {
         let xd: Vec<f64> = x.iter().step_by(grid.ratio).copied().collect();
         let yd: Vec<f64> = y.iter().step_by(grid.ratio).copied().collect();
-        run(
-            &PlatformSpline::through(0.0, grid.output_step, &xd, &yd),
-            cancel,
-        )
+        PlatformSpline::through(0.0, grid.output_step, &xd, &yd)
     };
     let (_running, alone) = Running::enter();
-    // Progress: side by side, both simulations report on the whole slice (the overall progress
-    // is the further of the two); one after the other, each on its half.
+    // Progress: both simulations report on the whole slice (side by side, the overall progress is
+    // the further of the two).
     let (fine, coarse) = if alone && has_spare_core() {
         std::thread::scope(|s| {
-            let fine = s.spawn(|| fine(cancel));
-            let coarse = coarse(cancel);
+            let fine = s.spawn(|| run(&fine_spline(), cancel));
+            let coarse = run(&coarse_spline(), cancel);
             let fine = fine
                 .join()
                 .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
             (fine, coarse)
         })
     } else {
-        (
-            fine(&cancel.stage(0.0, 0.5)),
-            coarse(&cancel.stage(0.5, 1.0)),
-        )
+        // On one thread, the two simulations in lockstep: one in each SIMD lane, each lane the
+        // scalar simulation's to the bit.
+        let (fine, coarse) = (fine_spline(), coarse_spline());
+        let [fine, coarse] = crane_sim::verify_crane_pair_on(
+            crane,
+            reference,
+            table,
+            &index,
+            [&fine, &coarse],
+            grid.end_time,
+            h,
+            grid.substeps,
+            cancel,
+        );
+        (fine, coarse)
     };
     let (metrics_at_step, _) = fine?;
     let (metrics, simulated) = coarse?;
