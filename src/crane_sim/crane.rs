@@ -251,34 +251,11 @@ pub struct CraneMetrics {
 /// `path` is the reference path indexed for contour distances (see [`reference_path`]). Tracking
 /// errors are measured at every simulation step, contour errors at every `contour_stride`-th (the
 /// plan's own step: the contour search is the costly part).
+///
+/// `table`, when given, holds the reference's positions at the simulation's instants where it can
+/// (see [`ReferenceTable::stride_for`]); elsewhere `reference` is evaluated.
 #[allow(clippy::too_many_arguments)]
 pub fn verify_crane(
-    crane: &Crane,
-    reference: &dyn Reference,
-    path: &ContourIndex,
-    platform: &PlatformSpline,
-    t_end: f64,
-    h: f64,
-    contour_stride: usize,
-    cancel: &Cancel,
-) -> Result<(CraneMetrics, SwingSimulation), SimError> {
-    verify_crane_on(
-        crane,
-        reference,
-        None,
-        path,
-        platform,
-        t_end,
-        h,
-        contour_stride,
-        cancel,
-    )
-}
-
-/// [`verify_crane`] reading the reference's positions from `table` where it holds the
-/// simulation's instants (see [`ReferenceTable::stride_for`]), else evaluating `reference`.
-#[allow(clippy::too_many_arguments)]
-pub fn verify_crane_on(
     crane: &Crane,
     reference: &dyn Reference,
     table: Option<&ReferenceTable>,
@@ -295,11 +272,11 @@ pub fn verify_crane_on(
     Ok((m, sim))
 }
 
-/// [`verify_crane_on`] under two platform motions over the same span and step, their
+/// [`verify_crane`] under two platform motions over the same span and step, their
 /// simulations advanced together ([`super::simulate_swing_pair`]): element `i` is
-/// `verify_crane_on` under `platforms[i]`, to the bit.
+/// `verify_crane` under `platforms[i]`, to the bit.
 #[allow(clippy::too_many_arguments)]
-pub fn verify_crane_pair_on(
+pub fn verify_crane_pair(
     crane: &Crane,
     reference: &dyn Reference,
     table: Option<&ReferenceTable>,
@@ -370,13 +347,9 @@ fn measure_on(
     m
 }
 
-/// The reference path as a polyline through the reference sampled at `h`, indexed for contour errors.
-pub fn reference_path(reference: &dyn Reference, h: f64) -> ContourIndex {
-    reference_path_on(reference, None, h)
-}
-
-/// [`reference_path`], reading the samples from `table` where it holds them.
-pub fn reference_path_on(
+/// The reference path as a polyline through the reference sampled at `h`, indexed for contour
+/// errors; the samples read from `table` where it holds them.
+pub fn reference_path(
     reference: &dyn Reference,
     table: Option<&ReferenceTable>,
     h: f64,

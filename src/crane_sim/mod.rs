@@ -10,7 +10,7 @@ mod crane;
 mod lockstep;
 
 pub use crane::{
-    reference_path, reference_path_on, simulate_swing, verify_crane, verify_crane_on,
-    verify_crane_pair_on, CraneMetrics, PlatformSpline, SimError, SwingSimulation,
+    reference_path, simulate_swing, verify_crane, verify_crane_pair, CraneMetrics, PlatformSpline,
+    SimError, SwingSimulation,
 };
 pub use lockstep::simulate_swing_pair;

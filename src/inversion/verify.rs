@@ -375,7 +375,7 @@ fn contour(
     out: &[Vec<f64>],
     motion_end: f64,
 ) -> Contour {
-    let path = reference_path(reference, h);
+    let path = reference_path(reference, None, h);
     let len = t.len();
     let (mut max, mut sum, mut residual) = (0.0f64, 0.0, 0.0f64);
     let mut hint = 0;

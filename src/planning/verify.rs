@@ -87,7 +87,7 @@ fn has_spare_core() -> bool {
 /// `table` is the reference tabulated at the half steps ([`super::reference_table`]), shared
 /// with the planner; without it the reference is evaluated where needed. The two simulations are
 /// independent: when no other verification is running, they run on two threads; otherwise (or on
-/// one core) they run on one thread in lockstep ([`crane_sim::verify_crane_pair_on`]), with the
+/// one core) they run on one thread in lockstep ([`crane_sim::verify_crane_pair`]), with the
 /// same results to the bit.
 pub fn verify_positions(
     crane: &Crane,
@@ -99,9 +99,9 @@ pub fn verify_positions(
     cancel: &Cancel,
 ) -> Result<Verified, SimError> {
     let h = grid.verification_step();
-    let index = crane_sim::reference_path_on(reference, table, grid.step);
+    let index = crane_sim::reference_path(reference, table, grid.step);
     let run = |spline: &PlatformSpline, cancel: &Cancel| {
-        crane_sim::verify_crane_on(
+        crane_sim::verify_crane(
             crane,
             reference,
             table,
@@ -135,7 +135,7 @@ pub fn verify_positions(
         // On one thread, the two simulations in lockstep: one in each SIMD lane, each lane the
         // scalar simulation's to the bit.
         let (fine, coarse) = (fine_spline(), coarse_spline());
-        let [fine, coarse] = crane_sim::verify_crane_pair_on(
+        let [fine, coarse] = crane_sim::verify_crane_pair(
             crane,
             reference,
             table,
