@@ -23,6 +23,7 @@ USAGE:
 ";
 
 fn main() -> ExitCode {
+    retain_freed_memory();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let cmd = args.first().map(String::as_str).unwrap_or("serve");
     match cmd {
@@ -57,6 +58,37 @@ fn openapi_json() -> String {
     http::openapi()
         .to_pretty_json()
         .expect("the OpenAPI document serialises")
+}
+
+/// Largest allocation glibc's malloc serves from its heaps instead of a fresh `mmap` (32 MiB,
+/// the top of glibc's own adaptive range).
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+const MMAP_THRESHOLD: libc::c_int = 32 << 20;
+/// Free memory at the top of a heap that glibc keeps instead of returning it to the kernel
+/// (64 MiB).
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+const TRIM_THRESHOLD: libc::c_int = 64 << 20;
+
+/// Keep freed memory in the process for the next request.
+///
+/// A crane plan allocates series of 14 000 to 28 000 samples (110-220 KiB each). With glibc's
+/// defaults most of them come from `mmap` and go back with `munmap`, so every request pays the
+/// kernel's page faults again: about 2-3 ms of system time a test-1 plan under `wrk -c4`, against
+/// 0.3-0.5 ms with these two thresholds (and about 15 MiB more resident memory). An operator's
+/// own `GLIBC_TUNABLES` for malloc take precedence: then this does nothing.
+fn retain_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        if std::env::var("GLIBC_TUNABLES").is_ok_and(|t| t.contains("glibc.malloc.")) {
+            return;
+        }
+        // SAFETY: `mallopt` only sets two of malloc's parameters; it is called before any other
+        // thread exists, and a refused value (a return of 0) leaves glibc's default in place.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD);
+            libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_THRESHOLD);
+        }
+    }
 }
 
 fn serve(args: &[String]) -> ExitCode {
