@@ -312,7 +312,7 @@ fn measure_on(
     let mut m = CraneMetrics::default();
     let (mut sq, mut sq_xy, mut sq_c, mut n_c) = (0.0, [0.0; 2], 0.0, 0usize);
     let mut r = [Kinematics::default(); 2];
-    let mut hint = 0;
+    let mut path = path.tracker();
     for k in 0..sim.t.len() {
         let t = sim.t[k];
         match table.and_then(|(tab, stride)| tab.get(k * stride)) {
@@ -329,7 +329,7 @@ fn measure_on(
             sq_xy[i] += e[i] * e[i];
         }
         if k % contour_stride == 0 {
-            let c = path.distance_from(load, &mut hint);
+            let c = path.distance(load);
             m.max_contour_error = m.max_contour_error.max(c);
             sq_c += c * c;
             n_c += 1;

@@ -378,9 +378,9 @@ fn contour(
     let path = reference_path(reference, None, h);
     let len = t.len();
     let (mut max, mut sum, mut residual) = (0.0f64, 0.0, 0.0f64);
-    let mut hint = 0;
+    let mut tracker = path.tracker();
     for i in 0..len {
-        let d = path.distance_from([out[0][i], out[1][i]], &mut hint);
+        let d = tracker.distance([out[0][i], out[1][i]]);
         max = max.max(d);
         sum += d * d;
         if t[i] >= motion_end - 1e-12 {

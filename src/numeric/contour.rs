@@ -6,6 +6,9 @@
 //! polyline is therefore first simplified by Douglas-Peucker with a tolerance of 10 nm per metre of
 //! path extent (at least 10 nm): distances change by at most that, far below any error worth reporting.
 
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
 /// A polyline (a reference path sampled densely) indexed for nearest-distance queries.
 #[derive(Debug, Clone)]
 pub struct ContourIndex {
@@ -24,6 +27,8 @@ pub struct ContourIndex {
     chunks: Vec<[f64; 4]>,
     /// Margin (m) on the pruning tests, far above the roundoff of a distance.
     slack: f64,
+    /// The largest of the path's extent and its coordinates' magnitudes, at least 1 (m).
+    scale: f64,
 }
 
 /// A segment's terms of [`segment_distance`], computed once.
@@ -160,6 +165,7 @@ impl ContourIndex {
             entries,
             chunks,
             slack: 1e-12 * scale,
+            scale,
         }
     }
 
@@ -175,16 +181,36 @@ impl ContourIndex {
     /// nearest segment). Exact: a local walk from the hint gives an upper bound `d`, then every
     /// cell that overlaps the square of half-side `d` around `p` is visited, skipping the cells
     /// and then the segments whose bounding boxes are farther than the best distance so far. For
-    /// a trajectory, passing the previous sample's hint makes each query cost a few segments.
+    /// a trajectory, passing the previous sample's hint makes each query cost a few segments
+    /// ([`ContourTracker`] also carries the chunks' lower bounds from one query to the next).
     pub fn distance_from(&self, p: [f64; 2], hint: &mut usize) -> f64 {
-        let nseg = self.segs.len();
-        if nseg == 0 {
+        if self.segs.is_empty() {
             return dist(p, self.pts[0]);
         }
+        let (best, mut at) = self.walk(p, *hint);
+        let d = if self.is_far(best) {
+            // Far from the path: the chunk search is cheaper than a large box of cells.
+            self.chunk_search(p, best, &mut at)
+        } else {
+            self.grid_search(p, best, &mut at)
+        };
+        *hint = at;
+        d
+    }
+
+    /// A tracker for a sequence of queries along a trajectory, see [`ContourTracker`].
+    pub fn tracker(&self) -> ContourTracker<'_> {
+        ContourTracker::new(self)
+    }
+
+    /// The downhill walk along the polyline from segment `hint` (the index has segments): the
+    /// smallest distance met and its segment.
+    #[inline]
+    fn walk(&self, p: [f64; 2], hint: usize) -> (f64, usize) {
+        let nseg = self.segs.len();
         let seg = |i: usize| self.segs[i].distance(p);
-        let mut at = (*hint).min(nseg - 1);
+        let mut at = hint.min(nseg - 1);
         let mut best = seg(at);
-        // Walk downhill along the polyline.
         for dir in [1isize, -1] {
             loop {
                 let next = at as isize + dir;
@@ -200,13 +226,18 @@ impl ContourIndex {
                 }
             }
         }
+        (best, at)
+    }
+
+    /// Whether a query whose upper bound is `best` takes the chunk search rather than the cells.
+    #[inline]
+    fn is_far(&self, best: f64) -> bool {
+        2.0 * (best + self.slack) / self.cell > FAR_SPAN
+    }
+
+    /// The exact search over the cells within `best` (plus the margin) of `p`.
+    fn grid_search(&self, p: [f64; 2], mut best: f64, at: &mut usize) -> f64 {
         let reach = best + self.slack;
-        if 2.0 * reach / self.cell > FAR_SPAN {
-            // Far from the path: the chunk search is cheaper than a large box of cells.
-            let d = self.chunk_search(p, best, &mut at);
-            *hint = at;
-            return d;
-        }
         let idx = |v: f64, o: f64, n: usize| ((((v - o) / self.cell).max(0.0)) as usize).min(n - 1);
         let (i0, i1) = (
             idx(p[0] - reach, self.origin[0], self.nx),
@@ -250,15 +281,14 @@ impl ContourIndex {
                     if self.beyond(box_distance2(p, &self.segs[s].bb), best) {
                         continue;
                     }
-                    let d = seg(s);
+                    let d = self.segs[s].distance(p);
                     if d < best {
                         best = d;
-                        at = s;
+                        *at = s;
                     }
                 }
             }
         }
-        *hint = at;
         best
     }
 
@@ -271,25 +301,170 @@ impl ContourIndex {
     /// Exact search over chunks of consecutive segments, skipping every chunk, then every segment,
     /// whose bounding box is farther than the best distance so far: for points far from the path.
     fn chunk_search(&self, p: [f64; 2], mut best: f64, at: &mut usize) -> f64 {
-        for (c, bb) in self.chunks.iter().enumerate() {
-            if self.beyond(box_distance2(p, bb), best) {
+        for c in 0..self.chunks.len() {
+            self.examine_chunk(p, c, &mut best, at);
+        }
+        best
+    }
+
+    /// Chunk `c` in the chunk search: skipped if its box is farther than `best` (plus the
+    /// margin), else its segments the same way, `best` and `at` updated by the nearer ones.
+    /// Returns a lower bound of the distances computed for the chunk's segments (up to the
+    /// roundoff the margin covers): the box's distance, or the smallest of the segments'
+    /// distances and of the boxes of the segments skipped.
+    #[inline]
+    fn examine_chunk(&self, p: [f64; 2], c: usize, best: &mut f64, at: &mut usize) -> f64 {
+        let b2 = box_distance2(p, &self.chunks[c]);
+        if self.beyond(b2, *best) {
+            return b2.sqrt();
+        }
+        let (mut lower, mut lower2) = (f64::INFINITY, f64::INFINITY);
+        let s0 = c * CHUNK;
+        for (k, s) in self.segs[s0..(s0 + CHUNK).min(self.segs.len())]
+            .iter()
+            .enumerate()
+        {
+            let b2 = box_distance2(p, &s.bb);
+            if self.beyond(b2, *best) {
+                lower2 = lower2.min(b2);
                 continue;
             }
-            let s0 = c * CHUNK;
-            for (k, s) in self.segs[s0..(s0 + CHUNK).min(self.segs.len())]
-                .iter()
-                .enumerate()
-            {
-                if self.beyond(box_distance2(p, &s.bb), best) {
-                    continue;
-                }
-                let d = s.distance(p);
-                if d < best {
-                    best = d;
-                    *at = s0 + k;
-                }
+            let d = s.distance(p);
+            lower = lower.min(d);
+            if d < *best {
+                *best = d;
+                *at = s0 + k;
             }
         }
+        lower.min(lower2.sqrt())
+    }
+}
+
+/// Queries of one trajectory against a [`ContourIndex`], each the exact distance of
+/// [`ContourIndex::distance_from`] to the bit, cheaper when the points are far from the path.
+///
+/// Besides the hint of the previous query, the tracker keeps a lower bound of each chunk's
+/// distance from the query point, refreshed whenever the chunk search examines the chunk. When
+/// the point moves by `delta`, no distance shrinks by more than `delta` (the triangle
+/// inequality), so a bound less the distance travelled since it was taken stays a bound; the chunk
+/// search visits only the chunks (in a heap ordered by bound) whose carried bound does not exceed
+/// the best distance so far. The bounds are lowered by a relative 1e-12 and the index's margin,
+/// and the distance travelled is rounded up at each step, so that roundoff cannot skip a chunk
+/// that holds the nearest segment.
+#[derive(Debug, Clone)]
+pub struct ContourTracker<'a> {
+    index: &'a ContourIndex,
+    hint: usize,
+    last: Option<[f64; 2]>,
+    /// Distance travelled (an upper bound) since the bounds were last reset.
+    travel: f64,
+    /// Every chunk with `key` = its lower bound plus `travel` when the bound was taken; the
+    /// smallest key on top.
+    heap: BinaryHeap<ChunkBound>,
+    /// The chunks taken off the heap by the current query.
+    taken: Vec<ChunkBound>,
+}
+
+/// A chunk's carried bound in [`ContourTracker`]'s heap (ordered so that the smallest key is on
+/// top).
+#[derive(Debug, Clone, Copy)]
+struct ChunkBound {
+    key: f64,
+    chunk: u32,
+}
+
+impl PartialEq for ChunkBound {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+
+impl Eq for ChunkBound {}
+
+impl PartialOrd for ChunkBound {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for ChunkBound {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .key
+            .total_cmp(&self.key)
+            .then(other.chunk.cmp(&self.chunk))
+    }
+}
+
+/// Distance travelled (in units of the index's scale) after which [`ContourTracker`] forgets its
+/// bounds, so that the travelled distance and the keys stay small enough for the margin to cover
+/// their roundoff.
+const TRAVEL_RESET: f64 = 64.0;
+
+impl<'a> ContourTracker<'a> {
+    fn new(index: &'a ContourIndex) -> Self {
+        let mut t = ContourTracker {
+            index,
+            hint: 0,
+            last: None,
+            travel: 0.0,
+            heap: BinaryHeap::with_capacity(index.chunks.len()),
+            taken: Vec::new(),
+        };
+        t.reset();
+        t
+    }
+
+    /// Forget the bounds: every chunk is examined by the next chunk search.
+    fn reset(&mut self) {
+        self.travel = 0.0;
+        self.heap.clear();
+        self.heap.extend((0..self.index.chunks.len()).map(|c| ChunkBound {
+            key: f64::NEG_INFINITY,
+            chunk: c as u32,
+        }));
+    }
+
+    /// The distance from `p` to the polyline: [`ContourIndex::distance_from`] with the previous
+    /// query's hint, to the bit.
+    pub fn distance(&mut self, p: [f64; 2]) -> f64 {
+        let idx = self.index;
+        if idx.segs.is_empty() {
+            return dist(p, idx.pts[0]);
+        }
+        if !(p[0].is_finite() && p[1].is_finite()) {
+            self.last = None;
+            self.reset();
+            return idx.distance_from(p, &mut self.hint);
+        }
+        if let Some(q) = self.last {
+            // Rounded up: the relative 1e-12 covers the roundoff of the step's length, the
+            // relative 1e-15 (about 4.5 ulp) that of the sum.
+            self.travel = (self.travel + dist(p, q) * (1.0 + 1e-12)) * (1.0 + 1e-15);
+            if !(self.travel <= TRAVEL_RESET * idx.scale) {
+                self.reset();
+            }
+        }
+        self.last = Some(p);
+        let (mut best, mut at) = idx.walk(p, self.hint);
+        if !idx.is_far(best) {
+            let d = idx.grid_search(p, best, &mut at);
+            self.hint = at;
+            return d;
+        }
+        while let Some(&top) = self.heap.peek() {
+            if top.key > best + idx.slack + self.travel {
+                break;
+            }
+            self.heap.pop();
+            let lower = idx.examine_chunk(p, top.chunk as usize, &mut best, &mut at);
+            self.taken.push(ChunkBound {
+                key: lower * (1.0 - 1e-12) - idx.slack + self.travel,
+                chunk: top.chunk,
+            });
+        }
+        self.heap.extend(self.taken.drain(..));
+        self.hint = at;
         best
     }
 }
@@ -423,6 +598,78 @@ mod tests {
                 let d = idx.distance_from(p, &mut hint);
                 prop_assert_eq!(d.to_bits(), brute(&idx, p).to_bits(), "{:?} {} {}", p, d, brute(&idx, p));
                 prop_assert!(hint < idx.pts.len().max(2) - 1);
+            }
+        }
+
+        /// A tracker along random walks of query points (small and big steps, standing still,
+        /// jumps, points on, near and far from the path, before and after a long trip that resets
+        /// its bounds): every distance is bit for bit the brute-force minimum, and the one of
+        /// `distance_from` with the same hint.
+        #[test]
+        fn tracked_queries_equal_brute_force_bit_for_bit(
+            steps in proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0, 0usize..4), 2..300),
+            scale in 1e-4f64..10.0,
+            offset in -5.0f64..5.0,
+            start in (-1.5f64..1.5, -1.5f64..1.5),
+            moves in proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0, 0usize..7), 1..200),
+        ) {
+            let mut pts = vec![[offset, -offset]];
+            for &(dx, dy, kind) in &steps {
+                let last = *pts.last().unwrap();
+                let f = match kind { 0 => 1e-6, 1 => 0.0, 2 => 10.0, _ => 1.0 } * scale * 0.1;
+                pts.push([last[0] + f * dx, last[1] + f * dy]);
+            }
+            let idx = ContourIndex::new(pts.clone());
+            let mut tracker = idx.tracker();
+            let mut hint = 0;
+            let mut p = [offset + 2.0 * scale * start.0, -offset + 2.0 * scale * start.1];
+            for (k, &(mx, my, kind)) in moves.iter().enumerate() {
+                p = match kind {
+                    // Steps of every size, and standing still.
+                    0 => [p[0] + 1e-9 * scale * mx, p[1] + 1e-9 * scale * my],
+                    1 => [p[0] + 1e-3 * scale * mx, p[1] + 1e-3 * scale * my],
+                    2 => [p[0] + 0.1 * scale * mx, p[1] + 0.1 * scale * my],
+                    3 => p,
+                    // Onto or next to a vertex of the path.
+                    4 => {
+                        let v = pts[(k * 13) % pts.len()];
+                        [v[0] + 1e-7 * scale * mx, v[1] + 1e-7 * scale * my]
+                    }
+                    // A jump anywhere around the path, or far beyond it (past the reset).
+                    5 => [offset + 3.0 * scale * mx, -offset + 3.0 * scale * my],
+                    _ => [offset + 200.0 * idx.scale * mx, -offset + 200.0 * idx.scale * my],
+                };
+                let d = tracker.distance(p);
+                let b = brute(&idx, p);
+                prop_assert_eq!(d.to_bits(), b.to_bits(), "{:?} {} {}", p, d, b);
+                prop_assert_eq!(d.to_bits(), idx.distance_from(p, &mut hint).to_bits());
+            }
+        }
+
+        /// A tracker following a point that circles around a wiggly closed path at a steady
+        /// distance (the crane's case: consecutive samples close together, millimetres to
+        /// centimetres from the path), at every distance from on the path to far outside it.
+        #[test]
+        fn tracked_orbits_equal_brute_force_bit_for_bit(
+            seed in 0u64..50,
+            gap in prop_oneof![0.0f64..1e-6, 1e-6f64..1e-2, 1e-2f64..1.0],
+            n in 50usize..2000,
+            phase in 0.0f64..1.0,
+        ) {
+            let wiggle = |a: f64, extra: f64| {
+                let r = 0.5 + 0.1 * ((seed as f64 + 3.0) * a).sin() + extra;
+                [r * a.cos(), r * a.sin()]
+            };
+            let pts: Vec<[f64; 2]> = (0..=3000)
+                .map(|i| wiggle(i as f64 / 3000.0 * std::f64::consts::TAU, 0.0))
+                .collect();
+            let idx = ContourIndex::new(pts);
+            let mut tracker = idx.tracker();
+            for k in 0..n {
+                let a = (phase + 1.3 * k as f64 / n as f64) * std::f64::consts::TAU;
+                let p = wiggle(a, gap * (1.0 + 0.5 * (7.0 * a).sin()));
+                let d = tracker.distance(p);
+                prop_assert_eq!(d.to_bits(), brute(&idx, p).to_bits(), "{:?} {}", p, k);
             }
         }
 

@@ -17,7 +17,7 @@ mod spline;
 pub mod summary;
 pub(crate) mod trig;
 
-pub use contour::ContourIndex;
+pub use contour::{ContourIndex, ContourTracker};
 pub(crate) use dense::solve_in_place;
 pub(crate) use eigen::{eigenvalues, eigenvalues_or_nan};
 pub(crate) use lti::{matvec, LtiRk4, LtiRk4Block};

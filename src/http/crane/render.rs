@@ -187,7 +187,7 @@ fn errors(reference: &XySeries, load: &XySeries) -> Errors {
         norm: Vec::with_capacity(m),
         contour: Vec::with_capacity(m),
     };
-    let mut hint = 0;
+    let mut tracker = index.as_ref().map(|c| c.tracker());
     for i in 0..m {
         // A shaped command outlasts the reference: the reference holds its end point.
         let k = i.min(n.saturating_sub(1));
@@ -198,9 +198,11 @@ fn errors(reference: &XySeries, load: &XySeries) -> Errors {
         e.x.push(1e3 * ex);
         e.y.push(1e3 * ey);
         e.norm.push(1e3 * ex.hypot(ey));
-        e.contour.push(index.as_ref().map_or(f64::NAN, |c| {
-            1e3 * c.distance_from([load.x[i], load.y[i]], &mut hint)
-        }));
+        e.contour.push(
+            tracker
+                .as_mut()
+                .map_or(f64::NAN, |t| 1e3 * t.distance([load.x[i], load.y[i]])),
+        );
     }
     e
 }
