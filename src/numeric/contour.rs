@@ -6,9 +6,6 @@
 //! polyline is therefore first simplified by Douglas-Peucker with a tolerance of 10 nm per metre of
 //! path extent (at least 10 nm): distances change by at most that, far below any error worth reporting.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
-
 /// A polyline (a reference path sampled densely) indexed for nearest-distance queries.
 #[derive(Debug, Clone)]
 pub struct ContourIndex {
@@ -25,6 +22,11 @@ pub struct ContourIndex {
     entries: Vec<u32>,
     /// Bounding box `[xmin, ymin, xmax, ymax]` of each chunk of `CHUNK` consecutive segments.
     chunks: Vec<[f64; 4]>,
+    /// Per chunk: the chord from its first point to its last, and (inflated by the margin) the
+    /// largest distance of its points from the chord, so that the distance to the chord less
+    /// that is a lower bound of the distance to the chunk (tighter than the box for a chunk
+    /// that runs diagonally, as a smooth path's chunks do).
+    chords: Vec<(Segment, f64)>,
     /// Margin (m) on the pruning tests, far above the roundoff of a distance.
     slack: f64,
     /// The largest of the path's extent and its coordinates' magnitudes, at least 1 (m).
@@ -154,6 +156,19 @@ impl ContourIndex {
             .chain(&hi)
             .fold(span, |m, v| m.max(v.abs()))
             .max(1.0);
+        let slack = 1e-12 * scale;
+        // The distance to a segment is convex along another segment, so the largest distance
+        // of the chunk's polyline from its chord is at a vertex.
+        let chords = (0..segs.len().div_ceil(CHUNK))
+            .map(|c| {
+                let (a, b) = (c * CHUNK, ((c + 1) * CHUNK).min(segs.len()));
+                let chord = Segment::new(pts[a], pts[b]);
+                let e = pts[a..=b]
+                    .iter()
+                    .fold(0.0f64, |e, &v| e.max(chord.distance(v)));
+                (chord, e * (1.0 + 1e-12) + slack)
+            })
+            .collect();
         ContourIndex {
             pts,
             segs,
@@ -164,7 +179,8 @@ impl ContourIndex {
             cell_start,
             entries,
             chunks,
-            slack: 1e-12 * scale,
+            chords,
+            slack,
             scale,
         }
     }
@@ -314,9 +330,14 @@ impl ContourIndex {
     /// distances and of the boxes of the segments skipped.
     #[inline]
     fn examine_chunk(&self, p: [f64; 2], c: usize, best: &mut f64, at: &mut usize) -> f64 {
+        let (chord, e) = &self.chords[c];
+        let near = chord.distance(p) - e;
+        if near > *best + self.slack {
+            return near;
+        }
         let b2 = box_distance2(p, &self.chunks[c]);
         if self.beyond(b2, *best) {
-            return b2.sqrt();
+            return b2.sqrt().max(near);
         }
         let (mut lower, mut lower2) = (f64::INFINITY, f64::INFINITY);
         let s0 = c * CHUNK;
@@ -336,7 +357,7 @@ impl ContourIndex {
                 *at = s0 + k;
             }
         }
-        lower.min(lower2.sqrt())
+        lower.min(lower2.sqrt()).max(near)
     }
 }
 
@@ -347,10 +368,10 @@ impl ContourIndex {
 /// distance from the query point, refreshed whenever the chunk search examines the chunk. When
 /// the point moves by `delta`, no distance shrinks by more than `delta` (the triangle
 /// inequality), so a bound less the distance travelled since it was taken stays a bound; the chunk
-/// search visits only the chunks (in a heap ordered by bound) whose carried bound does not exceed
-/// the best distance so far. The bounds are lowered by a relative 1e-12 and the index's margin,
-/// and the distance travelled is rounded up at each step, so that roundoff cannot skip a chunk
-/// that holds the nearest segment.
+/// search examines only the chunks whose carried bound does not exceed the best distance so far
+/// (one comparison per chunk instead of a box distance). The bounds are lowered by a relative
+/// 1e-12 and the index's margin, and the distance travelled is rounded up at each step, so that
+/// roundoff cannot skip a chunk that holds the nearest segment.
 #[derive(Debug, Clone)]
 pub struct ContourTracker<'a> {
     index: &'a ContourIndex,
@@ -358,42 +379,8 @@ pub struct ContourTracker<'a> {
     last: Option<[f64; 2]>,
     /// Distance travelled (an upper bound) since the bounds were last reset.
     travel: f64,
-    /// Every chunk with `key` = its lower bound plus `travel` when the bound was taken; the
-    /// smallest key on top.
-    heap: BinaryHeap<ChunkBound>,
-    /// The chunks taken off the heap by the current query.
-    taken: Vec<ChunkBound>,
-}
-
-/// A chunk's carried bound in [`ContourTracker`]'s heap (ordered so that the smallest key is on
-/// top).
-#[derive(Debug, Clone, Copy)]
-struct ChunkBound {
-    key: f64,
-    chunk: u32,
-}
-
-impl PartialEq for ChunkBound {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
-    }
-}
-
-impl Eq for ChunkBound {}
-
-impl PartialOrd for ChunkBound {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl Ord for ChunkBound {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .key
-            .total_cmp(&self.key)
-            .then(other.chunk.cmp(&self.chunk))
-    }
+    /// Per chunk: its lower bound plus `travel` when the bound was taken.
+    keys: Vec<f64>,
 }
 
 /// Distance travelled (in units of the index's scale) after which [`ContourTracker`] forgets its
@@ -403,26 +390,19 @@ const TRAVEL_RESET: f64 = 64.0;
 
 impl<'a> ContourTracker<'a> {
     fn new(index: &'a ContourIndex) -> Self {
-        let mut t = ContourTracker {
+        ContourTracker {
             index,
             hint: 0,
             last: None,
             travel: 0.0,
-            heap: BinaryHeap::with_capacity(index.chunks.len()),
-            taken: Vec::new(),
-        };
-        t.reset();
-        t
+            keys: vec![f64::NEG_INFINITY; index.chunks.len()],
+        }
     }
 
     /// Forget the bounds: every chunk is examined by the next chunk search.
     fn reset(&mut self) {
         self.travel = 0.0;
-        self.heap.clear();
-        self.heap.extend((0..self.index.chunks.len()).map(|c| ChunkBound {
-            key: f64::NEG_INFINITY,
-            chunk: c as u32,
-        }));
+        self.keys.fill(f64::NEG_INFINITY);
     }
 
     /// The distance from `p` to the polyline: [`ContourIndex::distance_from`] with the previous
@@ -452,18 +432,15 @@ impl<'a> ContourTracker<'a> {
             self.hint = at;
             return d;
         }
-        while let Some(&top) = self.heap.peek() {
-            if top.key > best + idx.slack + self.travel {
-                break;
+        let mut reach = best + idx.slack + self.travel;
+        for (c, key) in self.keys.iter_mut().enumerate() {
+            if *key > reach {
+                continue;
             }
-            self.heap.pop();
-            let lower = idx.examine_chunk(p, top.chunk as usize, &mut best, &mut at);
-            self.taken.push(ChunkBound {
-                key: lower * (1.0 - 1e-12) - idx.slack + self.travel,
-                chunk: top.chunk,
-            });
+            let lower = idx.examine_chunk(p, c, &mut best, &mut at);
+            *key = lower - 1e-12 * lower.abs() - idx.slack + self.travel;
+            reach = best + idx.slack + self.travel;
         }
-        self.heap.extend(self.taken.drain(..));
         self.hint = at;
         best
     }
