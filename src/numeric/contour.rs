@@ -221,7 +221,7 @@ impl ContourIndex {
 
     /// The downhill walk along the polyline from segment `hint` (the index has segments): the
     /// smallest distance met and its segment.
-    #[inline]
+    #[inline(always)]
     fn walk(&self, p: [f64; 2], hint: usize) -> (f64, usize) {
         let nseg = self.segs.len();
         let seg = |i: usize| self.segs[i].distance(p);
@@ -252,6 +252,7 @@ impl ContourIndex {
     }
 
     /// The exact search over the cells within `best` (plus the margin) of `p`.
+    #[inline]
     fn grid_search(&self, p: [f64; 2], mut best: f64, at: &mut usize) -> f64 {
         let reach = best + self.slack;
         let idx = |v: f64, o: f64, n: usize| ((((v - o) / self.cell).max(0.0)) as usize).min(n - 1);
@@ -376,9 +377,12 @@ impl ContourIndex {
 pub struct ContourTracker<'a> {
     index: &'a ContourIndex,
     hint: usize,
-    last: Option<[f64; 2]>,
-    /// Distance travelled (an upper bound) since the bounds were last reset.
+    /// The previous query point.
+    last: [f64; 2],
+    /// Distance travelled (an upper bound) since the bounds were taken; tracked only once a
+    /// chunk search has taken them (`bounded`), so that queries near the path pay nothing for it.
     travel: f64,
+    bounded: bool,
     /// Per chunk: its lower bound plus `travel` when the bound was taken.
     keys: Vec<f64>,
 }
@@ -393,8 +397,9 @@ impl<'a> ContourTracker<'a> {
         ContourTracker {
             index,
             hint: 0,
-            last: None,
+            last: [0.0; 2],
             travel: 0.0,
+            bounded: false,
             keys: vec![f64::NEG_INFINITY; index.chunks.len()],
         }
     }
@@ -402,7 +407,10 @@ impl<'a> ContourTracker<'a> {
     /// Forget the bounds: every chunk is examined by the next chunk search.
     fn reset(&mut self) {
         self.travel = 0.0;
-        self.keys.fill(f64::NEG_INFINITY);
+        if self.bounded {
+            self.keys.fill(f64::NEG_INFINITY);
+            self.bounded = false;
+        }
     }
 
     /// The distance from `p` to the polyline: [`ContourIndex::distance_from`] with the previous
@@ -413,19 +421,18 @@ impl<'a> ContourTracker<'a> {
             return dist(p, idx.pts[0]);
         }
         if !(p[0].is_finite() && p[1].is_finite()) {
-            self.last = None;
             self.reset();
             return idx.distance_from(p, &mut self.hint);
         }
-        if let Some(q) = self.last {
+        if self.bounded {
             // Rounded up: the relative 1e-12 covers the roundoff of the step's length, the
             // relative 1e-15 (about 4.5 ulp) that of the sum.
-            self.travel = (self.travel + dist(p, q) * (1.0 + 1e-12)) * (1.0 + 1e-15);
+            self.travel = (self.travel + dist(p, self.last) * (1.0 + 1e-12)) * (1.0 + 1e-15);
             if !(self.travel <= TRAVEL_RESET * idx.scale) {
                 self.reset();
             }
         }
-        self.last = Some(p);
+        self.last = p;
         let (mut best, mut at) = idx.walk(p, self.hint);
         if !idx.is_far(best) {
             let d = idx.grid_search(p, best, &mut at);
@@ -441,6 +448,7 @@ impl<'a> ContourTracker<'a> {
             *key = lower - 1e-12 * lower.abs() - idx.slack + self.travel;
             reach = best + idx.slack + self.travel;
         }
+        self.bounded = true;
         self.hint = at;
         best
     }
