@@ -324,11 +324,11 @@ impl ContourIndex {
         best
     }
 
-    /// Chunk `c` in the chunk search: skipped if its box is farther than `best` (plus the
-    /// margin), else its segments the same way, `best` and `at` updated by the nearer ones.
-    /// Returns a lower bound of the distances computed for the chunk's segments (up to the
-    /// roundoff the margin covers): the box's distance, or the smallest of the segments'
-    /// distances and of the boxes of the segments skipped.
+    /// Chunk `c` in the chunk search: skipped if its chord bound or its box is farther than
+    /// `best` (plus the margin), else its segments the same way, `best` and `at` updated by the
+    /// nearer ones. Returns a lower bound of the distances computed for the chunk's segments (up
+    /// to the roundoff the margin covers): the chord bound or the box's distance, or the
+    /// smallest of the segments' distances and of the boxes of the segments skipped.
     #[inline]
     fn examine_chunk(&self, p: [f64; 2], c: usize, best: &mut f64, at: &mut usize) -> f64 {
         let (chord, e) = &self.chords[c];
@@ -428,7 +428,7 @@ impl<'a> ContourTracker<'a> {
             // Rounded up: the relative 1e-12 covers the roundoff of the step's length, the
             // relative 1e-15 (about 4.5 ulp) that of the sum.
             self.travel = (self.travel + dist(p, self.last) * (1.0 + 1e-12)) * (1.0 + 1e-15);
-            if !(self.travel <= TRAVEL_RESET * idx.scale) {
+            if self.travel > TRAVEL_RESET * idx.scale {
                 self.reset();
             }
         }
