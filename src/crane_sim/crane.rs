@@ -6,6 +6,8 @@
 //! and acceleration are consistent with them (ERRATA item 10). A controller that receives points
 //! every `output_step` is modelled the same way, with the spline through the decimated points.
 
+use std::ops::{Add, Div, Mul, Sub};
+
 use nalgebra::Vector2;
 
 use crate::cancel::{Cancel, Stopped};
@@ -161,26 +163,10 @@ pub fn simulate_swing(
         load: [Vec::with_capacity(n + 1), Vec::with_capacity(n + 1)],
         theta: [Vec::with_capacity(n + 1), Vec::with_capacity(n + 1)],
     };
-    let (m, l, g, c) = (
-        crane.load_mass,
-        crane.cable_length,
-        crane.gravity,
-        crane.swing_damping,
-    );
-    // Eq. 144 solved for q_U'' (M_UU is diagonal: m l^2 cos^2(theta_y) and m l^2).
-    let acc = |sc: [(f64, f64); 2], wx: f64, wy: f64, a: [f64; 2]| -> [f64; 2] {
-        let [(sx, cx), (sy, cy)] = sc;
-        let (m00, m01, m10, m11) = (m * l * cx * cy, 0.0, -m * l * sx * sy, m * l * cy);
-        let (u00, u11) = (m * l * l * cy * cy, m * l * l);
-        let c0 = -2.0 * m * l * l * wx * wy * sy * cy + c * wx;
-        let c1 = m * l * l * wx * wx * sy * cy + c * wy;
-        let (f0, f1) = (-m * l * g * sx * cy, -m * l * g * cx * sy);
-        let r0 = f0 - c0 - (m00 * a[0] + m01 * a[1]);
-        let r1 = f1 - c1 - (m10 * a[0] + m11 * a[1]);
-        [r0 / u00, r1 / u11]
-    };
+    let eq = Eq144::of(crane);
+    let l = eq.l;
     let f = |x: &[f64; 4], a: [f64; 2]| -> [f64; 4] {
-        let q = acc([small_sin_cos(x[0]), small_sin_cos(x[1])], x[2], x[3], a);
+        let q = eq.acc([small_sin_cos(x[0]), small_sin_cos(x[1])], x[2], x[3], a);
         [x[2], x[3], q[0], q[1]]
     };
     let accel = |t: f64| platform.acceleration(t);
@@ -206,7 +192,7 @@ pub fn simulate_swing(
             cancel.report(k as f64 / n as f64);
         }
         // RK4 (as `numeric::rk4_step`, operation for operation).
-        let qdd = acc([(sx, cx), (sy, cy)], x[2], x[3], [ax, ay]);
+        let qdd = eq.acc([(sx, cx), (sy, cy)], x[2], x[3], [ax, ay]);
         let k1 = [x[2], x[3], qdd[0], qdd[1]];
         let mid = accel(t + half);
         let x2: [f64; 4] = std::array::from_fn(|i| x[i] + k1[i] * half);
@@ -221,6 +207,59 @@ pub fn simulate_swing(
         }
     }
     Ok(out)
+}
+
+/// The crane's parameters in Eq. 144 (no beta: the true crane).
+#[derive(Clone, Copy)]
+pub(super) struct Eq144 {
+    pub(super) m: f64,
+    pub(super) l: f64,
+    pub(super) g: f64,
+    pub(super) c: f64,
+}
+
+impl Eq144 {
+    pub(super) fn of(crane: &Crane) -> Self {
+        Eq144 {
+            m: crane.load_mass,
+            l: crane.cable_length,
+            g: crane.gravity,
+            c: crane.swing_damping,
+        }
+    }
+
+    /// The scalar prefixes of Eq. 144's terms, each the left-to-right product the terms start
+    /// with: `m l`, `-m l`, `m l l`, `-2 m l l`, `-m l g`.
+    #[inline(always)]
+    fn prefixes(&self) -> [f64; 5] {
+        let Eq144 { m, l, g, .. } = *self;
+        [m * l, -m * l, m * l * l, -2.0 * m * l * l, -m * l * g]
+    }
+
+    /// Eq. 144 solved for `q_U''` (`M_UU` is diagonal: `m l^2 cos^2(theta_y)` and `m l^2`), from
+    /// the sines and cosines of the swing angles, the swing rates and the platform's
+    /// acceleration. Written once for `f64` (`simulate_swing`) and for the lanes of
+    /// `simulate_swing_pair`: the same operations in the same order, so each lane is the scalar
+    /// result to the bit.
+    #[inline(always)]
+    pub(super) fn acc<T>(&self, sc: [(T, T); 2], wx: T, wy: T, a: [T; 2]) -> [T; 2]
+    where
+        T: Copy + Add<Output = T> + Sub<Output = T> + Mul<Output = T> + Div<Output = T>,
+        T: Div<f64, Output = T>,
+        f64: Mul<T, Output = T>,
+    {
+        let [ml, neg_ml, mll, neg_2mll, neg_mlg] = self.prefixes();
+        let c = self.c;
+        let [(sx, cx), (sy, cy)] = sc;
+        let (m00, m01, m10, m11) = (ml * cx * cy, 0.0, neg_ml * sx * sy, ml * cy);
+        let (u00, u11) = (mll * cy * cy, mll);
+        let c0 = neg_2mll * wx * wy * sy * cy + c * wx;
+        let c1 = mll * wx * wx * sy * cy + c * wy;
+        let (f0, f1) = (neg_mlg * sx * cy, neg_mlg * cx * sy);
+        let r0 = f0 - c0 - (m00 * a[0] + m01 * a[1]);
+        let r1 = f1 - c1 - (m10 * a[0] + m11 * a[1]);
+        [r0 / u00, r1 / u11]
+    }
 }
 
 /// What the verification measured, in metres and radians.

@@ -11,6 +11,7 @@
 //!
 //! [`simulate_swing`]: super::simulate_swing
 
+use super::crane::Eq144;
 use super::{PlatformSpline, SimError, SwingSimulation};
 use crate::cancel::Cancel;
 use crate::model::Crane;
@@ -39,12 +40,7 @@ pub fn simulate_swing_pair(
     };
     let mut out = [new_out(), new_out()];
     let mut err: [Option<SimError>; 2] = [None, None];
-    let eq = Eq144 {
-        m: crane.load_mass,
-        l: crane.cable_length,
-        g: crane.gravity,
-        c: crane.swing_damping,
-    };
+    let eq = Eq144::of(crane);
     let l = eq.l;
     // The platform's acceleration per axis, the lanes side by side.
     let pair = |a: [[f64; 2]; 2]| [F64x2([a[0][0], a[1][0]]), F64x2([a[0][1], a[1][1]])];
@@ -113,32 +109,12 @@ pub fn simulate_swing_pair(
     [result(err[0], o0), result(err[1], o1)]
 }
 
-/// The crane's parameters in Eq. 144.
-#[derive(Clone, Copy)]
-struct Eq144 {
-    m: f64,
-    l: f64,
-    g: f64,
-    c: f64,
+/// The paired state derivative.
+trait PairedDerivative {
+    fn f(&self, x: &[F64x2; 4], a: [F64x2; 2]) -> [F64x2; 4];
 }
 
-impl Eq144 {
-    /// Eq. 144 solved for q_U'', as `simulate_swing`'s `acc`: the same expressions (the scalar
-    /// factors in front of the lanes' are the same left-to-right products).
-    #[inline(always)]
-    fn acc(&self, sc: [(F64x2, F64x2); 2], wx: F64x2, wy: F64x2, a: [F64x2; 2]) -> [F64x2; 2] {
-        let Eq144 { m, l, g, c } = *self;
-        let [(sx, cx), (sy, cy)] = sc;
-        let (m00, m01, m10, m11) = (m * l * cx * cy, 0.0, -m * l * sx * sy, m * l * cy);
-        let (u00, u11) = (m * l * l * cy * cy, m * l * l);
-        let c0 = -2.0 * m * l * l * wx * wy * sy * cy + c * wx;
-        let c1 = m * l * l * wx * wx * sy * cy + c * wy;
-        let (f0, f1) = (-m * l * g * sx * cy, -m * l * g * cx * sy);
-        let r0 = f0 - c0 - (m00 * a[0] + m01 * a[1]);
-        let r1 = f1 - c1 - (m10 * a[0] + m11 * a[1]);
-        [r0 / u00, r1 / u11]
-    }
-
+impl PairedDerivative for Eq144 {
     /// The state's derivative (`simulate_swing`'s `f`).
     #[inline(always)]
     fn f(&self, x: &[F64x2; 4], a: [F64x2; 2]) -> [F64x2; 4] {

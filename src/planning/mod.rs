@@ -330,18 +330,21 @@ mod golden {
         let y: Vec<f64> = p.platform[1].iter().map(|k| k.p).collect();
         let spline = PlatformSpline::through(0.0, step, &x, &y);
         let index = reference_path(&traj, None, step);
-        let (m, _) = verify_crane(
-            &crane,
-            &traj,
-            None,
-            &index,
-            &spline,
-            14.0,
-            step / 2.0,
-            2,
-            &cancel,
-        )
-        .unwrap();
+        let verify = |spline: &PlatformSpline| {
+            let run = verify_crane(
+                &crane,
+                &traj,
+                None,
+                &index,
+                spline,
+                14.0,
+                step / 2.0,
+                2,
+                &cancel,
+            );
+            run.unwrap().0
+        };
+        let m = verify(&spline);
         eprintln!("{m:?}");
         assert!(m.max_tracking_error < 1e-5, "max {}", m.max_tracking_error);
         assert!(m.rms_tracking_error < 5e-6, "rms {}", m.rms_tracking_error);
@@ -354,18 +357,7 @@ mod golden {
         let xd: Vec<f64> = x.iter().step_by(16).copied().collect();
         let yd: Vec<f64> = y.iter().step_by(16).copied().collect();
         let spline = PlatformSpline::through(0.0, 0.016, &xd, &yd);
-        let (m16, _) = verify_crane(
-            &crane,
-            &traj,
-            None,
-            &index,
-            &spline,
-            14.0,
-            step / 2.0,
-            2,
-            &cancel,
-        )
-        .unwrap();
+        let m16 = verify(&spline);
         eprintln!("{m16:?}");
     }
 }
